@@ -1,0 +1,1 @@
+"""Research harness around the smear core: I/O, CLI, benchmarks, rendering, metrics."""
