@@ -229,9 +229,7 @@ class AnimatedMesh:
         )
         if part_ids.shape != (n,):
             raise AnimationError(f"{where}: part ids have shape {part_ids.shape}, expected ({n},)")
-        part_names = self.part_names or tuple(
-            f"part{p}" for p in range(int(part_ids.max()) + 1)
-        )
+        part_names = self.part_names or tuple(f"part{p}" for p in range(int(part_ids.max()) + 1))
         if part_ids.min() < 0 or part_ids.max() >= len(part_names):
             raise AnimationError(f"{where}: part ids outside the {len(part_names)} part names")
         attrs: dict[str, NDArray[Any]] = {}

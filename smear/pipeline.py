@@ -1,0 +1,181 @@
+"""The whole method on an :class:`~smear.animation.AnimatedMesh`: weights, style, stretch."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from smear.animation import AnimatedMesh
+from smear.stylize import Style, StyleContext, stylize
+from smear.trajectory import stretch
+from smear.velocity import VELOCITY_METHODS, VelocityMethod
+from smear.weights import displacement_weights, naive_weights, temporal_smoothing
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+WEIGHT_METHODS: tuple[str, ...] = ("secant", "naive")
+
+
+@dataclass(frozen=True)
+class WeightOptions:
+    """How displacement weights are computed (paper Sec. 2.1).
+
+    Attributes
+    ----------
+    smoothing : int
+        Half window ``k`` of the temporal smoothing, Eq. (4) (paper: 2; 0 disables it).
+    velocity : {"central", "forward"}
+        Finite difference used for velocities.
+    bone_axis : bool
+        Secant planes contain the bone axis (Fig. 3c); off reproduces Fig. 3b.
+    collinearity : bool
+        Reweight by ``1 - (b . v_hat)^2`` (Fig. 4c); off reproduces Fig. 4b.
+    use_skeleton : bool
+        Use the skeleton and skinning weights when the input has them; off treats the
+        mesh as an object without skeleton (``n_hat = v_hat``, ``c`` = centroid).
+    per_part : bool
+        Without a skeleton, one body part per mesh part instead of one for the whole mesh
+        (useful for inputs made of several independently moving rigid parts).
+    method : {"secant", "naive"}
+        ``secant``: the paper's method. ``naive``: ``delta = n_hat . v_hat`` ([JK05]).
+    """
+
+    smoothing: int = 2
+    velocity: VelocityMethod = "central"
+    bone_axis: bool = True
+    collinearity: bool = True
+    use_skeleton: bool = True
+    per_part: bool = False
+    method: Literal["secant", "naive"] = "secant"
+
+    def __post_init__(self) -> None:
+        if int(self.smoothing) != self.smoothing or self.smoothing < 0:
+            raise ValueError(f"smoothing must be an integer >= 0, got {self.smoothing!r}")
+        if self.velocity not in VELOCITY_METHODS:
+            raise ValueError(f"velocity must be one of {VELOCITY_METHODS}, got {self.velocity!r}")
+        if self.method not in WEIGHT_METHODS:
+            raise ValueError(f"method must be one of {WEIGHT_METHODS}, got {self.method!r}")
+
+
+class Weights(NamedTuple):
+    """Displacement weights before (Eqs. 1-3) and after (Eq. 4) temporal smoothing."""
+
+    delta_hat: FloatArray
+    delta_bar: FloatArray
+
+
+class SmearResult(NamedTuple):
+    """Output of :func:`smear_animation`.
+
+    Attributes
+    ----------
+    positions : (T,n,3) float64 array
+        Stretched positions ``p'_i(f)`` (Eq. 6), connectivity unchanged.
+    delta_hat, delta_bar : (T,n) float64 arrays
+        Weights before and after smoothing.
+    beta : (T,n) float64 array
+        Stylized displacement per output frame (Eq. 5).
+    frames : (T,) int64 array
+        Input frame each output frame starts from (stepped timing holds frames).
+    """
+
+    positions: FloatArray
+    delta_hat: FloatArray
+    delta_bar: FloatArray
+    beta: FloatArray
+    frames: IntArray
+
+
+def compute_weights(anim: AnimatedMesh, options: WeightOptions | None = None) -> Weights:
+    """Displacement weights of an animated mesh, Eqs. (1)-(4).
+
+    Parameters
+    ----------
+    anim : AnimatedMesh
+    options : WeightOptions, optional
+
+    Returns
+    -------
+    Weights
+    """
+    opt = options or WeightOptions()
+    if opt.method == "naive":
+        delta_hat = naive_weights(anim.X, anim.F, velocity=opt.velocity)
+    elif opt.use_skeleton and anim.skeleton is not None and anim.skin is not None:
+        delta_hat = displacement_weights(
+            anim.X,
+            skin_indices=anim.skin.indices,
+            skin_weights=anim.skin.weights,
+            heads=anim.skeleton.heads,
+            tails=anim.skeleton.tails,
+            velocity=opt.velocity,
+            bone_axis=opt.bone_axis,
+            collinearity=opt.collinearity,
+        )
+    elif opt.per_part:
+        assert anim.part_ids is not None
+        delta_hat = displacement_weights(
+            anim.X,
+            skin_indices=anim.part_ids[:, None],
+            skin_weights=np.ones((anim.n_vertices, 1)),
+            velocity=opt.velocity,
+        )
+    else:
+        delta_hat = displacement_weights(anim.X, velocity=opt.velocity)
+    return Weights(delta_hat=delta_hat, delta_bar=temporal_smoothing(delta_hat, k=opt.smoothing))
+
+
+def smear_animation(
+    anim: AnimatedMesh,
+    *,
+    weights: WeightOptions | None = None,
+    style: Style | None = None,
+    precomputed: Weights | None = None,
+) -> SmearResult:
+    """Smear frames of an animated mesh: weights (Sec. 2.1), style and stretch (Sec. 2.2).
+
+    Parameters
+    ----------
+    anim : AnimatedMesh
+    weights : WeightOptions, optional
+    style : Style, optional
+        Defaults to the identity (``beta = delta_bar``).
+    precomputed : Weights, optional
+        Reuse weights computed earlier (the pre-process), e.g. to try several styles.
+
+    Returns
+    -------
+    SmearResult
+    """
+    opt = weights or WeightOptions()
+    w = precomputed if precomputed is not None else compute_weights(anim, opt)
+    ctx = StyleContext(
+        delta_bar=w.delta_bar,
+        X=anim.X,
+        fps=anim.fps,
+        velocity=opt.velocity,
+        attributes=anim.attributes,
+    )
+    styled = stylize(style or Style(), ctx)
+    positions = _stretch_frames(anim.X, styled.beta, styled.frames)
+    return SmearResult(
+        positions=positions,
+        delta_hat=w.delta_hat,
+        delta_bar=w.delta_bar,
+        beta=styled.beta,
+        frames=styled.frames,
+    )
+
+
+def _stretch_frames(X: FloatArray, beta: FloatArray, frames: IntArray) -> FloatArray:
+    """Stretch each distinct start frame once and repeat it for the frames that hold it."""
+    T = X.shape[0]
+    if np.array_equal(frames, np.arange(T)):
+        return stretch(X, beta)
+    kept, first = np.unique(frames, return_index=True)
+    stretched = stretch(X, beta[first], frames=kept)
+    return stretched[np.searchsorted(kept, frames)]

@@ -1,0 +1,375 @@
+"""Displacement weights (paper Sec. 2.1, Eqs. 1-4) and the naive baseline.
+
+A *group* is a body part: the vertices a bone influences, weighted by their skinning
+weights. For each group and frame we build a secant plane (Eq. 1), take each vertex's
+signed distance to it (Eq. 2), normalize per group and reweight by motion collinearity
+(Eq. 3), then blend the groups with the skinning weights. Eq. (4) smooths over time.
+
+Choices where the paper is silent (all documented in the functions below):
+
+* The mean velocity of a body part is the skinning-weighted mean of its vertex velocities,
+  computed exactly as the finite difference of the skinning-weighted centroid.
+* The plane passes through the bone head (``c`` = bone head) with the bone-axis
+  constraint, and through the body part's weighted centroid without it.
+* ``max_i |delta_i|`` of Eq. (3) is taken over the vertices with a non-zero weight for the
+  bone.
+* Undefined cases give 0, never NaN: a still body part (``v = 0``), motion exactly along
+  the bone (``n = 0``), a flat body part lying in its plane (``max |delta| = 0``), a vertex
+  that no bone influences. A zero-length bone has no axis: its plane is orthogonal to the
+  motion and ``omega_collinear = 1``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from smear.velocity import VelocityMethod, velocities
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Relative tolerance under which a speed, bone length or normal counts as zero.
+EPS = 1e-9
+
+
+class Groups(NamedTuple):
+    """Dense per-vertex group (bone) weights.
+
+    Attributes
+    ----------
+    W : (n,G) float64 array
+        Weight of vertex ``i`` in group ``g``.
+    mask : (n,G) bool array
+        ``W > 0``: vertex ``i`` belongs to body part ``g``.
+    centroid_weights : (G,n) float64 array
+        Rows of ``W.T`` normalized to sum to 1 (0 for an empty group).
+    """
+
+    W: FloatArray
+    mask: NDArray[np.bool_]
+    centroid_weights: FloatArray
+
+
+def dense_groups(
+    indices: IntArray | None, weights: FloatArray | None, *, n_vertices: int, n_groups: int
+) -> Groups:
+    """Dense group weights from sparse skinning weights.
+
+    Parameters
+    ----------
+    indices, weights : (n,k) arrays or None
+        Sparse skinning weights. ``None`` puts every vertex in one group with weight 1
+        (the paper's no-skeleton case).
+    n_vertices : int
+    n_groups : int
+        Number of bones ``B`` (ignored when ``indices`` is None).
+
+    Returns
+    -------
+    Groups
+    """
+    if indices is None or weights is None:
+        W = np.ones((n_vertices, 1), dtype=np.float64)
+    else:
+        idx = np.asarray(indices, dtype=np.int64)
+        w = np.asarray(weights, dtype=np.float64)
+        if idx.shape != (n_vertices, idx.shape[1]) or w.shape != idx.shape:
+            raise ValueError(
+                f"skin indices {idx.shape} / weights {w.shape} do not match {n_vertices} vertices"
+            )
+        W = np.zeros((n_vertices, n_groups), dtype=np.float64)
+        rows = np.broadcast_to(np.arange(n_vertices)[:, None], idx.shape)
+        np.add.at(W, (rows.ravel(), idx.ravel()), w.ravel())
+    mask = W > 0
+    total = W.sum(axis=0)
+    inv = np.divide(1.0, total, out=np.zeros_like(total), where=total > 0)
+    return Groups(W=W, mask=mask, centroid_weights=np.ascontiguousarray((W * inv).T))
+
+
+def _unit(v: FloatArray, tol: float | FloatArray) -> FloatArray:
+    """Normalize along the last axis; vectors not longer than ``tol`` become 0."""
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    ok = norm > tol
+    return np.divide(v, norm, out=np.zeros_like(v), where=ok)
+
+
+class Planes(NamedTuple):
+    """Secant plane per group and frame (Eq. 1) and the collinearity weight (Eq. 3).
+
+    Attributes
+    ----------
+    normals : (T,G,3) float64 array
+        Unit normal ``n_hat`` (0 where undefined).
+    offsets : (T,G) float64 array
+        ``c . n_hat``: the plane is ``{p : p . n_hat = offset}``.
+    omega : (T,G) float64 array
+        ``omega_collinear`` of Eq. (3) (1 when the weighting is off).
+    """
+
+    normals: FloatArray
+    offsets: FloatArray
+    omega: FloatArray
+
+
+def secant_planes(
+    centroids: FloatArray,
+    *,
+    heads: FloatArray | None,
+    tails: FloatArray | None,
+    fps: float = 1.0,
+    velocity: VelocityMethod = "central",
+    bone_axis: bool = True,
+    collinearity: bool = True,
+    scale: float = 1.0,
+) -> Planes:
+    """Secant planes of Eq. (1) and collinearity weights of Eq. (3).
+
+    ``v_hat`` is the normalized mean velocity of the body part (the velocity of its
+    weighted centroid). With the bone-axis constraint, Eq. (1)
+    ``n = v_hat - (v_hat . b) b``, ``n_hat = n / ||n||`` and the plane passes through the
+    bone head; without it, ``n_hat = v_hat`` through the body part's centroid.
+    ``omega = 1 - (b . v_hat)^2`` (Eq. 3).
+
+    Parameters
+    ----------
+    centroids : (T,G,3) float64 array
+        Weighted centroid of each body part at each frame.
+    heads, tails : (T,G,3) float64 arrays or None
+        Bone extremities; ``None`` for the no-skeleton case (no bone axis: ``b = 0``).
+    fps : float
+        Only scales velocities; the planes do not depend on it.
+    velocity : {"central", "forward"}
+    bone_axis : bool
+        Constrain the plane to contain the bone axis (paper Fig. 3c); off gives Fig. 3b.
+    collinearity : bool
+        Apply ``omega_collinear`` (paper Fig. 4c); off gives Fig. 4b.
+    scale : float
+        Size of the scene (e.g. bounding-box diagonal), for the zero tolerances.
+
+    Returns
+    -------
+    Planes
+    """
+    C = np.asarray(centroids, dtype=np.float64)
+    vel = velocities(C, fps=1.0, method=velocity)  # units per frame: tolerance is per frame
+    v_hat = _unit(vel, EPS * scale)
+    if heads is None or tails is None:
+        b = np.zeros_like(C)
+        anchor = C
+    else:
+        b = _unit(np.asarray(tails, dtype=np.float64) - heads, EPS * scale)
+        anchor = np.asarray(heads, dtype=np.float64)
+    vb = np.einsum("tgc,tgc->tg", v_hat, b)
+    if bone_axis:
+        n_hat = _unit(v_hat - vb[..., None] * b, EPS)
+    else:
+        n_hat = v_hat
+        anchor = C
+    omega = 1.0 - vb**2 if collinearity else np.ones_like(vb)
+    offsets = np.einsum("tgc,tgc->tg", anchor, n_hat)
+    return Planes(normals=n_hat, offsets=offsets, omega=omega)
+
+
+def displacement_weights(
+    X: FloatArray,
+    *,
+    skin_indices: IntArray | None = None,
+    skin_weights: FloatArray | None = None,
+    heads: FloatArray | None = None,
+    tails: FloatArray | None = None,
+    velocity: VelocityMethod = "central",
+    bone_axis: bool = True,
+    collinearity: bool = True,
+    chunk_bytes: int = 1 << 21,
+) -> FloatArray:
+    """Per-vertex displacement weights ``delta_hat_i(f)`` (Eqs. 1-3, skinning blend).
+
+    For every bone ``g`` and frame ``f``: the secant plane of Eq. (1), the signed distance
+    ``delta_ig = (p_i - c_g) . n_hat_g`` of Eq. (2), normalized by the largest
+    ``|delta_ig|`` over the bone's body part and multiplied by ``omega_collinear`` (Eq. 3);
+    then ``delta_hat_i = sum_g w_ig delta_hat_ig`` with the skinning weights ``w_ig``. With
+    rows of weights summing to 1 the result is in ``[-1, 1]``.
+
+    Without a skeleton (``skin_indices is None``) the whole mesh is one body part with
+    ``n_hat = v_hat``, ``c`` = centroid and ``omega = 1`` (paper, end of "Single bone
+    objects"); ``bone_axis`` and ``collinearity`` then have no effect.
+
+    Parameters
+    ----------
+    X : (T,n,3) float64 array
+        Vertex positions, ``T >= 2``.
+    skin_indices, skin_weights : (n,k) arrays or None
+        Sparse skinning weights over ``B`` bones.
+    heads, tails : (T,B,3) float64 arrays or None
+        Bone extremities (required with skinning weights; ``heads == tails`` marks a
+        zero-length bone). Pass ``None`` with skinning weights to use body parts without
+        bone axes (e.g. one group per rigid part).
+    velocity : {"central", "forward"}
+        Finite difference for the body parts' mean velocities.
+    bone_axis, collinearity : bool
+        See :func:`secant_planes`.
+    chunk_bytes : int
+        Bound on the temporary ``(frames, n, B)`` block.
+
+    Returns
+    -------
+    delta_hat : (T,n) float64 array in [-1, 1]
+    """
+    X = np.asarray(X, dtype=np.float64)
+    if X.ndim != 3 or X.shape[2] != 3:
+        raise ValueError(f"X must be (T,n,3), got {X.shape}")
+    T, n, _ = X.shape
+    if T < 2:
+        raise ValueError(f"displacement weights need at least 2 frames, got {T}")
+    if skin_indices is None:
+        groups = dense_groups(None, None, n_vertices=n, n_groups=1)
+        heads = tails = None
+    else:
+        n_bones = int(np.max(skin_indices)) + 1 if heads is None else int(np.shape(heads)[1])
+        groups = dense_groups(skin_indices, skin_weights, n_vertices=n, n_groups=n_bones)
+        if heads is not None and np.shape(heads) != (T, n_bones, 3):
+            raise ValueError(f"bone heads must be ({T},{n_bones},3), got {np.shape(heads)}")
+        if tails is not None and np.shape(tails) != np.shape(heads):
+            raise ValueError(f"bone tails must have the shape of heads, got {np.shape(tails)}")
+    # Only groups that own vertices matter: drop the others (e.g. joints without weights).
+    used = np.flatnonzero(groups.mask.any(axis=0))
+    W = np.ascontiguousarray(groups.W[:, used])
+    maskf = groups.mask[:, used].astype(np.float64)
+    Cw = np.ascontiguousarray(groups.centroid_weights[used])
+    G = used.size
+    everyone = bool(groups.mask[:, used].all())
+    if G == 0:
+        return np.zeros((T, n), dtype=np.float64)
+    lo, hi = X[0].min(axis=0), X[0].max(axis=0)
+    scale = float(np.linalg.norm(hi - lo)) or 1.0
+    centroids = np.matmul(Cw, X)  # (T,G,3)
+    planes = secant_planes(
+        centroids,
+        heads=None if heads is None else np.asarray(heads)[:, used],
+        tails=None if tails is None else np.asarray(tails)[:, used],
+        velocity=velocity,
+        bone_axis=bone_axis,
+        collinearity=collinearity,
+        scale=scale,
+    )
+    WT = np.ascontiguousarray(W.T)  # (G,n)
+    maskT = np.ascontiguousarray(maskf.T)
+    out = np.empty((T, n), dtype=np.float64)
+    step = max(1, chunk_bytes // max(1, 8 * n * G))
+    for t0 in range(0, T, step):
+        t1 = min(T, t0 + step)
+        # (t,G,n) layout: the reductions over vertices run along contiguous memory.
+        D = np.matmul(planes.normals[t0:t1], X[t0:t1].transpose(0, 2, 1))  # p_i . n_hat_g
+        D -= planes.offsets[t0:t1, :, None]  # Eq. (2)
+        A = np.abs(D)
+        if not everyone:
+            A *= maskT  # max over the body part only
+        peak = A.max(axis=2)
+        s = np.divide(
+            planes.omega[t0:t1], peak, out=np.zeros_like(peak), where=peak > EPS * scale
+        )  # Eq. (3)
+        D *= WT
+        np.matmul(s[:, None, :], D, out=out[t0:t1, None, :])
+    np.clip(out, -1.0, 1.0, out=out)  # only rounding can leave [-1, 1]
+    return out
+
+
+def smoothing_kernel(k: int) -> FloatArray:
+    """Normalized weights of Eq. (4): ``(1 - (j/(k+1))^2)^2`` for ``j = -k..k``.
+
+    The paper's sum is not normalized; dividing by the sum of the weights keeps a
+    constant constant and the result in ``[-1, 1]``.
+    """
+    if k < 0:
+        raise ValueError(f"smoothing window k must be >= 0, got {k}")
+    j = np.arange(-k, k + 1, dtype=np.float64)
+    w = (1.0 - (j / (k + 1)) ** 2) ** 2
+    return np.asarray(w / w.sum(), dtype=np.float64)
+
+
+def temporal_smoothing(delta_hat: FloatArray, *, k: int = 2) -> FloatArray:
+    """Temporal smoothing of displacement weights, Eq. (4).
+
+    ``delta_bar_i(f) = sum_j w_j delta_hat_i(f+j) / sum_j w_j`` over ``j = -k..k`` with
+    ``w_j = (1 - (j/(k+1))^2)^2``. Frames outside the animation are clamped to the first
+    or last frame (the end frames are repeated), so a constant stays constant.
+
+    Parameters
+    ----------
+    delta_hat : (T,n) float64 array
+    k : int
+        Half window in frames (the paper uses 2); 0 returns a copy.
+
+    Returns
+    -------
+    delta_bar : (T,n) float64 array
+    """
+    D = np.asarray(delta_hat, dtype=np.float64)
+    w = smoothing_kernel(k)
+    T = D.shape[0]
+    out = w[k] * D
+    for j in range(1, k + 1):
+        m = min(j, T)
+        # frame f + j, clamped to the last frame
+        out[: T - m] += w[k + j] * D[m:]
+        out[T - m :] += w[k + j] * D[T - 1]
+        # frame f - j, clamped to the first frame
+        out[m:] += w[k - j] * D[: T - m]
+        out[:m] += w[k - j] * D[0]
+    return out
+
+
+def vertex_normals(V: FloatArray, F: IntArray) -> FloatArray:
+    """Area-weighted unit vertex normals of a triangle mesh.
+
+    Parameters
+    ----------
+    V : (n,3) float64 array
+    F : (m,3) int64 array
+
+    Returns
+    -------
+    N : (n,3) float64 array (0 for isolated vertices)
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    FN = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # twice the area
+    n = V.shape[0]
+    corners = F.ravel()
+    FN3 = np.repeat(FN, 3, axis=0)  # one row per corner, aligned with ``corners``
+    N = np.stack([np.bincount(corners, weights=FN3[:, c], minlength=n) for c in range(3)], axis=1)
+    return _unit(N, 0.0)
+
+
+def naive_weights(
+    X: FloatArray, F: IntArray, *, velocity: VelocityMethod = "central"
+) -> FloatArray:
+    """Naive displacement weights ``delta_i = n_hat_i . v_hat_i`` ([JK05], paper Sec. 2.1).
+
+    How much each vertex faces its own motion: the cosine between its area-weighted
+    normal and its velocity (0 for a still vertex). The paper's argument for the secant
+    plane: on detailed meshes these weights are spatially noisy.
+
+    Parameters
+    ----------
+    X : (T,n,3) float64 array
+    F : (m,3) int64 array
+    velocity : {"central", "forward"}
+
+    Returns
+    -------
+    delta : (T,n) float64 array in [-1, 1]
+    """
+    X = np.asarray(X, dtype=np.float64)
+    lo, hi = X[0].min(axis=0), X[0].max(axis=0)
+    scale = float(np.linalg.norm(hi - lo)) or 1.0
+    out = np.empty(X.shape[:2], dtype=np.float64)
+    V = velocities(X, fps=1.0, method=velocity)
+    v_hat = _unit(V, EPS * scale)
+    del V
+    for t in range(X.shape[0]):
+        out[t] = np.einsum("nc,nc->n", vertex_normals(X[t], F), v_hat[t])
+    return np.clip(out, -1.0, 1.0)
