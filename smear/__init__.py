@@ -13,6 +13,7 @@ from smear.pipeline import (
     Weights,
     compute_weights,
     smear_animation,
+    stretch_frames,
 )
 from smear.stylize import (
     Clamp,
@@ -74,6 +75,7 @@ __all__ = [
     "speeds",
     "stepped_frames",
     "stretch",
+    "stretch_frames",
     "stylize",
     "temporal_smoothing",
     "trajectory_points",

@@ -37,12 +37,30 @@ def worley_f1(P: FloatArray, *, scale: float, rng: np.random.Generator) -> Float
         raise ValueError(f"noise scale must be positive, got {scale}")
     P = np.asarray(P, dtype=np.float64) / scale
     jitter = rng.random((_TABLE_SIZE, 3))
-    cell = np.floor(P).astype(np.int64)
-    best = np.full(P.shape[0], np.inf)
-    offsets = np.stack(np.meshgrid(*([np.arange(-1, 2)] * 3), indexing="ij"), -1).reshape(-1, 3)
-    for off in offsets:
-        c = cell + off
-        h = np.bitwise_xor.reduce(c * _PRIMES, axis=1) % _TABLE_SIZE
-        d = c + jitter[h] - P
-        np.minimum(best, np.einsum("nc,nc->n", d, d), out=best)
-    return np.sqrt(best)
+    jx, jy, jz = (np.ascontiguousarray(jitter[:, c]) for c in range(3))
+    cell = np.floor(P)
+    frac = P - cell  # position inside the cell, in [0, 1)
+    icell = cell.astype(np.int64)
+    n = P.shape[0]
+    # Per axis and neighbor offset k in {-1, 0, 1}: the hash term and the offset to the
+    # cell's corner, so that each of the 27 cells costs a few array operations.
+    hashes = [[(icell[:, a] + k) * _PRIMES[a] for k in (-1, 0, 1)] for a in range(3)]
+    corner = [[k - frac[:, a] for k in (-1, 0, 1)] for a in range(3)]
+    best = np.full(n, np.inf)
+    h = np.empty(n, dtype=np.int64)
+    d2 = np.empty(n)
+    t = np.empty(n)
+    for i in range(3):
+        for j in range(3):
+            hxy = np.bitwise_xor(hashes[0][i], hashes[1][j])
+            for k in range(3):
+                np.bitwise_xor(hxy, hashes[2][k], out=h)
+                np.bitwise_and(h, _TABLE_SIZE - 1, out=h)
+                np.add(corner[0][i], jx[h], out=t)
+                np.multiply(t, t, out=d2)
+                np.add(corner[1][j], jy[h], out=t)
+                d2 += np.multiply(t, t, out=t)
+                np.add(corner[2][k], jz[h], out=t)
+                d2 += np.multiply(t, t, out=t)
+                np.minimum(best, d2, out=best)
+    return np.sqrt(best, out=best)

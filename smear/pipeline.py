@@ -161,7 +161,7 @@ def smear_animation(
         attributes=anim.attributes,
     )
     styled = stylize(style or Style(), ctx)
-    positions = _stretch_frames(anim.X, styled.beta, styled.frames)
+    positions = stretch_frames(anim.X, styled.beta, styled.frames)
     return SmearResult(
         positions=positions,
         delta_hat=w.delta_hat,
@@ -171,8 +171,22 @@ def smear_animation(
     )
 
 
-def _stretch_frames(X: FloatArray, beta: FloatArray, frames: IntArray) -> FloatArray:
-    """Stretch each distinct start frame once and repeat it for the frames that hold it."""
+def stretch_frames(X: FloatArray, beta: FloatArray, frames: IntArray) -> FloatArray:
+    """Stretched positions for output frames that start from ``frames`` (Eq. 6).
+
+    Each distinct start frame is stretched once and repeated for the output frames that
+    hold it (stepped timing).
+
+    Parameters
+    ----------
+    X : (T,n,3) float64 array
+    beta : (T,n) float64 array, one row per output frame
+    frames : (T,) int64 array
+
+    Returns
+    -------
+    (T,n,3) float64 array
+    """
     T = X.shape[0]
     if np.array_equal(frames, np.arange(T)):
         return stretch(X, beta)

@@ -2,7 +2,10 @@
 
 A style is a chain of operations applied in order to ``beta``, which starts as the
 smoothed displacement weights ``delta_bar`` (the identity style, ``beta = delta_bar``,
-of the paper's Fig. 5b). Each operation is a frozen dataclass with an ``apply`` method.
+of the paper's Fig. 5b). Each operation is a frozen dataclass with an ``apply(beta, ctx)``
+method that returns the new ``beta``; it owns the ``beta`` it is given (a private copy made
+by :func:`stylize`) and may modify it in place, which keeps the memory of long chains at one
+``(T,n)`` array.
 
 Custom functions
 ----------------
@@ -88,7 +91,9 @@ class Stylized(NamedTuple):
 
 
 class Operation(Protocol):
-    def apply(self, beta: FloatArray, ctx: StyleContext) -> FloatArray: ...
+    def apply(self, beta: FloatArray, ctx: StyleContext) -> FloatArray:
+        """Return the new ``beta``; may modify ``beta`` (which it owns) in place."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -106,7 +111,8 @@ class Scale:
     length: float = 1.0
 
     def apply(self, beta: FloatArray, ctx: StyleContext) -> FloatArray:
-        return beta * self.length
+        beta *= self.length
+        return beta
 
 
 @dataclass(frozen=True)
@@ -117,7 +123,10 @@ class Lengths:
     future: float = 1.0
 
     def apply(self, beta: FloatArray, ctx: StyleContext) -> FloatArray:
-        return np.where(beta < 0.0, beta * self.past, beta * self.future)
+        past = beta < 0.0
+        np.multiply(beta, self.past, out=beta, where=past)
+        np.multiply(beta, self.future, out=beta, where=~past)
+        return beta
 
 
 @dataclass(frozen=True)
@@ -132,7 +141,9 @@ class Clamp:
             raise StyleError(f"clamp keeps 'past' or 'future', got {self.keep!r}")
 
     def apply(self, beta: FloatArray, ctx: StyleContext) -> FloatArray:
-        return np.minimum(beta, 0.0) if self.keep == "past" else np.maximum(beta, 0.0)
+        if self.keep == "past":
+            return np.minimum(beta, 0.0, out=beta)
+        return np.maximum(beta, 0.0, out=beta)
 
 
 @dataclass(frozen=True)
@@ -149,10 +160,13 @@ class Speed:
 
     def apply(self, beta: FloatArray, ctx: StyleContext) -> FloatArray:
         s = ctx.speeds
+        gain = self.alpha
         if self.normalize:
             peak = float(s.max())
-            s = s / peak if peak > 0 else np.zeros_like(s)
-        return self.alpha * s * beta
+            gain = self.alpha / peak if peak > 0 else 0.0
+        beta *= s
+        beta *= gain
+        return beta
 
 
 @dataclass(frozen=True)
@@ -178,7 +192,8 @@ class Noise:
         return self.weight * worley_f1(P, scale=self.scale, rng=rng)
 
     def apply(self, beta: FloatArray, ctx: StyleContext) -> FloatArray:
-        return beta * self.field(ctx.first_frame)[None, :]
+        beta *= self.field(ctx.first_frame)[None, :]
+        return beta
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,7 +218,8 @@ class Painted:
                 f"painted weights have {self.values.shape[0]} values, "
                 f"the mesh has {beta.shape[1]} vertices"
             )
-        return beta * self.values[None, :]
+        beta *= self.values[None, :]
+        return beta
 
 
 @dataclass(frozen=True)
@@ -225,7 +241,8 @@ class Stepped:
             raise StyleError(f"stepped 'offset' must be in [0, every), got {self.offset}")
 
     def apply(self, beta: FloatArray, ctx: StyleContext) -> FloatArray:
-        return beta * float(self.every)
+        beta *= float(self.every)
+        return beta
 
 
 def stepped_frames(n_frames: int, *, every: int, offset: int = 0) -> IntArray:

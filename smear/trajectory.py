@@ -16,6 +16,8 @@ continued motion; times beyond ``[-1, T]`` are clamped there.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -156,17 +158,22 @@ def stretch(
     if f_all.size and (f_all.min() < 0 or f_all.max() >= T):
         raise ValueError(f"frames must lie in [0, {T})")
     out = np.empty((f_all.size, n, 3), dtype=np.float64)
-    flat = X.reshape(T, 3 * n)
+    if frames is None and T >= 5:
+        _stretch_interior(X, beta, out)
+        rows = [0, 1, T - 2, T - 1]
+    else:
+        rows = list(range(f_all.size))
+    row_ws = _Workspace((1, n))
+    for r in rows:
+        f = int(f_all[r])
+        keys = np.stack([_phantom_frame(X, k) for k in range(f - 2, f + 3)])[:, None]
+        _combine(keys, beta[r : r + 1], out[r : r + 1], row_ws)
+    # Vertices moved by a frame or more leave the five-frame window: evaluate them exactly.
+    a = np.empty(n)
     for r, f in enumerate(f_all):
-        if 2 <= f <= T - 3:
-            keys = flat[f - 2 : f + 3]
-        else:
-            keys = np.stack([_phantom_frame(X, k).reshape(-1) for k in range(f - 2, f + 3)])
-        W = np.repeat(_five_key_weights(beta[r]), 3, axis=1)
-        np.einsum("mj,mj->j", W, keys, out=out[r].reshape(-1))
-    rows, cols = np.nonzero(np.abs(beta) >= 1.0)
-    if rows.size:
-        out[rows, cols] = trajectory_points(X, f_all[rows] + beta[rows, cols], cols)
+        far = np.flatnonzero(np.abs(beta[r], out=a) >= 1.0)
+        if far.size:
+            out[r, far] = trajectory_points(X, f + beta[r, far], far)
     return out
 
 
@@ -180,32 +187,99 @@ def _phantom_frame(X: FloatArray, key: int) -> FloatArray:
     return np.asarray((1.0 + a) * X[e] - a * X[inner], dtype=np.float64)
 
 
-def _five_key_weights(beta: FloatArray) -> FloatArray:
-    """Weights of frames ``f-2..f+2`` for ``Q(f, beta)`` with ``|beta| < 1``, ``(5,n)``.
+def _stretch_interior(
+    X: FloatArray, beta: FloatArray, out: FloatArray, *, frames: int = 2, block: int = 8192
+) -> None:
+    """:func:`stretch` for frames ``2..T-3``, tile by tile (a few frames x a block of
+    vertices) so that the weights and the five key frames stay in cache."""
+    T, n, _ = X.shape
+    ws = _Workspace((frames, min(block, n)))
+    for v0 in range(0, n, block):
+        v1 = min(n, v0 + block)
+        for t0 in range(2, T - 2, frames):
+            t1 = min(T - 2, t0 + frames)
+            keys = [X[t0 - 2 + m : t1 - 2 + m, v0:v1] for m in range(5)]
+            _combine(keys, beta[t0:t1, v0:v1], out[t0:t1, v0:v1], ws)
 
-    For ``beta >= 0`` the segment is ``[f, f+1]`` with ``t = beta``; for ``beta < 0`` it is
-    ``[f-1, f]`` with ``t = 1 + beta``, which by the symmetry of the uniform Catmull-Rom
-    basis equals the segment ``[f, f-1]`` traversed backward with ``t = |beta|``. So
-    with ``a = |beta|`` the frame ``f`` gets ``1 - ...``, the neighbor on the side of the
-    motion ``(a + 4a^2 - 3a^3)/2``, the one opposite ``-(a - 2a^2 + a^3)/2`` and the next
-    one on the side of the motion ``(a^3 - a^2)/2``. Entries with ``|beta| >= 1`` get
-    meaningless weights and are overwritten by the caller.
+
+class _Workspace:
+    """Buffers reused from tile to tile.
+
+    Chained numpy expressions on arrays of a few hundred kB allocate fresh temporaries
+    that the allocator maps and unmaps each time; writing into these buffers instead is
+    several times faster.
     """
-    a = np.abs(beta)
-    near = a - 1.0
-    c2 = 0.5 * a * a * near  # two frames ahead
-    cn = near * near
+
+    def __init__(self, shape: tuple[int, int]) -> None:
+        self.shape = shape
+        self.a, self.near, self.c1, self.c2, self.cn = (np.empty(shape) for _ in range(5))
+        self.ahead = np.empty(shape, dtype=bool)
+        self.W = np.empty((5, *shape))
+        self.W3 = np.empty((5, *shape, 3))
+        self.tmp = np.empty((*shape, 3))
+
+    def view(self, shape: tuple[int, ...]) -> _Workspace:
+        if shape == self.shape:
+            return self
+        sub = object.__new__(_Workspace)
+        sl = (slice(0, shape[0]), slice(0, shape[1]))
+        sub.shape = (shape[0], shape[1])
+        for name in ("a", "near", "c1", "c2", "cn", "ahead", "tmp"):
+            setattr(sub, name, getattr(self, name)[sl])
+        sub.W = self.W[(slice(None), *sl)]
+        sub.W3 = self.W3[(slice(None), *sl)]
+        return sub
+
+
+def _combine(keys: Any, beta: FloatArray, out: FloatArray, ws: _Workspace) -> None:
+    """``out = sum_m W_m(beta) keys[m]``: Catmull-Rom from the five frames ``f-2..f+2``.
+
+    For ``beta >= 0`` the segment is ``[f, f+1]`` with ``t = beta``; for ``beta < 0`` it
+    is ``[f-1, f]`` with ``t = 1 + beta``, which by the symmetry of the uniform Catmull-Rom
+    basis is the segment ``[f, f-1]`` traversed backward with ``t = |beta|``. So with
+    ``a = |beta|`` the neighbor on the side of the motion gets ``(a + 4a^2 - 3a^3)/2``, the
+    one opposite ``-(a - 2a^2 + a^3)/2``, the next one on the side of the motion
+    ``(a^3 - a^2)/2`` and frame ``f`` the rest (the weights sum to 1; frame ``f`` gets
+    exactly 1 and the others exactly 0 at ``beta = 0``). Entries with ``|beta| >= 1`` get
+    meaningless values and are overwritten by the caller.
+
+    Parameters
+    ----------
+    keys : sequence of five (t,b,3) arrays
+    beta : (t,b) float64 array
+    out : (t,b,3) float64 array, written
+    ws : _Workspace
+    """
+    ws = ws.view(beta.shape)
+    a, near, c1, c2, cn, W = ws.a, ws.near, ws.c1, ws.c2, ws.cn, ws.W
+    np.abs(beta, out=a)
+    np.subtract(a, 1.0, out=near)
+    np.multiply(a, a, out=c2)
+    c2 *= near
+    c2 *= 0.5  # two frames ahead: (a^3 - a^2) / 2
+    np.multiply(near, near, out=cn)
     cn *= a
-    cn *= -0.5  # one frame behind
-    c1 = 4.0 - 3.0 * a
+    cn *= -0.5  # one frame behind: -(a - 2a^2 + a^3) / 2
+    np.multiply(a, -3.0, out=c1)
+    c1 += 4.0
     c1 *= a
     c1 += 1.0
-    c1 *= 0.5 * a  # one frame ahead
-    W = np.empty((5, a.size), dtype=np.float64)
-    ahead = beta >= 0.0
-    W[3] = np.where(ahead, c1, cn)
-    W[1] = c1 + cn - W[3]
-    W[4] = np.where(ahead, c2, 0.0)
-    W[0] = c2 - W[4]
-    W[2] = 1.0 - cn - c1 - c2
-    return W
+    c1 *= a
+    c1 *= 0.5  # one frame ahead: (a + 4a^2 - 3a^3) / 2
+    ahead = np.greater_equal(beta, 0.0, out=ws.ahead)
+    np.copyto(W[3], cn)
+    np.copyto(W[3], c1, where=ahead)
+    np.add(c1, cn, out=W[1])
+    W[1] -= W[3]
+    np.multiply(c2, ahead, out=W[4])
+    np.subtract(c2, W[4], out=W[0])
+    np.subtract(1.0, cn, out=W[2])
+    W[2] -= c1
+    W[2] -= c2
+    W3 = ws.W3
+    for c in range(3):
+        W3[..., c] = W  # x, y, z get the same weights; contiguous operands below
+    np.multiply(W3[2], keys[2], out=out)
+    for m in (0, 1, 3, 4):
+        np.multiply(W3[m], keys[m], out=ws.tmp)
+        out += ws.tmp

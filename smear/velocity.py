@@ -58,7 +58,7 @@ def speeds(
     *,
     fps: float = 1.0,
     method: VelocityMethod = "central",
-    chunk: int = 16,
+    chunk: int = 4,
 ) -> NDArray[np.float64]:
     """Speed ``||v_i(f)||`` of every vertex at every frame, in scene units per second.
 
@@ -82,18 +82,30 @@ def speeds(
     T = X.shape[0]
     if T < 2:
         raise ValueError(f"speeds need at least 2 frames, got {T}")
-    S = np.empty(X.shape[:2], dtype=np.float64)
+    n = X.shape[1]
+    S = np.empty((T, n), dtype=np.float64)
+    D = np.empty((chunk, n, 3))
+    # Frame f's difference runs from frame lo(f) to hi(f), ``gap`` frames apart.
+    f = np.arange(T)
+    if method == "central":
+        lo, hi = np.maximum(f - 1, 0), np.minimum(f + 1, T - 1)
+    else:
+        lo = np.where(f == T - 1, T - 2, f)
+        hi = lo + 1
+    scale = fps / (hi - lo).astype(np.float64)
     for t0 in range(0, T, chunk):
         t1 = min(T, t0 + chunk)
-        f = np.arange(t0, t1)
-        if method == "central":
-            hi = np.minimum(f + 1, T - 1)
-            lo = np.maximum(f - 1, 0)
+        d = D[: t1 - t0]
+        # lo and hi advance by one per frame inside a chunk except at the ends: slices
+        # where possible, a gather otherwise.
+        if hi[t1 - 1] - hi[t0] == t1 - 1 - t0 and lo[t1 - 1] - lo[t0] == t1 - 1 - t0:
+            np.subtract(X[hi[t0] : hi[t1 - 1] + 1], X[lo[t0] : lo[t1 - 1] + 1], out=d)
         else:
-            hi = np.minimum(f + 1, T - 1)
-            lo = np.where(f + 1 > T - 1, T - 2, f)
-        # hi - lo is 1 or 2 frames apart; the difference quotient divides by that gap.
-        gap = (hi - lo).astype(np.float64)
-        D = X[hi] - X[lo]
-        S[t0:t1] = np.sqrt(np.einsum("tnc,tnc->tn", D, D)) * (fps / gap)[:, None]
+            np.subtract(X[hi[t0:t1]], X[lo[t0:t1]], out=d)
+        np.multiply(d, d, out=d)
+        o = S[t0:t1]
+        np.add(d[..., 0], d[..., 1], out=o)
+        o += d[..., 2]
+    np.sqrt(S, out=S)
+    S *= scale[:, None]
     return S

@@ -310,15 +310,15 @@ def temporal_smoothing(delta_hat: FloatArray, *, k: int = 2) -> FloatArray:
     D = np.asarray(delta_hat, dtype=np.float64)
     w = smoothing_kernel(k)
     T = D.shape[0]
-    out = w[k] * D
-    for j in range(1, k + 1):
-        m = min(j, T)
-        # frame f + j, clamped to the last frame
-        out[: T - m] += w[k + j] * D[m:]
-        out[T - m :] += w[k + j] * D[T - 1]
-        # frame f - j, clamped to the first frame
-        out[m:] += w[k - j] * D[: T - m]
-        out[:m] += w[k - j] * D[0]
+    out = np.empty_like(D)
+    tmp = np.empty(D.shape[1:])
+    # One output frame at a time: no temporaries the size of the whole animation.
+    for f in range(T):
+        row = out[f]
+        np.multiply(D[f], w[k], out=row)
+        for j in range(1, k + 1):
+            row += np.multiply(D[min(f + j, T - 1)], w[k + j], out=tmp)
+            row += np.multiply(D[max(f - j, 0)], w[k - j], out=tmp)
     return out
 
 

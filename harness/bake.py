@@ -1,0 +1,164 @@
+"""``smear bake``: smear an animation and write per-frame meshes, an NPZ and a manifest.
+
+Output folder layout::
+
+    OUT/
+      frames/frame_0000.ply ...   stretched mesh per frame, input connectivity, with vertex
+                                  properties ``delta`` (delta_bar, Eq. 4) and ``beta`` (Eq. 5)
+      smear.npz                   positions (T,n,3) stretched, faces (m,3), weights (T,n)
+                                  delta_bar, beta (T,n), plus delta_hat (T,n), frames (T,)
+                                  source frame of each output frame, times (T,), fps
+      manifest.json               resolved options and style, input checksum, versions,
+                                  git commit, timings
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from harness.load import source_checksum
+from harness.manifest import base_manifest, write_json
+from harness.ply import write_ply
+from harness.styles import StyleSpec, build_style, default_style_spec
+from smear import AnimatedMesh, SmearResult, compute_weights, smear_animation
+
+
+@dataclass(frozen=True)
+class BakeResult:
+    """What :func:`bake` wrote and how long each stage took (seconds)."""
+
+    out_dir: Path
+    result: SmearResult
+    timings: dict[str, float] = field(default_factory=dict)
+    files: tuple[str, ...] = ()
+
+
+def bake(
+    anim: AnimatedMesh,
+    out_dir: str | os.PathLike[str],
+    *,
+    style: StyleSpec | None = None,
+    write_frames: bool = True,
+    binary: bool = True,
+    progress: bool = False,
+    load_seconds: float | None = None,
+    extra: dict[str, Any] | None = None,
+) -> BakeResult:
+    """Smear ``anim`` with ``style`` and write the results into ``out_dir``.
+
+    Parameters
+    ----------
+    anim : AnimatedMesh
+    out_dir : path
+        Created if needed; existing files of a previous bake are overwritten.
+    style : StyleSpec, optional
+        Weight options and stylization chain (default: paper defaults, identity style).
+    write_frames : bool
+        Write one PLY per frame (``frames/``).
+    binary : bool
+        Binary (default) or ASCII PLY.
+    progress : bool
+        Show a progress bar while writing frames.
+    load_seconds : float, optional
+        Time spent loading the input, recorded in the manifest.
+    extra : dict, optional
+        More fields for the manifest (e.g. the command-line options).
+
+    Returns
+    -------
+    BakeResult
+    """
+    spec = style or default_style_spec()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    if load_seconds is not None:
+        timings["load"] = load_seconds
+
+    t0 = time.perf_counter()
+    weights = compute_weights(anim, spec.weights)
+    timings["weights"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    res = smear_animation(
+        anim, weights=spec.weights, style=build_style(spec, anim), precomputed=weights
+    )
+    timings["stylize_stretch"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    delta_out = res.delta_bar[res.frames]
+    files: list[str] = []
+    if write_frames:
+        frame_dir = out / "frames"
+        frame_dir.mkdir(exist_ok=True)
+        for old in frame_dir.glob("frame_*.ply"):
+            old.unlink()
+        for f in tqdm(
+            range(anim.n_frames),
+            desc="writing frames",
+            unit="frame",
+            disable=not progress,
+            leave=False,
+        ):
+            name = f"frame_{f:04d}.ply"
+            write_ply(
+                frame_dir / name,
+                res.positions[f],
+                anim.F,
+                vertex_properties={"delta": delta_out[f], "beta": res.beta[f]},
+                binary=binary,
+            )
+            files.append(f"frames/{name}")
+    npz_tmp = out / "smear.npz.tmp"
+    with open(npz_tmp, "wb") as fh:
+        np.savez(
+            fh,
+            positions=res.positions,
+            faces=anim.F,
+            weights=delta_out,
+            beta=res.beta,
+            delta_hat=res.delta_hat[res.frames],
+            frames=res.frames,
+            times=anim.times,
+            fps=np.float64(anim.fps),
+        )
+    os.replace(npz_tmp, out / "smear.npz")
+    files.append("smear.npz")
+    timings["write"] = time.perf_counter() - t0
+
+    manifest = base_manifest("bake")
+    manifest.update(
+        {
+            "input": {
+                "source": anim.source,
+                "sha256": source_checksum(anim),
+                "clip": anim.clip,
+                "fps": anim.fps,
+                "frames": anim.n_frames,
+                "vertices": anim.n_vertices,
+                "faces": anim.n_faces,
+                "bones": anim.n_bones,
+                "first_time": float(anim.times[0]),
+            },
+            "style": spec.to_dict(),
+            "outputs": files,
+            "timings_s": timings,
+            "stats": {
+                "delta_bar_range": [float(res.delta_bar.min()), float(res.delta_bar.max())],
+                "beta_range": [float(res.beta.min()), float(res.beta.max())],
+                "max_displacement": float(
+                    np.linalg.norm(res.positions - anim.X[res.frames], axis=2).max()
+                ),
+            },
+        }
+    )
+    if extra:
+        manifest["options"] = extra
+    write_json(out / "manifest.json", manifest)
+    return BakeResult(out_dir=out, result=res, timings=timings, files=(*files, "manifest.json"))

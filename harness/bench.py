@@ -1,0 +1,142 @@
+"""``smear bench``: timings of the pre-process and of stylize + stretch, and peak memory.
+
+Cases: a synthetic two-bone cylinder of about 31k vertices over 100 frames (built in), and
+the KayKit Knight's ``2H_Melee_Attack_Spin`` clip from ``../shared/assets`` (skipped, with
+a note, when the assets are absent).
+
+* ``weights`` is the whole pre-process of Sec. 2.1: Eqs. (1)-(3), skinning blend and the
+  temporal smoothing of Eq. (4), per frame.
+* ``stylize+stretch`` is Eq. (5) with the named style followed by Eq. (6), per frame.
+* ``peak`` is the largest amount of memory numpy allocated during weights + stylize +
+  stretch (``tracemalloc``), divided by the size of the positions array; the outputs
+  (stretched positions, delta_hat, delta_bar, beta) are part of it.
+
+Times are the best of ``repeat`` runs (the least disturbed by other processes).
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+import tracemalloc
+from pathlib import Path
+from typing import Any
+
+from harness.assets import knight_path
+from harness.load import load_animation
+from harness.procedural import two_bone_cylinder
+from smear import (
+    AnimatedMesh,
+    Clamp,
+    Noise,
+    Speed,
+    Style,
+    StyleContext,
+    WeightOptions,
+    compute_weights,
+    stretch_frames,
+    stylize,
+)
+
+#: Styles timed for stylize + stretch: the paper's Fig. 5b and Fig. 5c/5d chains.
+BENCH_STYLES: dict[str, Style] = {
+    "identity": Style((), name="identity"),
+    "speed+noise+past": Style(
+        (Speed(alpha=0.5, normalize=True), Noise(scale=0.1, weight=1.5, seed=0), Clamp("past")),
+        name="speed+noise+past",
+    ),
+}
+
+
+def _best(fn: Any, repeat: int) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        gc.collect()
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _stylize_stretch(anim: AnimatedMesh, delta_bar: Any, style: Style) -> Any:
+    ctx = StyleContext(delta_bar=delta_bar, X=anim.X, fps=anim.fps)
+    styled = stylize(style, ctx)
+    return stretch_frames(anim.X, styled.beta, styled.frames)
+
+
+def bench_case(
+    name: str, anim: AnimatedMesh, *, repeat: int, load_s: float
+) -> list[dict[str, Any]]:
+    """Benchmark rows (one per style) for one animation."""
+    opt = WeightOptions()
+    T = anim.n_frames
+    t_weights = _best(lambda: compute_weights(anim, opt), repeat)
+    w = compute_weights(anim, opt)
+    rows = []
+    for style_name, style in BENCH_STYLES.items():
+        t_style = _best(lambda style=style: _stylize_stretch(anim, w.delta_bar, style), repeat)
+        gc.collect()
+        tracemalloc.start()
+        tracemalloc.reset_peak()
+        w2 = compute_weights(anim, opt)
+        out = _stylize_stretch(anim, w2.delta_bar, style)
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        del w2, out
+        rows.append(
+            {
+                "case": name,
+                "style": style_name,
+                "frames": T,
+                "vertices": anim.n_vertices,
+                "bones": anim.n_bones,
+                "load_s": load_s,
+                "weights_ms_per_frame": 1e3 * t_weights / T,
+                "stylize_stretch_ms_per_frame": 1e3 * t_style / T,
+                "peak_mb": peak / 2**20,
+                "positions_mb": anim.X.nbytes / 2**20,
+                "peak_over_positions": peak / anim.X.nbytes,
+            }
+        )
+    return rows
+
+
+def run_bench(
+    *, quick: bool = False, repeat: int = 5, assets: str | None = None
+) -> list[dict[str, Any]]:
+    """Run every case; a missing asset gives a row with a ``note`` instead of numbers."""
+    rows: list[dict[str, Any]] = []
+    t0 = time.perf_counter()
+    cyl = two_bone_cylinder(n_vertices=3_000 if quick else 31_000, n_frames=20 if quick else 100)
+    rows += bench_case("cylinder", cyl, repeat=repeat, load_s=time.perf_counter() - t0)
+    path = knight_path() if assets is None else Path(assets) / "KayKit_Knight" / "Knight.glb"
+    if path.is_file():
+        t0 = time.perf_counter()
+        knight = load_animation(path, clip="2H_Melee_Attack_Spin")
+        rows += bench_case("knight_spin", knight, repeat=repeat, load_s=time.perf_counter() - t0)
+    else:
+        rows.append({"case": "knight_spin", "note": f"skipped: {path} not found"})
+    return rows
+
+
+def format_report(rows: list[dict[str, Any]]) -> str:
+    """A plain-text table of benchmark rows."""
+    head = (
+        f"{'case':<12} {'style':<17} {'frames':>6} {'verts':>6} {'bones':>5} "
+        f"{'weights ms/f':>12} {'styl+str ms/f':>13} {'peak MB':>8} {'peak/X':>7}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        if "note" in r:
+            lines.append(f"{r['case']:<12} {r['note']}")
+            continue
+        lines.append(
+            f"{r['case']:<12} {r['style']:<17} {r['frames']:>6} {r['vertices']:>6} {r['bones']:>5} "
+            f"{r['weights_ms_per_frame']:>12.3f} {r['stylize_stretch_ms_per_frame']:>13.3f} "
+            f"{r['peak_mb']:>8.1f} {r['peak_over_positions']:>7.2f}"
+        )
+    lines.append(
+        "targets (2 cores, 31k vertices): weights <= 1 ms/frame, stylize+stretch <= 1 ms/frame, "
+        "peak <= 3x positions"
+    )
+    return "\n".join(lines)

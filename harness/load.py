@@ -1,0 +1,154 @@
+"""One entry point for every input: glTF, NPZ caches, OBJ/PLY sequences, built-ins."""
+
+from __future__ import annotations
+
+import dataclasses
+import glob
+import hashlib
+import os
+from pathlib import Path
+
+import numpy as np
+
+from harness.errors import InputError
+from smear import AnimatedMesh, AnimationError, Skeleton
+
+BUILTIN_PREFIX = "builtin:"
+GLTF_SUFFIXES = (".gltf", ".glb")
+MESH_SUFFIXES = (".obj", ".ply")
+
+
+def load_animation(
+    source: str | os.PathLike[str],
+    *,
+    clip: str | int | None = None,
+    fps: float | None = None,
+    frames: tuple[int | None, int | None] | None = None,
+) -> AnimatedMesh:
+    """Load an animated mesh from any supported source.
+
+    Parameters
+    ----------
+    source : str or path-like
+        ``builtin:NAME`` (see :mod:`harness.procedural`), a ``.gltf``/``.glb`` file, a
+        ``.npz`` cache, or a folder / glob pattern of per-frame ``.obj``/``.ply`` files.
+    clip : str or int, optional
+        glTF animation clip by name or index (default: the first).
+    fps : float, optional
+        Sampling rate. glTF clips and built-ins are sampled at this rate (default 24);
+        for caches and mesh sequences it relabels the frames' rate.
+    frames : (start, stop), optional
+        Keep frames ``start:stop`` (Python slice semantics) after loading.
+
+    Raises
+    ------
+    InputError
+        Unknown format, missing file, or a loader's error (always naming the source).
+    """
+    src = os.fspath(source)
+    if fps is not None and not (np.isfinite(fps) and fps > 0):
+        raise InputError(src, f"fps must be positive, got {fps}")
+    try:
+        anim = _dispatch(src, clip=clip, fps=fps)
+    except AnimationError as err:
+        raise InputError(src, str(err).removeprefix(f"{src}: ")) from None
+    if frames is not None:
+        anim = select_frames(anim, *frames)
+    return anim
+
+
+def _dispatch(src: str, *, clip: str | int | None, fps: float | None) -> AnimatedMesh:
+    if src.startswith(BUILTIN_PREFIX):
+        from harness.procedural import BUILTINS, load_builtin
+
+        if clip is not None:
+            raise InputError(src, "built-in animations have no clips")
+        name = src[len(BUILTIN_PREFIX) :]
+        if name not in BUILTINS:
+            raise InputError(src, f"unknown built-in (known: {', '.join(sorted(BUILTINS))})")
+        return load_builtin(name, fps=fps or 24.0)
+    path = Path(src)
+    suffix = path.suffix.lower()
+    if suffix in GLTF_SUFFIXES:
+        from harness.gltf import load_gltf
+
+        return load_gltf(path, clip=clip, fps=fps or 24.0)
+    if clip is not None:
+        raise InputError(src, "only glTF files have animation clips")
+    if suffix == ".npz":
+        from harness.npzcache import load_npz
+
+        anim = load_npz(path)
+        return dataclasses.replace(anim, fps=fps) if fps else anim
+    if path.is_dir() or glob.has_magic(src) or suffix in MESH_SUFFIXES:
+        from harness.meshseq import load_mesh_sequence
+
+        return load_mesh_sequence(src, fps=fps or 24.0)
+    if not path.exists():
+        raise InputError(src, "no such file or folder")
+    raise InputError(
+        src,
+        "unknown input format (expected .gltf, .glb, .npz, a folder or glob of .obj/.ply "
+        "frames, or builtin:NAME)",
+    )
+
+
+def select_frames(anim: AnimatedMesh, start: int | None, stop: int | None) -> AnimatedMesh:
+    """Keep frames ``start:stop`` of an animation (skeleton included)."""
+    sl = slice(start, stop)
+    idx = np.arange(anim.n_frames)[sl]
+    if idx.size < 2:
+        raise InputError(
+            anim.source,
+            f"frames {start}:{stop} keep {idx.size} of {anim.n_frames} frames; at least 2 needed",
+        )
+    skel = anim.skeleton
+    if skel is not None:
+        skel = Skeleton(
+            joint_names=skel.joint_names,
+            parents=skel.parents,
+            heads=skel.heads[idx],
+            tails=skel.tails[idx],
+            world=None if skel.world is None else skel.world[idx],
+        )
+    return dataclasses.replace(anim, X=anim.X[idx], times=anim.times[idx], skeleton=skel)
+
+
+def parse_frame_range(text: str) -> tuple[int | None, int | None]:
+    """``"A:B"``, ``"A:"`` or ``":B"`` to a ``(start, stop)`` pair."""
+    a, sep, b = text.partition(":")
+    if not sep:
+        raise ValueError(f"frame range must look like A:B, got {text!r}")
+    try:
+        return (int(a) if a.strip() else None, int(b) if b.strip() else None)
+    except ValueError:
+        raise ValueError(f"frame range must look like A:B with integers, got {text!r}") from None
+
+
+def source_checksum(anim: AnimatedMesh) -> str:
+    """SHA-256 identifying the input: of the file(s) for file inputs, of the sampled
+    positions and faces for built-ins."""
+    h = hashlib.sha256()
+    src = anim.source
+    files: list[Path] = []
+    if not src.startswith(BUILTIN_PREFIX):
+        p = Path(src)
+        if p.is_file():
+            files = [p]
+            if p.suffix.lower() == ".gltf":
+                files += sorted(p.parent.glob("*.bin"))
+        elif p.is_dir():
+            files = sorted(q for q in p.iterdir() if q.suffix.lower() in MESH_SUFFIXES)
+        else:
+            files = [Path(f) for f in sorted(glob.glob(src))]
+    if files:
+        for f in files:
+            h.update(f.name.encode())
+            with open(f, "rb") as fh:
+                for block in iter(lambda: fh.read(1 << 20), b""):
+                    h.update(block)
+    else:
+        h.update(src.encode())
+        h.update(np.ascontiguousarray(anim.X).tobytes())
+        h.update(np.ascontiguousarray(anim.F).tobytes())
+    return h.hexdigest()

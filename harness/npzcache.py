@@ -1,0 +1,401 @@
+"""NPZ cache of an animated mesh: save once, reload fast and exactly.
+
+A cache is a plain ``numpy`` ``.npz`` archive (no pickled objects; it is read with
+``allow_pickle=False``). :func:`save_npz` followed by :func:`load_npz` reproduces every field
+of the :class:`~smear.animation.AnimatedMesh` bit for bit, except ``source``, which becomes the
+cache's path.
+
+========================  ============  =======  =========================================
+key                       shape         dtype    meaning (default when absent)
+========================  ============  =======  =========================================
+``positions``             (T,n,3)       float64  vertex positions per frame (**required**)
+``faces``                 (m,3)         int64    triangles (**required**)
+``fps``                   ()            float64  frames per second (24)
+``times``                 (T,)          float64  time of each frame in seconds
+                                                 (``frames / fps``)
+``frames``                (T,)          int64    frame numbers, written as
+                                                 ``rint(times * fps)``; read only when
+                                                 ``times`` is absent (``arange(T)``)
+``rest``                  (n,3)         float64  rest pose (``positions[0]``)
+``part_ids``              (n,)          int64    part of each vertex (all 0)
+``part_names``            (P,)          str      one name per part (``part0``, ...)
+``clip``                  ()            str      sampled animation clip (none)
+``clips``                 (C,)          str      all clips of the source (none)
+``joint_names``           (B,)          str      skeleton joints †
+``joint_parents``         (B,)          int64    parent joint, -1 for a root †
+``bone_heads``            (T,B,3)       float64  bone heads per frame †
+``bone_tails``            (T,B,3)       float64  bone tails per frame †
+``skin_indices``          (n,k)         int64    bones influencing each vertex †
+``skin_weights``          (n,k)         float64  their weights, rows sum to 1 or 0 †
+``joint_world``           (T,B,4,4)     float64  joint world transforms (optional, needs †)
+``attr_<NAME>``           (n,...)       any      vertex attribute ``NAME`` (e.g.
+                                                 ``attr_TEXCOORD_0``)
+========================  ============  =======  =========================================
+
+† The six skeleton keys come all together (a skinned mesh) or not at all. Other numeric
+dtypes are accepted on load and converted (float kinds to float64, integer kinds to int64).
+
+Loading checks shapes, dtypes, index ranges and finiteness and raises
+:class:`~harness.errors.InputError` naming the file and the problem; it also rejects a
+one-frame animation and a corrupt or truncated archive. Unknown keys are ignored with a
+logged warning. Skin-weight rows with a positive sum that is not 1 (to 1e-6) are
+renormalised with a logged warning.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+import zipfile
+import zlib
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from harness.errors import InputError
+from smear.animation import AnimatedMesh, AnimationError, Skeleton, SkinWeights
+
+__all__ = ["DEFAULT_FPS", "load_npz", "save_npz"]
+
+log = logging.getLogger(__name__)
+
+DEFAULT_FPS = 24.0
+WEIGHT_SUM_TOL = 1e-6
+SKELETON_KEYS = (
+    "joint_names",
+    "joint_parents",
+    "bone_heads",
+    "bone_tails",
+    "skin_indices",
+    "skin_weights",
+)
+OPTIONAL_KEYS = ("fps", "times", "frames", "rest", "part_ids", "part_names", "clip", "clips")
+KNOWN_KEYS = frozenset(("positions", "faces", *OPTIONAL_KEYS, *SKELETON_KEYS, "joint_world"))
+ATTR_PREFIX = "attr_"
+
+_KIND_NAMES = {"f": "floats", "i": "integers", "U": "strings"}
+
+
+def save_npz(anim: AnimatedMesh, path: str | os.PathLike[str], *, compress: bool = False) -> None:
+    """Save an animated mesh as an NPZ cache (see the module docstring for the keys).
+
+    The archive is written to a temporary file beside ``path`` and renamed into place, so an
+    interrupted save never leaves a truncated cache. ``path`` is used as given (no ``.npz``
+    suffix is appended).
+
+    Parameters
+    ----------
+    anim : AnimatedMesh
+    path : str or path-like
+        Output file; its folder must exist.
+    compress : bool, default False
+        Deflate the arrays (smaller, slower to write and read).
+
+    Raises
+    ------
+    ValueError
+        If a vertex attribute holds Python objects (it could not be loaded without pickle).
+    """
+    arrays: dict[str, NDArray[Any]] = {
+        "positions": anim.X,
+        "faces": anim.F,
+        "fps": np.array(anim.fps, dtype=np.float64),
+        "times": anim.times,
+        "frames": np.rint(anim.times * anim.fps).astype(np.int64),
+        "rest": anim.rest,
+        "part_ids": np.asarray(anim.part_ids, dtype=np.int64),
+        "part_names": np.array(anim.part_names, dtype=str),
+        "clips": np.array(anim.clips, dtype=str),
+    }
+    if anim.clip is not None:
+        arrays["clip"] = np.array(anim.clip, dtype=str)
+    if anim.skeleton is not None and anim.skin is not None:
+        sk = anim.skeleton
+        arrays |= {
+            "joint_names": np.array(sk.joint_names, dtype=str),
+            "joint_parents": sk.parents,
+            "bone_heads": sk.heads,
+            "bone_tails": sk.tails,
+            "skin_indices": anim.skin.indices,
+            "skin_weights": anim.skin.weights,
+        }
+        if sk.world is not None:
+            arrays["joint_world"] = sk.world
+    for name, value in anim.attributes.items():
+        a = np.asarray(value)
+        if a.dtype.hasobject:
+            raise ValueError(f"vertex attribute {name!r} holds Python objects; cannot cache it")
+        arrays[ATTR_PREFIX + name] = a
+
+    target = os.fspath(path)
+    fd, tmp = tempfile.mkstemp(
+        prefix=".tmp-", suffix=".npz", dir=os.path.dirname(os.path.abspath(target))
+    )
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            if compress:
+                np.savez_compressed(fh, allow_pickle=False, **arrays)
+            else:
+                np.savez(fh, allow_pickle=False, **arrays)
+        os.replace(tmp, target)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    log.info(
+        "saved %s: %d frames, %d vertices, %d bones",
+        target,
+        anim.n_frames,
+        anim.n_vertices,
+        anim.n_bones,
+    )
+
+
+def load_npz(path: str | os.PathLike[str]) -> AnimatedMesh:
+    """Load an animated mesh from an NPZ cache written by :func:`save_npz` or by hand.
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    AnimatedMesh
+        With ``source`` set to ``path``. Keys and defaults: see the module docstring.
+
+    Raises
+    ------
+    InputError
+        If the file is missing, not an NPZ archive, corrupt or truncated, or holds pickled
+        objects; if ``positions`` or ``faces`` is missing; on a wrong shape or dtype, NaN or
+        infinite values, out-of-range indices, fewer than 2 frames, negative skin weights,
+        or only some of the skeleton keys.
+    """
+    fname = os.fspath(path)
+    z = _read_arrays(fname)
+    get = _Getter(fname, z)
+
+    unknown = sorted(k for k in z if k not in KNOWN_KEYS and not k.startswith(ATTR_PREFIX))
+    if unknown:
+        log.warning("%s: ignoring unknown keys: %s", fname, ", ".join(unknown))
+    for key in ("positions", "faces"):
+        if key not in z:
+            raise InputError(fname, f"missing required key {key!r}")
+
+    X = get.array("positions", "f", (None, None, 3))
+    T, n, _ = X.shape
+    if T < 2:
+        raise InputError(fname, f"'positions' has {T} frame(s); smear frames need at least 2")
+    if n == 0:
+        raise InputError(fname, "'positions' has no vertices")
+    get.finite("positions", X)
+    F = get.array("faces", "i", (None, 3))
+    if F.shape[0] == 0:
+        raise InputError(fname, "'faces' holds no triangles")
+    get.index_range("faces", F, 0, n)
+
+    fps = DEFAULT_FPS
+    if "fps" in z:
+        a = get.array("fps", "f", None)
+        if a.size != 1 or not (np.isfinite(a).all() and a.ravel()[0] > 0):
+            raise InputError(fname, f"'fps' must be one positive number, got {a.ravel()[:3]}")
+        fps = float(a.ravel()[0])
+    frames = get.array("frames", "i", (T,)) if "frames" in z else None
+    if "times" in z:
+        times = get.array("times", "f", (T,))
+        get.finite("times", times)
+    elif frames is not None:
+        times = frames.astype(np.float64) / fps
+    else:
+        times = np.arange(T, dtype=np.float64) / fps
+    if "rest" in z:
+        rest = get.array("rest", "f", (n, 3))
+        get.finite("rest", rest)
+    else:
+        rest = X[0]
+
+    part_names = tuple(get.strings("part_names", None)) if "part_names" in z else ()
+    part_ids = None
+    if "part_ids" in z:
+        part_ids = get.array("part_ids", "i", (n,))
+        n_parts = len(part_names) if part_names else int(part_ids.max()) + 1
+        get.index_range("part_ids", part_ids, 0, n_parts)
+    clip = str(get.strings("clip", ())[()]) if "clip" in z else None
+    clips = tuple(get.strings("clips", None)) if "clips" in z else ()
+
+    skeleton, skin = _load_skeleton(get, T, n)
+
+    attributes: dict[str, NDArray[Any]] = {}
+    for key in sorted(k for k in z if k.startswith(ATTR_PREFIX)):
+        name = key[len(ATTR_PREFIX) :]
+        a = z[key]
+        if not name:
+            raise InputError(fname, f"key {key!r} names no attribute")
+        if a.shape[:1] != (n,):
+            raise InputError(fname, f"{key!r} has shape {a.shape}, expected ({n},...)")
+        attributes[name] = a
+
+    try:
+        anim = AnimatedMesh(
+            X=X,
+            F=F,
+            fps=fps,
+            times=times,
+            rest=rest,
+            skeleton=skeleton,
+            skin=skin,
+            part_ids=part_ids,
+            part_names=part_names,
+            attributes=attributes,
+            source=fname,
+            clip=clip,
+            clips=clips,
+        )
+    except AnimationError as e:  # pragma: no cover - everything is checked above
+        raise InputError(fname, str(e).removeprefix(f"{fname}: ")) from None
+    log.info("loaded %s: %d frames, %d vertices, %d bones", fname, T, n, anim.n_bones)
+    return anim
+
+
+def _read_arrays(fname: str) -> dict[str, NDArray[Any]]:
+    """Every array of the archive, read eagerly so that corruption surfaces here."""
+    if not os.path.isfile(fname):
+        raise InputError(fname, "no such file")
+    arrays: dict[str, NDArray[Any]] = {}
+    # Open the file ourselves: np.load leaks its handle when the zip is unreadable.
+    with open(fname, "rb") as fh:
+        try:
+            npz = np.load(fh, allow_pickle=False)
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as e:
+            raise InputError(fname, f"not a readable .npz archive ({e})") from None
+        if not isinstance(npz, np.lib.npyio.NpzFile):
+            raise InputError(fname, "holds a single .npy array, not an .npz archive")
+        with npz:
+            for key in npz.files:
+                try:
+                    arrays[key] = npz[key]
+                except ValueError as e:
+                    if "allow_pickle" in str(e):
+                        problem = f"key {key!r} holds pickled Python objects; refusing to load it"
+                    else:
+                        problem = f"corrupt or truncated archive (key {key!r}: {e})"
+                    raise InputError(fname, problem) from None
+                except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+                    raise InputError(
+                        fname, f"corrupt or truncated archive (key {key!r}: {e})"
+                    ) from None
+    return arrays
+
+
+class _Getter:
+    """Typed, shape-checked access to the archive's arrays, raising InputError."""
+
+    def __init__(self, fname: str, arrays: dict[str, NDArray[Any]]) -> None:
+        self.fname = fname
+        self.arrays = arrays
+
+    def array(self, key: str, kind: str, shape: tuple[int | None, ...] | None) -> NDArray[Any]:
+        """``arrays[key]`` as float64 (``kind="f"``) or int64 (``"i"``), shape-checked."""
+        a = self.arrays[key]
+        ok = a.dtype.kind in ("fiu" if kind == "f" else "iu")
+        if not ok:
+            raise InputError(
+                self.fname, f"{key!r} has dtype {a.dtype}, expected {_KIND_NAMES[kind]}"
+            )
+        self.shape(key, a, shape)
+        if kind == "i" and a.dtype.kind == "u" and a.size and a.max() > np.iinfo(np.int64).max:
+            raise InputError(self.fname, f"{key!r} has indices too large for int64")
+        return a.astype(np.float64 if kind == "f" else np.int64, copy=False)
+
+    def strings(self, key: str, shape: tuple[int | None, ...] | None) -> NDArray[np.str_]:
+        a = self.arrays[key]
+        if a.dtype.kind != "U":
+            raise InputError(self.fname, f"{key!r} has dtype {a.dtype}, expected strings")
+        self.shape(key, a, (None,) if shape is None else shape)
+        return a
+
+    def shape(self, key: str, a: NDArray[Any], shape: tuple[int | None, ...] | None) -> None:
+        if shape is None:
+            return
+        if a.ndim != len(shape) or any(
+            s is not None and s != d for s, d in zip(shape, a.shape, strict=False)
+        ):
+            want = ",".join("?" if s is None else str(s) for s in shape)
+            raise InputError(self.fname, f"{key!r} has shape {a.shape}, expected ({want})")
+
+    def finite(self, key: str, a: NDArray[Any]) -> None:
+        bad = ~np.isfinite(a)
+        if bad.any():
+            first = tuple(int(i) for i in np.argwhere(bad)[0])
+            raise InputError(
+                self.fname,
+                f"{key!r} holds {int(bad.sum())} NaN or infinite values (first at index {first})",
+            )
+
+    def index_range(self, key: str, a: NDArray[np.int64], lo: int, hi: int) -> None:
+        if a.size and (a.min() < lo or a.max() >= hi):
+            raise InputError(
+                self.fname,
+                f"{key!r} has values in [{a.min()}, {a.max()}], expected within [{lo}, {hi})",
+            )
+
+
+def _load_skeleton(get: _Getter, T: int, n: int) -> tuple[Skeleton | None, SkinWeights | None]:
+    fname, z = get.fname, get.arrays
+    present = [k for k in SKELETON_KEYS if k in z]
+    if not present:
+        if "joint_world" in z:
+            raise InputError(fname, "'joint_world' is present without the skeleton keys")
+        return None, None
+    if len(present) != len(SKELETON_KEYS):
+        missing = [k for k in SKELETON_KEYS if k not in z]
+        raise InputError(
+            fname,
+            f"incomplete skeleton: has {', '.join(present)} but lacks {', '.join(missing)} "
+            "(the six skeleton keys come together or not at all)",
+        )
+    names = tuple(str(s) for s in get.strings("joint_names", None))
+    B = len(names)
+    if B == 0:
+        raise InputError(fname, "'joint_names' is empty: a skeleton needs at least one joint")
+    parents = get.array("joint_parents", "i", (B,))
+    get.index_range("joint_parents", parents, -1, B)
+    heads = get.array("bone_heads", "f", (T, B, 3))
+    tails = get.array("bone_tails", "f", (T, B, 3))
+    get.finite("bone_heads", heads)
+    get.finite("bone_tails", tails)
+    world = None
+    if "joint_world" in z:
+        world = get.array("joint_world", "f", (T, B, 4, 4))
+        get.finite("joint_world", world)
+    idx = get.array("skin_indices", "i", (n, None))
+    k = idx.shape[1]
+    W = get.array("skin_weights", "f", (n, k))
+    get.index_range("skin_indices", idx, 0, B)
+    get.finite("skin_weights", W)
+    if (W < 0).any():
+        raise InputError(
+            fname, f"'skin_weights' has negative values ({int((W < 0).sum())} entries)"
+        )
+    sums = W.sum(axis=1)
+    off = (sums > 0) & (np.abs(sums - 1.0) > WEIGHT_SUM_TOL)
+    if off.any():
+        log.warning(
+            "%s: renormalised skin weights of %d vertices whose rows did not sum to 1 "
+            "(sums in [%.6g, %.6g])",
+            fname,
+            int(off.sum()),
+            sums[off].min(),
+            sums[off].max(),
+        )
+        W = W.copy()
+        W[off] /= sums[off, None]
+    try:
+        skeleton = Skeleton(
+            joint_names=names, parents=parents, heads=heads, tails=tails, world=world
+        )
+        skin = SkinWeights(indices=idx, weights=W)
+    except AnimationError as e:  # pragma: no cover - everything is checked above
+        raise InputError(fname, str(e)) from None
+    return skeleton, skin
