@@ -306,10 +306,23 @@ def stylize(style: Style, ctx: StyleContext) -> Stylized:
     frames = np.arange(T, dtype=np.int64)
     for op in style.operations:
         beta = np.asarray(op.apply(beta, ctx), dtype=np.float64)
-        if not np.isfinite(beta).all():
-            raise StyleError(f"style {style.name!r}: {op!r} produced NaN or infinite values")
         if isinstance(op, Stepped):
             frames = frames[stepped_frames(T, every=op.every, offset=op.offset)]
+    if not np.isfinite(beta).all():
+        raise StyleError(
+            f"style {style.name!r}: {_first_non_finite(style, ctx)!r} produced NaN or "
+            "infinite values"
+        )
     if not np.array_equal(frames, np.arange(T)):
         beta = beta[frames]
     return Stylized(beta=beta, frames=frames)
+
+
+def _first_non_finite(style: Style, ctx: StyleContext) -> Any:
+    """The first operation of ``style`` whose output is not finite (for error messages)."""
+    beta = np.array(ctx.delta_bar, dtype=np.float64, copy=True)
+    for op in style.operations:
+        beta = np.asarray(op.apply(beta, ctx), dtype=np.float64)
+        if not np.isfinite(beta).all():
+            return op
+    return style  # pragma: no cover (stylize checked the same chain)

@@ -16,8 +16,6 @@ continued motion; times beyond ``[-1, T]`` are clamped there.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import NDArray
 
@@ -142,8 +140,9 @@ def stretch(
     Notes
     -----
     Vertices with ``|beta| < 1`` (nearly all of them) are evaluated as weights on the five
-    frames ``f-2..f+2``, read as contiguous slices (phantom frames at the ends); the
-    others go through :func:`trajectory_points`.
+    frames ``f-2..f+2`` (phantom frames at the ends), one polynomial in ``beta`` for both
+    directions (see :func:`_five_key_weights`); the others go through
+    :func:`trajectory_points`.
     """
     X = np.asarray(X, dtype=np.float64)
     T, n, _ = X.shape
@@ -158,19 +157,19 @@ def stretch(
     if f_all.size and (f_all.min() < 0 or f_all.max() >= T):
         raise ValueError(f"frames must lie in [0, {T})")
     out = np.empty((f_all.size, n, 3), dtype=np.float64)
-    if frames is None and T >= 5:
-        _stretch_interior(X, beta, out)
-        rows = [0, 1, T - 2, T - 1]
-    else:
-        rows = list(range(f_all.size))
-    row_ws = _Workspace((1, n))
-    for r in rows:
-        f = int(f_all[r])
-        keys = np.stack([_phantom_frame(X, k) for k in range(f - 2, f + 3)])[:, None]
-        _combine(keys, beta[r : r + 1], out[r : r + 1], row_ws)
-    # Vertices moved by a frame or more leave the five-frame window: evaluate them exactly.
+    flat = X.reshape(T, 3 * n)
+    basis = np.empty((6, 3 * n))
+    basis[0] = 1.0
+    weights = np.empty((5, 3 * n))
     a = np.empty(n)
     for r, f in enumerate(f_all):
+        if 2 <= f <= T - 3:
+            keys = flat[f - 2 : f + 3]
+        else:
+            keys = np.stack([_phantom_frame(X, k).reshape(-1) for k in range(f - 2, f + 3)])
+        _five_key_weights(beta[r], basis, weights)
+        np.einsum("mj,mj->j", weights, keys, out=out[r].reshape(-1))
+        # Vertices moved by a frame or more leave the five-frame window: evaluate exactly.
         far = np.flatnonzero(np.abs(beta[r], out=a) >= 1.0)
         if far.size:
             out[r, far] = trajectory_points(X, f + beta[r, far], far)
@@ -187,99 +186,47 @@ def _phantom_frame(X: FloatArray, key: int) -> FloatArray:
     return np.asarray((1.0 + a) * X[e] - a * X[inner], dtype=np.float64)
 
 
-def _stretch_interior(
-    X: FloatArray, beta: FloatArray, out: FloatArray, *, frames: int = 2, block: int = 8192
-) -> None:
-    """:func:`stretch` for frames ``2..T-3``, tile by tile (a few frames x a block of
-    vertices) so that the weights and the five key frames stay in cache."""
-    T, n, _ = X.shape
-    ws = _Workspace((frames, min(block, n)))
-    for v0 in range(0, n, block):
-        v1 = min(n, v0 + block)
-        for t0 in range(2, T - 2, frames):
-            t1 = min(T - 2, t0 + frames)
-            keys = [X[t0 - 2 + m : t1 - 2 + m, v0:v1] for m in range(5)]
-            _combine(keys, beta[t0:t1, v0:v1], out[t0:t1, v0:v1], ws)
+#: Weights of frames ``f-2..f+2`` (rows) in ``Q(f, beta)`` for ``|beta| < 1``, as linear
+#: combinations of ``1, beta, beta^2, |beta|^3, beta |beta|, beta^3`` (columns).
+FIVE_KEY_MATRIX = np.array(
+    [
+        [0.0, 0.0, -0.25, 0.25, 0.25, -0.25],
+        [0.0, -0.5, 1.5, -1.0, -0.5, 0.5],
+        [1.0, 0.0, -2.5, 1.5, 0.0, 0.0],
+        [0.0, 0.5, 1.5, -1.0, 0.5, -0.5],
+        [0.0, 0.0, -0.25, 0.25, -0.25, 0.25],
+    ]
+)
 
 
-class _Workspace:
-    """Buffers reused from tile to tile.
+def _five_key_weights(beta: FloatArray, basis: FloatArray, out: FloatArray) -> None:
+    """Weights of the frames ``f-2..f+2`` in ``Q(f, beta)``, for ``|beta| < 1``.
 
-    Chained numpy expressions on arrays of a few hundred kB allocate fresh temporaries
-    that the allocator maps and unmaps each time; writing into these buffers instead is
-    several times faster.
-    """
-
-    def __init__(self, shape: tuple[int, int]) -> None:
-        self.shape = shape
-        self.a, self.near, self.c1, self.c2, self.cn = (np.empty(shape) for _ in range(5))
-        self.ahead = np.empty(shape, dtype=bool)
-        self.W = np.empty((5, *shape))
-        self.W3 = np.empty((5, *shape, 3))
-        self.tmp = np.empty((*shape, 3))
-
-    def view(self, shape: tuple[int, ...]) -> _Workspace:
-        if shape == self.shape:
-            return self
-        sub = object.__new__(_Workspace)
-        sl = (slice(0, shape[0]), slice(0, shape[1]))
-        sub.shape = (shape[0], shape[1])
-        for name in ("a", "near", "c1", "c2", "cn", "ahead", "tmp"):
-            setattr(sub, name, getattr(self, name)[sl])
-        sub.W = self.W[(slice(None), *sl)]
-        sub.W3 = self.W3[(slice(None), *sl)]
-        return sub
-
-
-def _combine(keys: Any, beta: FloatArray, out: FloatArray, ws: _Workspace) -> None:
-    """``out = sum_m W_m(beta) keys[m]``: Catmull-Rom from the five frames ``f-2..f+2``.
-
-    For ``beta >= 0`` the segment is ``[f, f+1]`` with ``t = beta``; for ``beta < 0`` it
-    is ``[f-1, f]`` with ``t = 1 + beta``, which by the symmetry of the uniform Catmull-Rom
-    basis is the segment ``[f, f-1]`` traversed backward with ``t = |beta|``. So with
-    ``a = |beta|`` the neighbor on the side of the motion gets ``(a + 4a^2 - 3a^3)/2``, the
-    one opposite ``-(a - 2a^2 + a^3)/2``, the next one on the side of the motion
-    ``(a^3 - a^2)/2`` and frame ``f`` the rest (the weights sum to 1; frame ``f`` gets
-    exactly 1 and the others exactly 0 at ``beta = 0``). Entries with ``|beta| >= 1`` get
-    meaningless values and are overwritten by the caller.
+    For ``beta >= 0`` the segment is ``[f, f+1]`` at ``t = beta``: weights
+    ``(0, b0, b1, b2, b3)(t)`` with the Catmull-Rom basis ``b``. For ``beta < 0`` it is
+    ``[f-1, f]`` at ``t = 1 + beta``, which by the symmetry of the uniform basis is
+    ``(b3, b2, b1, b0, 0)(|beta|)``. Both branches are one polynomial in ``beta`` and
+    ``|beta|``: with ``a = |beta|`` and ``s`` the sign of ``beta``, frame ``f`` gets
+    ``1 - 5/2 a^2 + 3/2 a^3``, frames ``f +- 1`` get ``3/2 a^2 - a^3 +- s (a + a^2 - a^3)/2``
+    and frames ``f +- 2`` get ``(a^3 - a^2)(1 +- s)/4`` (:data:`FIVE_KEY_MATRIX`). This
+    needs no branch per vertex, and frame ``f`` gets exactly 1 (the others exactly 0) at
+    ``beta = 0``. Entries with ``|beta| >= 1`` get meaningless values; the caller
+    overwrites them.
 
     Parameters
     ----------
-    keys : sequence of five (t,b,3) arrays
-    beta : (t,b) float64 array
-    out : (t,b,3) float64 array, written
-    ws : _Workspace
+    beta : (n,) float64 array
+    basis : (6, 3n) float64 buffer, row 0 all ones
+        Filled with the basis functions, repeated for x, y, z.
+    out : (5, 3n) float64 buffer
+        Filled with the weights, repeated for x, y, z (aligned with flattened frames).
     """
-    ws = ws.view(beta.shape)
-    a, near, c1, c2, cn, W = ws.a, ws.near, ws.c1, ws.c2, ws.cn, ws.W
-    np.abs(beta, out=a)
-    np.subtract(a, 1.0, out=near)
-    np.multiply(a, a, out=c2)
-    c2 *= near
-    c2 *= 0.5  # two frames ahead: (a^3 - a^2) / 2
-    np.multiply(near, near, out=cn)
-    cn *= a
-    cn *= -0.5  # one frame behind: -(a - 2a^2 + a^3) / 2
-    np.multiply(a, -3.0, out=c1)
-    c1 += 4.0
-    c1 *= a
-    c1 += 1.0
-    c1 *= a
-    c1 *= 0.5  # one frame ahead: (a + 4a^2 - 3a^3) / 2
-    ahead = np.greater_equal(beta, 0.0, out=ws.ahead)
-    np.copyto(W[3], cn)
-    np.copyto(W[3], c1, where=ahead)
-    np.add(c1, cn, out=W[1])
-    W[1] -= W[3]
-    np.multiply(c2, ahead, out=W[4])
-    np.subtract(c2, W[4], out=W[0])
-    np.subtract(1.0, cn, out=W[2])
-    W[2] -= c1
-    W[2] -= c2
-    W3 = ws.W3
+    b = basis[1].reshape(-1, 3)
     for c in range(3):
-        W3[..., c] = W  # x, y, z get the same weights; contiguous operands below
-    np.multiply(W3[2], keys[2], out=out)
-    for m in (0, 1, 3, 4):
-        np.multiply(W3[m], keys[m], out=ws.tmp)
-        out += ws.tmp
+        b[:, c] = beta
+    np.multiply(basis[1], basis[1], out=basis[2])  # beta^2
+    np.abs(basis[1], out=basis[4])  # |beta|
+    np.multiply(basis[4], basis[2], out=basis[3])  # |beta|^3
+    basis[4] *= basis[1]  # beta |beta|
+    np.multiply(basis[2], basis[1], out=basis[5])  # beta^3
+    np.matmul(FIVE_KEY_MATRIX, basis, out=out)

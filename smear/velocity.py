@@ -106,6 +106,6 @@ def speeds(
         o = S[t0:t1]
         np.add(d[..., 0], d[..., 1], out=o)
         o += d[..., 2]
-    np.sqrt(S, out=S)
-    S *= scale[:, None]
+        np.sqrt(o, out=o)
+        o *= scale[t0:t1, None]
     return S
