@@ -49,6 +49,7 @@ case "$mode" in
   test)
     .venv/bin/ruff check .
     .venv/bin/ruff format --check .
+    .venv/bin/mypy
     report=$(mktemp)
     set +e
     .venv/bin/python -m pytest -q --junitxml="$report" "$@"

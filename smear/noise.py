@@ -63,4 +63,5 @@ def worley_f1(P: FloatArray, *, scale: float, rng: np.random.Generator) -> Float
                 np.add(corner[2][k], jz[h], out=t)
                 d2 += np.multiply(t, t, out=t)
                 np.minimum(best, d2, out=best)
-    return np.sqrt(best, out=best)
+    np.sqrt(best, out=best)
+    return best

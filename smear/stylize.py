@@ -71,7 +71,7 @@ class StyleContext:
     @property
     def first_frame(self) -> FloatArray:
         """Positions at the first frame ``p_i(f0)``, ``(n,3)``."""
-        return self.X[0]
+        return np.asarray(self.X[0], dtype=np.float64)
 
 
 class Stylized(NamedTuple):

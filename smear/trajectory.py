@@ -180,7 +180,7 @@ def _phantom_frame(X: FloatArray, key: int) -> FloatArray:
     """Positions at integer frame ``key``, extrapolated linearly outside ``[0, T-1]``."""
     T = X.shape[0]
     if 0 <= key < T:
-        return X[key]
+        return np.asarray(X[key], dtype=np.float64)
     e, inner = (0, 1) if key < 0 else (T - 1, T - 2)
     a = float(abs(key - e))
     return np.asarray((1.0 + a) * X[e] - a * X[inner], dtype=np.float64)

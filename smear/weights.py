@@ -93,7 +93,9 @@ def _unit(v: FloatArray, tol: float | FloatArray) -> FloatArray:
     """Normalize along the last axis; vectors not longer than ``tol`` become 0."""
     norm = np.linalg.norm(v, axis=-1, keepdims=True)
     ok = norm > tol
-    return np.divide(v, norm, out=np.zeros_like(v), where=ok)
+    out = np.zeros_like(v)
+    np.divide(v, norm, out=out, where=ok)
+    return out
 
 
 class Planes(NamedTuple):
@@ -232,7 +234,7 @@ def displacement_weights(
         groups = dense_groups(skin_indices, skin_weights, n_vertices=n, n_groups=n_bones)
         if heads is not None and np.shape(heads) != (T, n_bones, 3):
             raise ValueError(f"bone heads must be ({T},{n_bones},3), got {np.shape(heads)}")
-        if tails is not None and np.shape(tails) != np.shape(heads):
+        if tails is not None and np.shape(tails) != (T, n_bones, 3):
             raise ValueError(f"bone tails must have the shape of heads, got {np.shape(tails)}")
     # Only groups that own vertices matter: drop the others (e.g. joints without weights).
     used = np.flatnonzero(groups.mask.any(axis=0))
@@ -340,7 +342,9 @@ def vertex_normals(V: FloatArray, F: IntArray) -> FloatArray:
     n = V.shape[0]
     corners = F.ravel()
     FN3 = np.repeat(FN, 3, axis=0)  # one row per corner, aligned with ``corners``
-    N = np.stack([np.bincount(corners, weights=FN3[:, c], minlength=n) for c in range(3)], axis=1)
+    N = np.stack(
+        [np.bincount(corners, weights=FN3[:, c], minlength=n) for c in range(3)], axis=1
+    ).astype(np.float64)
     return _unit(N, 0.0)
 
 
