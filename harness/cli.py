@@ -200,6 +200,110 @@ def bake(
     )
 
 
+def _resolution(value: str | None) -> tuple[int, int] | None:
+    if value is None:
+        return None
+    w, sep, h = value.lower().partition("x")
+    try:
+        return (int(w), int(h) if sep else int(w))
+    except ValueError:
+        raise click.BadParameter(f"resolution must be N or WxH, got {value!r}") from None
+
+
+@main.command()
+@click.argument("source", metavar="BAKE_DIR_OR_INPUT")
+@click.option(
+    "--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Output folder."
+)
+@click.option("--scene", "scene_file", type=click.Path(dir_okay=False), help="Scene TOML file.")
+@click.option("--frames", "frame_range", help="Render frames A:B (Python slice).")
+@click.option("--turntable", type=click.IntRange(min=1), help="N views orbiting one frame.")
+@click.option(
+    "--frame", "turntable_frame", type=int, help="Frame of the turntable (default: middle)."
+)
+@click.option("--spp", type=click.IntRange(min=1), help="Samples per pixel (default 64).")
+@click.option("--res", "resolution", help="N or WxH pixels (default 512).")
+@click.option("--seed", type=click.IntRange(min=0), help="Sampler seed (default 0).")
+@click.option("--weights", is_flag=True, help="Paint delta_bar: white +1, black -1.")
+@click.option("--beta", is_flag=True, help="Paint beta instead.")
+@click.option("--colormap", type=click.Choice(["gray", "diverging"]), help="Weight colors.")
+@click.option("--material", type=click.Choice(["clay", "gltf"]), help="Clay or the glTF's own.")
+@click.option("--camera", type=click.Choice(["fixed", "follow"]), help="Camera path.")
+@click.option("--original", is_flag=True, help="Render a bake's input animation.")
+@click.option("--clip", help="glTF clip, when rendering an input file.")
+@click.option("--variant", help="Force a Mitsuba variant (cuda_ad_rgb, llvm_ad_rgb, scalar_rgb).")
+@click.option("--no-video", is_flag=True, help="Skip MP4/GIF.")
+def render(
+    source: str,
+    out_dir: str,
+    scene_file: str | None,
+    frame_range: str | None,
+    turntable: int | None,
+    turntable_frame: int | None,
+    spp: int | None,
+    resolution: str | None,
+    seed: int | None,
+    weights: bool,
+    beta: bool,
+    colormap: str | None,
+    material: str | None,
+    camera: str | None,
+    original: bool,
+    clip: str | None,
+    variant: str | None,
+    no_video: bool,
+) -> None:
+    """Render a bake folder, an input animation or a mesh sequence with Mitsuba 3."""
+    from harness.render.job import open_source, run_render
+    from harness.render.scene import load_scene
+    from harness.render.variant import VariantError
+
+    if weights and beta:
+        raise click.BadParameter("choose --weights or --beta, not both")
+    scene = load_scene(scene_file)
+    render_changes: dict[str, Any] = {}
+    if spp is not None:
+        render_changes["spp"] = spp
+    res = _resolution(resolution)
+    if res is not None:
+        render_changes["width"], render_changes["height"] = res
+    if seed is not None:
+        render_changes["seed"] = seed
+    mat: dict[str, Any] = {}
+    if weights or beta:
+        mat["mode"] = "weights" if weights else "beta"
+    elif material:
+        mat["mode"] = material
+    if colormap:
+        mat["colormap"] = colormap
+    cam = {"path": camera} if camera else {}
+    scene = scene.replace(render=render_changes, material=mat, camera=cam)
+    src = open_source(source, original=original, clip=_clip_option(clip))
+    try:
+        manifest = run_render(
+            src,
+            out_dir,
+            scene=scene,
+            frames=_frames_option(frame_range),
+            turntable=turntable,
+            turntable_frame=turntable_frame,
+            variant=variant,
+            video=not no_video,
+            progress=sys.stderr.isatty(),
+        )
+    except VariantError as err:
+        click.echo(f"error: {err}", err=True)
+        sys.exit(2)
+    t = manifest["timings_s"]
+    n = len(t["frames"])
+    later = t["frames"][1:]
+    click.echo(
+        f"rendered {n} image(s) with {manifest['variant']} into {out_dir}: "
+        f"set-up {t['setup']:.2f} s, first {t['frames'][0]:.2f} s"
+        + (f", then {sum(later) / len(later):.2f} s per image" if later else "")
+    )
+
+
 @main.command()
 @click.option(
     "--out", "out_dir", default="renders/demo", show_default=True, type=click.Path(file_okay=False)

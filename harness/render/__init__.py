@@ -1,0 +1,1 @@
+"""Headless rendering (Mitsuba 3 backend), images, video."""

@@ -1,0 +1,176 @@
+"""``smear render``: render a bake folder, an input animation or a mesh sequence.
+
+Output folder::
+
+    OUT/frames/frame_0000.exr/.png   one per frame (sequence), linear EXR with alpha + sRGB PNG
+    OUT/sequence.mp4, sequence.gif   when several frames are rendered
+    OUT/turntable/view_000.exr/.png  with --turntable N, and turntable.mp4/.gif
+    OUT/manifest.json                scene description, variant and why, timings, source
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from harness.errors import InputError
+from harness.load import load_animation
+from harness.manifest import base_manifest, write_json
+from harness.render.pipeline import render_frames, write_images, write_videos
+from harness.render.scene import SceneSpec
+from smear import AnimatedMesh, compute_weights
+
+
+@dataclass
+class RenderSource:
+    """What to render: positions per frame, faces, optional weights, the input mesh."""
+
+    positions: NDArray[np.float64]
+    faces: NDArray[np.int64]
+    fps: float
+    label: str
+    delta: NDArray[np.float64] | None = None
+    beta: NDArray[np.float64] | None = None
+    anim: AnimatedMesh | None = None
+
+
+def open_source(
+    source: str | Path, *, original: bool = False, clip: str | int | None = None
+) -> RenderSource:
+    """A bake folder (``smear.npz`` + ``manifest.json``) or any input of
+    :func:`harness.load.load_animation`. With ``original``, a bake folder renders its input
+    animation instead of the smeared one."""
+    p = Path(source)
+    npz = p / "smear.npz"
+    if p.is_dir() and npz.is_file():
+        manifest = _read_manifest(p)
+        inp = manifest.get("input", {})
+        anim = None
+        src = inp.get("source")
+        if src and (src.startswith("builtin:") or Path(src).exists()):
+            frames = manifest.get("options", {}).get("frames")
+            from harness.load import parse_frame_range
+
+            anim = load_animation(
+                src,
+                clip=inp.get("clip") if src.lower().endswith((".gltf", ".glb")) else None,
+                fps=inp.get("fps"),
+                frames=parse_frame_range(frames) if frames else None,
+            )
+        try:
+            with np.load(npz, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+        except (OSError, ValueError) as err:
+            raise InputError(npz, f"cannot read bake: {err}") from None
+        for key in ("positions", "faces"):
+            if key not in arrays:
+                raise InputError(npz, f"missing key {key!r}")
+        if original:
+            if anim is None:
+                raise InputError(p, f"the bake's input {src!r} is not available to render")
+            return RenderSource(anim.X, anim.F, anim.fps, f"{src} (original)", anim=anim)
+        return RenderSource(
+            positions=arrays["positions"],
+            faces=arrays["faces"],
+            fps=float(arrays.get("fps", 24.0)),
+            label=str(p),
+            delta=arrays.get("weights"),
+            beta=arrays.get("beta"),
+            anim=anim,
+        )
+    anim = load_animation(source, clip=clip)
+    return RenderSource(anim.X, anim.F, anim.fps, anim.source, anim=anim)
+
+
+def _read_manifest(folder: Path) -> dict[str, Any]:
+    m = folder / "manifest.json"
+    if not m.is_file():
+        return {}
+    try:
+        data = json.loads(m.read_text())
+    except (OSError, ValueError) as err:
+        raise InputError(m, f"invalid manifest: {err}") from None
+    return data if isinstance(data, dict) else {}
+
+
+def run_render(
+    src: RenderSource,
+    out_dir: str | Path,
+    *,
+    scene: SceneSpec,
+    frames: tuple[int | None, int | None] | None = None,
+    turntable: int | None = None,
+    turntable_frame: int | None = None,
+    variant: str | None = None,
+    video: bool = True,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Render a sequence (or a turntable) of ``src`` into ``out_dir``; return the manifest."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    S = src.positions.shape[0]
+    idx = np.arange(S)[slice(*frames)] if frames else np.arange(S)
+    if idx.size == 0:
+        raise InputError(src.label, f"frames {frames} select nothing of {S} frames")
+    mode = scene.material.mode
+    values = None
+    if mode in ("weights", "beta"):
+        values = src.delta if mode == "weights" else src.beta
+        if values is None:
+            if mode == "beta" or src.anim is None:
+                raise InputError(src.label, f"no {mode} to paint: render a bake folder")
+            values = compute_weights(src.anim).delta_bar
+    t0 = time.perf_counter()
+    files: list[str] = []
+    if turntable:
+        f = int(idx[len(idx) // 2] if turntable_frame is None else turntable_frame)
+        if not 0 <= f < S:
+            raise InputError(src.label, f"turntable frame {f} outside [0, {S})")
+        res = render_frames(
+            src.positions[f : f + 1],
+            src.faces,
+            spec=scene,
+            anim=src.anim,
+            weights=None if values is None else values[f : f + 1],
+            variant=variant,
+            progress=progress,
+            turntable=turntable,
+        )
+        files += write_images(res, out / "turntable", stem="view")
+        if video and turntable > 1:
+            files += write_videos(res.images, out / "turntable", fps=min(src.fps, 24.0))
+        what = {"turntable_views": turntable, "turntable_frame": f}
+    else:
+        res = render_frames(
+            src.positions[idx],
+            src.faces,
+            spec=scene,
+            anim=src.anim,
+            weights=None if values is None else values[idx],
+            variant=variant,
+            progress=progress,
+        )
+        files += write_images(res, out / "frames", stem="frame")
+        if video and idx.size > 1:
+            files += write_videos(res.images, out / "sequence", fps=src.fps)
+        what = {"frames": [int(i) for i in idx]}
+    manifest = base_manifest("render")
+    manifest.update(
+        {
+            "source": src.label,
+            "variant": res.variant,
+            "variant_reason": res.variant_reason,
+            "scene": scene.to_dict(),
+            **what,
+            "outputs": [str(Path(f).relative_to(out)) for f in files],
+            "timings_s": {**res.timings, "wall": time.perf_counter() - t0},
+        }
+    )
+    write_json(out / "manifest.json", manifest)
+    return manifest

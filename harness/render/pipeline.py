@@ -1,0 +1,210 @@
+"""Render sequences, turntables and comparison grids of animated meshes.
+
+Everything renderer-specific is in :mod:`harness.render.mitsuba_backend`; this module
+decides what to draw (parts, materials, colors, cameras) and writes the outputs:
+
+* ``frames/frame_0000.exr`` (linear float RGBA) and ``.png`` (sRGB) per frame,
+* ``sequence.mp4`` (H.264, yuv420p) and ``sequence.gif`` for sequences of several frames,
+* ``turntable/view_000.*`` and ``turntable.mp4`` for turntables,
+* ``manifest.json``: scene description, variant and why, timings of set-up and frames.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from harness.render.colors import weight_colors
+from harness.render.mitsuba_backend import MitsubaRenderer, RenderPart, single_part, split_by_groups
+from harness.render.scene import SceneSpec, camera_path, turntable_cameras
+from smear import AnimatedMesh
+
+log = logging.getLogger(__name__)
+FloatArray = NDArray[np.float64]
+
+
+def build_parts(
+    F: NDArray[np.int64],
+    n_vertices: int,
+    spec: SceneSpec,
+    *,
+    anim: AnimatedMesh | None = None,
+) -> list[RenderPart]:
+    """Shapes to render for a mesh: one clay (or vertex-colored) shape, or, in ``gltf``
+    mode, one shape per glTF material with its base color factor and texture."""
+    mode = spec.material.mode
+    if mode != "gltf":
+        return [single_part(F, n_vertices, color=spec.material.color)]
+    if anim is None or not anim.source.lower().endswith((".gltf", ".glb")):
+        log.warning("material mode 'gltf' needs a glTF input; using clay")
+        return [single_part(F, n_vertices, color=spec.material.color)]
+    from harness.render.materials import read_gltf_materials
+
+    materials = read_gltf_materials(anim.source)
+    assert anim.part_ids is not None
+    # parts sharing one Material object become one shape
+    ids: dict[int, int] = {}
+    material_of_part = np.array(
+        [ids.setdefault(id(m), len(ids)) for m in materials], dtype=np.int64
+    )
+    unique = {ids[id(m)]: m for m in materials}
+    groups = material_of_part[anim.part_ids]
+    uv_all = anim.attributes.get("TEXCOORD_0")
+    parts = []
+    for name, verts, faces in split_by_groups(F, groups):
+        g = int(name.removeprefix("group"))
+        m = unique[g]
+        tex = m.texture if uv_all is not None else None
+        parts.append(
+            RenderPart(
+                name=m.name,
+                vertices=verts,
+                faces=faces,
+                uv=None if tex is None else np.asarray(uv_all)[verts, :2],
+                base_color=tuple(float(c) for c in m.base_color[:3]),  # type: ignore[arg-type]
+                texture=tex,
+                wrap=_wrap(m.wrap_s),
+                filter=m.filter,
+            )
+        )
+    return parts
+
+
+def _wrap(mode: str) -> str:
+    return {"repeat": "repeat", "mirror": "mirror", "clamp": "clamp"}.get(mode, "repeat")
+
+
+@dataclass
+class RenderResult:
+    """Images rendered (``(H,W,4)`` float32 linear) and where they were written."""
+
+    images: list[NDArray[np.float32]] = field(default_factory=list)
+    files: list[str] = field(default_factory=list)
+    timings: dict[str, Any] = field(default_factory=dict)
+    variant: str = ""
+    variant_reason: str = ""
+
+
+def render_frames(
+    positions: FloatArray,
+    F: NDArray[np.int64],
+    *,
+    spec: SceneSpec,
+    anim: AnimatedMesh | None = None,
+    weights: FloatArray | None = None,
+    variant: str | None = None,
+    progress: bool = False,
+    turntable: int | None = None,
+) -> RenderResult:
+    """Render every frame of ``positions`` ``(S,n,3)`` (or a turntable of its first frame).
+
+    Parameters
+    ----------
+    positions : (S,n,3) float array
+    F : (m,3) int array
+    spec : SceneSpec
+    anim : AnimatedMesh, optional
+        The input, for glTF materials and UVs.
+    weights : (S,n) float array, optional
+        Values painted as vertex colors in ``weights``/``beta`` material modes.
+    variant : str, optional
+    progress : bool
+    turntable : int, optional
+        Render this many views orbiting ``positions[0]`` instead of a sequence.
+    """
+    P = np.asarray(positions, dtype=np.float64)
+    S, n, _ = P.shape
+    mode = spec.material.mode
+    colored = mode in ("weights", "beta")
+    if colored and weights is None:
+        raise ValueError(f"material mode {mode!r} needs per-vertex weights")
+    parts = build_parts(F, n, spec, anim=anim)
+    aspect = spec.render.width / spec.render.height
+    if turntable:
+        extent = P[0]
+        cams = turntable_cameras(P[0], spec.camera, turntable, aspect=aspect)
+        frames = [0] * turntable
+    else:
+        extent = P
+        cams = camera_path(P, spec.camera, aspect=aspect)
+        frames = list(range(S))
+    t0 = time.perf_counter()
+    r = MitsubaRenderer(
+        spec=spec, parts=parts, extent=extent, variant=variant, vertex_colors=colored
+    )
+    result = RenderResult(variant=r.choice.variant, variant_reason=r.choice.reason)
+    per_frame = []
+    last = None
+    for k, (f, cam) in enumerate(
+        tqdm(
+            list(zip(frames, cams, strict=True)),
+            desc="rendering",
+            unit="frame",
+            disable=not progress,
+            leave=False,
+        )
+    ):
+        t = time.perf_counter()
+        if f != last:
+            r.set_positions(P[f])
+            if colored:
+                assert weights is not None
+                r.set_colors(weight_colors(np.asarray(weights)[f], colormap=spec.material.colormap))
+            last = f
+        r.set_camera(cam)
+        result.images.append(r.render())
+        per_frame.append(time.perf_counter() - t)
+        log.debug("frame %d rendered in %.3f s", k, per_frame[-1])
+    result.timings = {
+        "setup": r.setup_seconds,
+        "frames": per_frame,
+        "render_only": [tm.render for tm in r.timings],
+        "total": time.perf_counter() - t0,
+    }
+    return result
+
+
+def write_images(
+    result: RenderResult,
+    out_dir: Path,
+    *,
+    stem: str = "frame",
+    exr: bool = True,
+    png: bool = True,
+) -> list[str]:
+    """Write each image as ``stem_0000.exr`` / ``.png`` into ``out_dir``."""
+    from harness.render.images import write_exr, write_png
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = []
+    for i, img in enumerate(result.images):
+        base = out_dir / f"{stem}_{i:04d}"
+        if exr:
+            write_exr(base.with_suffix(".exr"), img)
+            files.append(str(base.with_suffix(".exr")))
+        if png:
+            write_png(base.with_suffix(".png"), img, background=None)
+            files.append(str(base.with_suffix(".png")))
+    return files
+
+
+def write_videos(
+    images: Sequence[NDArray[np.float32]], stem: Path, *, fps: float, gif: bool = True
+) -> list[str]:
+    """``stem.mp4`` (and ``stem.gif``) of a sequence of images."""
+    from harness.render.video import write_gif, write_mp4
+
+    files = [str(stem.with_suffix(".mp4"))]
+    write_mp4(stem.with_suffix(".mp4"), images, fps=fps)
+    if gif:
+        write_gif(stem.with_suffix(".gif"), images, fps=min(fps, 24.0))
+        files.append(str(stem.with_suffix(".gif")))
+    return files
