@@ -305,6 +305,70 @@ def render(
 
 
 @main.command()
+@click.argument("sources", nargs=-1, required=True, metavar="BAKE_DIR_OR_INPUT...")
+@click.option(
+    "--out",
+    "out_file",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Image file (.png or .exr).",
+)
+@click.option("--frame", type=int, help="Frame to compare (default: the middle one).")
+@click.option("--labels", help="Comma-separated labels, one per source (default: names).")
+@click.option("--weights", is_flag=True, help="Paint delta_bar on the bakes (inputs stay clay).")
+@click.option("--columns", type=click.IntRange(min=1), help="Grid columns (default: one row).")
+@click.option("--scene", "scene_file", type=click.Path(dir_okay=False), help="Scene TOML file.")
+@click.option("--spp", type=click.IntRange(min=1), help="Samples per pixel.")
+@click.option("--res", "resolution", help="N or WxH pixels per panel.")
+@click.option("--variant", help="Force a Mitsuba variant.")
+def compare(
+    sources: tuple[str, ...],
+    out_file: str,
+    frame: int | None,
+    labels: str | None,
+    weights: bool,
+    columns: int | None,
+    scene_file: str | None,
+    spp: int | None,
+    resolution: str | None,
+    variant: str | None,
+) -> None:
+    """Render several bakes or inputs at one frame side by side, labelled, as one image."""
+    from harness.render.compare import Panel, comparison_grid
+    from harness.render.images import write_exr, write_png
+    from harness.render.job import open_source
+    from harness.render.scene import load_scene
+
+    names = labels.split(",") if labels else [Path(s).name or s for s in sources]
+    if len(names) != len(sources):
+        raise click.BadParameter(f"{len(names)} labels for {len(sources)} sources")
+    scene = load_scene(scene_file)
+    changes: dict[str, Any] = {}
+    if spp is not None:
+        changes["spp"] = spp
+    res = _resolution(resolution)
+    if res is not None:
+        changes["width"], changes["height"] = res
+    scene = scene.replace(render=changes)
+    panels = []
+    for src_path, name in zip(sources, names, strict=True):
+        src = open_source(src_path)
+        S = src.positions.shape[0]
+        f = S // 2 if frame is None else frame
+        if not 0 <= f < S:
+            raise InputError(src.label, f"frame {f} outside [0, {S})")
+        w = src.delta[f] if (weights and src.delta is not None) else None
+        panels.append(Panel(name, src.positions[f], src.faces, weights=w, anim=src.anim))
+    img = comparison_grid(panels, spec=scene, columns=columns, variant=variant)
+    Path(out_file).parent.mkdir(parents=True, exist_ok=True)
+    if out_file.lower().endswith(".exr"):
+        write_exr(out_file, img)
+    else:
+        write_png(out_file, img)
+    click.echo(f"compared {len(panels)} panels into {out_file} ({img.shape[1]}x{img.shape[0]})")
+
+
+@main.command()
 @click.option(
     "--out", "out_dir", default="renders/demo", show_default=True, type=click.Path(file_okay=False)
 )
@@ -324,17 +388,34 @@ def demo(out_dir: str, quick: bool) -> None:
     "--json", "json_path", type=click.Path(dir_okay=False), help="Also write results as JSON."
 )
 @click.option("--assets", type=click.Path(file_okay=False), help="Folder of the shared assets.")
-def bench(quick: bool, repeat: int, json_path: str | None, assets: str | None) -> None:
+@click.option("--render", "with_render", is_flag=True, help="Also benchmark Mitsuba rendering.")
+@click.option("--variant", help="Mitsuba variant for --render.")
+def bench(
+    quick: bool,
+    repeat: int,
+    json_path: str | None,
+    assets: str | None,
+    with_render: bool,
+    variant: str | None,
+) -> None:
     """Time the weights pre-process and stylize+stretch; measure peak memory."""
     from harness.bench import format_report, run_bench
 
     rows = run_bench(quick=quick, repeat=1 if quick else repeat, assets=assets)
     click.echo(format_report(rows))
+    render_result = None
+    if with_render:
+        from harness.bench_render import format_render_report, run_render_bench
+
+        render_result = run_render_bench(quick=quick, variant=variant)
+        click.echo(format_render_report(render_result))
     if json_path:
         from harness.manifest import base_manifest, write_json
 
         data = base_manifest("bench")
         data["results"] = rows
+        if render_result is not None:
+            data["render"] = render_result
         write_json(json_path, data)
 
 

@@ -414,7 +414,7 @@ def _spiky_radius(d: FloatArray) -> FloatArray:
 
 def thrown_object(
     *,
-    n_frames: int = 48,
+    n_frames: int = 24,
     fps: float = 24.0,
     resolution: int = 128,
     spin_turns: float = 1.5,

@@ -134,6 +134,10 @@ def test_demo_quick(tmp_path):
     for name in ("capsule_bend", "capsule_translate", "thrown"):
         assert (tmp_path / name / "ours" / "smear.npz").is_file()
         assert (tmp_path / name / "ours" / "manifest.json").is_file()
+        assert (tmp_path / name / "comparison.png").is_file()
+    assert (tmp_path / "thrown" / "turntable.mp4").is_file()
+    assert len(list((tmp_path / "thrown" / "turntable").glob("view_*.png"))) == 4
+    assert (tmp_path / "capsule_bend" / "ours" / "sequence.mp4").is_file()
 
 
 def test_bench_quick(tmp_path):
@@ -145,3 +149,39 @@ def test_bench_quick(tmp_path):
     cyl = [r for r in rows if r["case"] == "cylinder"]
     assert cyl and all(r["weights_ms_per_frame"] > 0 for r in cyl)
     assert all(0 < r["peak_over_positions"] < 10 for r in cyl)
+
+
+def test_compare_grid(tmp_path):
+    bakes = []
+    for flag in ([], ["--naive"]):
+        d = tmp_path / ("naive" if flag else "ours")
+        code, out, _ = _run(
+            ["bake", "builtin:thrown", "--frames", "0:6", "--no-ply", "--out", str(d), *flag]
+        )
+        assert code == 0, out
+        bakes.append(str(d))
+    png = tmp_path / "grid.png"
+    code, out, _ = _run(
+        [
+            "compare",
+            "builtin:thrown",
+            *bakes,
+            "--frame",
+            "3",
+            "--labels",
+            "original,ours,naive",
+            "--res",
+            "32",
+            "--spp",
+            "2",
+            "--out",
+            str(png),
+        ]
+    )
+    assert code == 0, out
+    from harness.render.images import read_image
+
+    img = read_image(png)
+    assert img.shape[1] > 3 * 32 and img.shape[0] > 32  # three panels and a label row
+    code, _, err = _run(["compare", "builtin:thrown", "--labels", "a,b", "--out", str(png)])
+    assert code == 2 and "2 labels for 1 sources" in err

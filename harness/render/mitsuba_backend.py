@@ -8,6 +8,7 @@ computed with numpy for every new pose (deterministic, unlike a parallel scatter
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -163,6 +164,8 @@ class MitsubaRenderer:
             "sampler": {"type": "independent", "sample_count": int(r.spp)},
         }
         lt = spec.light
+        if self.vertex_colors and spec.material.unlit_weights:
+            lt = dataclasses.replace(lt, key_intensity=0.0, env_intensity=1.0)
         scene["environment"] = {
             "type": "constant",
             "radiance": {"type": "rgb", "value": float(lt.env_intensity)},

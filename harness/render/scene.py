@@ -12,11 +12,11 @@ Example (every key optional; these are the studio defaults)::
     up = "y"                # "y" or "z"
 
     [light]
-    key_intensity = 3.0     # irradiance of the key light at the subject
+    key_intensity = 1.6     # irradiance of the key light at the subject
     key_azimuth = -40.0     # degrees, relative to the camera azimuth
     key_elevation = 50.0
     key_size = 0.5          # radius of the spherical key light / its distance (soft)
-    env_intensity = 0.35    # uniform environment radiance (fill)
+    env_intensity = 0.3     # uniform environment radiance (fill)
 
     [ground]
     enabled = true
@@ -27,6 +27,8 @@ Example (every key optional; these are the studio defaults)::
                             # "weights" (delta_bar painted), "beta"
     color = [0.8, 0.8, 0.8] # clay reflectance (linear)
     colormap = "gray"       # weight views: "gray" (white +1, black -1) or "diverging"
+    unlit_weights = true    # weight views lit by a uniform white sky only, so the colors
+                            # read as painted (soft contact shadows, no key light)
 
     [render]
     width = 512
@@ -70,11 +72,11 @@ class CameraSpec:
 
 @dataclass(frozen=True)
 class LightSpec:
-    key_intensity: float = 3.0
+    key_intensity: float = 1.6
     key_azimuth: float = -40.0
     key_elevation: float = 50.0
     key_size: float = 0.5
-    env_intensity: float = 0.35
+    env_intensity: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -88,6 +90,7 @@ class MaterialSpec:
     mode: Literal["clay", "gltf", "weights", "beta"] = "clay"
     color: tuple[float, float, float] = (0.8, 0.8, 0.8)
     colormap: Literal["gray", "diverging"] = "gray"
+    unlit_weights: bool = True
 
 
 @dataclass(frozen=True)
