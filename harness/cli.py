@@ -320,6 +320,7 @@ def render(
 @click.option("--scene", "scene_file", type=click.Path(dir_okay=False), help="Scene TOML file.")
 @click.option("--spp", type=click.IntRange(min=1), help="Samples per pixel.")
 @click.option("--res", "resolution", help="N or WxH pixels per panel.")
+@click.option("--clip", help="glTF clip for sources that are input files.")
 @click.option("--variant", help="Force a Mitsuba variant.")
 def compare(
     sources: tuple[str, ...],
@@ -331,6 +332,7 @@ def compare(
     scene_file: str | None,
     spp: int | None,
     resolution: str | None,
+    clip: str | None,
     variant: str | None,
 ) -> None:
     """Render several bakes or inputs at one frame side by side, labelled, as one image."""
@@ -352,7 +354,7 @@ def compare(
     scene = scene.replace(render=changes)
     panels = []
     for src_path, name in zip(sources, names, strict=True):
-        src = open_source(src_path)
+        src = open_source(src_path, clip=_clip_option(clip))
         S = src.positions.shape[0]
         f = S // 2 if frame is None else frame
         if not 0 <= f < S:

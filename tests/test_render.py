@@ -197,6 +197,13 @@ def test_golden_image(capsule, tmp_path, update_golden):
         )
     ref = read_image(golden)
     diff = compare_images(img, ref, threshold=2.0 / 255.0)
+    # The same numbers through OpenImageIO's own comparison (ImageBufAlgo.compare).
+    import OpenImageIO as oiio
+
+    result = oiio.ImageBufAlgo.compare(_imagebuf(img), oiio.ImageBuf(str(golden)), 2.0 / 255.0, 1.0)
+    assert result.meanerror == pytest.approx(diff.mean_abs, rel=1e-3, abs=1e-9)
+    n_pixels = img.shape[0] * img.shape[1]
+    assert result.nfail / n_pixels == pytest.approx(diff.fail_fraction, abs=1.0 / n_pixels)
     if diff.mean_abs > 1e-3 or diff.fail_fraction > 0.005:
         from harness.render.images import difference_image, write_png
 
@@ -204,6 +211,15 @@ def test_golden_image(capsule, tmp_path, update_golden):
         write_png(tmp_path / "golden.png", ref)
         write_png(tmp_path / "diff.png", difference_image(img, ref))
         pytest.fail(f"render differs from golden ({diff}); images in {tmp_path}")
+
+
+def _imagebuf(img: np.ndarray):
+    import OpenImageIO as oiio
+
+    spec = oiio.ImageSpec(img.shape[1], img.shape[0], img.shape[2], oiio.FLOAT)
+    buf = oiio.ImageBuf(spec)
+    buf.set_pixels(oiio.ROI(), np.ascontiguousarray(img, dtype=np.float32))
+    return buf
 
 
 def test_planted_change_is_detected(capsule):
