@@ -117,6 +117,16 @@ def _style_from_options(
             spec = dataclasses.replace(spec, weights=dataclasses.replace(spec.weights, **changes))
         except ValueError as err:
             raise click.BadParameter(str(err)) from None
+        if style_file is None:  # name the variant after what the options changed
+            tags = {
+                "method": "naive",
+                "bone_axis": "no_bone_axis",
+                "collinearity": "no_collinearity",
+                "use_skeleton": "no_skeleton",
+                "per_part": "per_part",
+            }
+            parts = [tags[k] if k in tags else f"{k}={v}" for k, v in changes.items()]
+            spec = dataclasses.replace(spec, name="+".join(parts))
     return spec
 
 
@@ -368,6 +378,79 @@ def compare(
     else:
         write_png(out_file, img)
     click.echo(f"compared {len(panels)} panels into {out_file} ({img.shape[1]}x{img.shape[0]})")
+
+
+@main.command("run")
+@click.argument("config_file", metavar="CONFIG.toml", type=click.Path(dir_okay=False))
+@click.option(
+    "--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Run folder."
+)
+@click.option("--input", "inputs", multiple=True, help="Replace the config's inputs (repeatable).")
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Local worker processes.",
+)
+@click.option("--scheduler", help="Dask distributed scheduler address (tcp://host:8786).")
+@click.option("--force", is_flag=True, help="Redo finished jobs.")
+def run_cmd(
+    config_file: str,
+    out_dir: str,
+    inputs: tuple[str, ...],
+    workers: int,
+    scheduler: str | None,
+    force: bool,
+) -> None:
+    """Run a batch of jobs (inputs x styles x baselines) with metrics; resumable."""
+    from harness.batch import format_summary, run_batch
+    from harness.runconfig import load_run_config
+
+    config = load_run_config(config_file, inputs=list(inputs) or None)
+    t0 = time.perf_counter()
+    outcomes = run_batch(
+        config,
+        out_dir,
+        workers=workers,
+        scheduler=scheduler,
+        force=force,
+        progress=sys.stderr.isatty(),
+    )
+    click.echo(format_summary(outcomes, Path(out_dir)))
+    click.echo(f"run {config.name}: {time.perf_counter() - t0:.1f} s, results in {out_dir}")
+    failed = [o for o in outcomes if o.status == "failed"]
+    if failed:
+        click.echo(
+            f"error: {len(failed)} job(s) failed: {', '.join(o.label for o in failed)}", err=True
+        )
+        sys.exit(1)
+
+
+@main.command()
+@click.option(
+    "--out",
+    "out_dir",
+    default="renders/figures",
+    show_default=True,
+    type=click.Path(file_okay=False),
+)
+@click.option("--quick", is_flag=True, help="Low resolution and few samples (for CI).")
+@click.option("--only", multiple=True, help="Only this figure (repeatable), e.g. fig3.")
+def figures(out_dir: str, quick: bool, only: tuple[str, ...]) -> None:
+    """The paper's figures from experiments/figures/*.toml, plus a contact sheet."""
+    from harness.figures import make_figures
+
+    t0 = time.perf_counter()
+    results = make_figures(
+        out_dir, quick=quick, only=list(only) or None, progress=sys.stderr.isatty()
+    )
+    for r in results:
+        click.echo(
+            f"{r.name:<8} {r.seconds:6.1f} s  {r.image}" + (f"  {r.video}" if r.video else "")
+        )
+    dt = time.perf_counter() - t0
+    click.echo(f"{len(results)} figures and a contact sheet in {out_dir} ({dt:.1f} s)")
 
 
 @main.command()

@@ -47,6 +47,10 @@ class RenderPart:
     base_color : (3,) float
         Linear reflectance (multiplies the texture when there is one).
     texture : (H,W,3|4) float32 linear array or None
+    opacity : float
+        1 for opaque surfaces; less for see-through overlays (e.g. secant planes).
+    own_color : bool
+        Keep ``base_color`` even when the renderer paints vertex colors (overlays).
     """
 
     name: str
@@ -57,6 +61,8 @@ class RenderPart:
     texture: NDArray[np.float32] | None = None
     wrap: str = "repeat"
     filter: str = "bilinear"
+    opacity: float = 1.0
+    own_color: bool = False
 
 
 def single_part(F: IntArray, n_vertices: int, *, color: tuple[float, float, float]) -> RenderPart:
@@ -235,7 +241,8 @@ class MitsubaRenderer:
             assert part.uv is not None
             p["vertex_texcoords"] = _buffer(p["vertex_texcoords"], np.asarray(part.uv, np.float32))
         p.update()
-        if self.vertex_colors:
+        painted = self.vertex_colors and not part.own_color
+        if painted:
             mesh.add_attribute(
                 "vertex_color", 3, _buffer(p["vertex_positions"], np.full(3 * k, 0.5, np.float32))
             )
@@ -253,11 +260,17 @@ class MitsubaRenderer:
             }
         else:
             reflectance = {"type": "rgb", "value": [float(c) for c in part.base_color]}
-        mesh.set_bsdf(
-            mi.load_dict(
-                {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": reflectance}}
-            )
-        )
+        bsdf: dict[str, Any] = {
+            "type": "twosided",
+            "bsdf": {"type": "diffuse", "reflectance": reflectance},
+        }
+        if part.opacity < 1.0:
+            bsdf = {
+                "type": "mask",
+                "opacity": {"type": "rgb", "value": float(part.opacity)},
+                "bsdf": bsdf,
+            }
+        mesh.set_bsdf(mi.load_dict(bsdf))
         return mesh
 
     # ------------------------------------------------------------------ per frame
@@ -282,6 +295,8 @@ class MitsubaRenderer:
             raise ValueError("this renderer was built without vertex colors")
         C32 = np.asarray(C, dtype=np.float32)
         for key, part in zip(self._keys, self.parts, strict=True):
+            if part.own_color:
+                continue
             name = f"{key}.vertex_color"
             self.params[name] = _buffer(self.params[name], C32[part.vertices])
 

@@ -1,0 +1,9 @@
+"""Figure `fig5` of the paper; config: experiments/figures/fig5.toml.
+
+Usage: python experiments/fig5.py [--quick] [--out DIR]
+"""
+
+from harness.figures import run_figure_script
+
+if __name__ == "__main__":
+    run_figure_script("fig5")
