@@ -388,10 +388,10 @@ def compare(
 @click.option("--input", "inputs", multiple=True, help="Replace the config's inputs (repeatable).")
 @click.option(
     "--workers",
-    type=click.IntRange(min=1),
+    type=click.IntRange(min=0),
     default=1,
     show_default=True,
-    help="Local worker processes.",
+    help="Local single-threaded worker processes (0: run jobs in this process).",
 )
 @click.option("--scheduler", help="Dask distributed scheduler address (tcp://host:8786).")
 @click.option("--force", is_flag=True, help="Redo finished jobs.")
