@@ -62,24 +62,35 @@ def job_done(run_dir: Path, job_id: str) -> bool:
 
 def execute_job(job_dict: dict[str, Any], run_dir: str) -> dict[str, Any]:
     """Run one job and write its folder atomically. Never raises: a failure is recorded
-    in ``failed/<job_id>.json`` and returned."""
-    job = Job(**{k: v for k, v in job_dict.items()})
+    in ``failed/<job_id>.json`` and returned.
+
+    ``job_dict`` needs ``job_id`` and ``label``; ``runner`` (``"module:function"``, default
+    the config jobs of :mod:`harness.runconfig`) names the function called as
+    ``function(job_dict, folder)`` to fill the temporary job folder, which must end with a
+    ``manifest.json``.
+    """
+    import importlib
+
     out = Path(run_dir)
-    final = out / "jobs" / job.job_id
-    tmp = out / "jobs" / f".{job.job_id}.tmp-{os.getpid()}"
+    job_id, label = job_dict["job_id"], job_dict["label"]
+    final = out / "jobs" / job_id
+    tmp = out / "jobs" / f".{job_id}.tmp-{os.getpid()}"
     t0 = time.perf_counter()
     try:
         if tmp.exists():
             shutil.rmtree(tmp)
         tmp.mkdir(parents=True)
-        _run_job(job, tmp)
+        module, _, name = job_dict.get("runner", "harness.batch:run_config_job").partition(":")
+        getattr(importlib.import_module(module), name)(job_dict, tmp)
+        if not (tmp / "manifest.json").is_file():
+            raise RuntimeError(f"job runner {job_dict.get('runner')} wrote no manifest.json")
         if final.exists():  # --force: replace the old result
             shutil.rmtree(final)
         os.replace(tmp, final)
-        (out / "failed" / f"{job.job_id}.json").unlink(missing_ok=True)
+        (out / "failed" / f"{job_id}.json").unlink(missing_ok=True)
         return {
-            "job_id": job.job_id,
-            "label": job.label,
+            "job_id": job_id,
+            "label": label,
             "status": "done",
             "seconds": time.perf_counter() - t0,
             "error": "",
@@ -89,17 +100,23 @@ def execute_job(job_dict: dict[str, Any], run_dir: str) -> dict[str, Any]:
         tb = traceback.format_exc()
         (out / "failed").mkdir(exist_ok=True)
         write_json(
-            out / "failed" / f"{job.job_id}.json",
-            {"job": job.to_dict(), "error": f"{type(err).__name__}: {err}", "traceback": tb},
+            out / "failed" / f"{job_id}.json",
+            {"job": job_dict, "error": f"{type(err).__name__}: {err}", "traceback": tb},
         )
         return {
-            "job_id": job.job_id,
-            "label": job.label,
+            "job_id": job_id,
+            "label": label,
             "status": "failed",
             "seconds": time.perf_counter() - t0,
             "error": f"{type(err).__name__}: {err}",
             "traceback": tb,
         }
+
+
+def run_config_job(job_dict: dict[str, Any], folder: Path) -> None:
+    """Runner of the jobs of a run config (smear a style, or a swept-volume baseline)."""
+    fields = {k: v for k, v in job_dict.items() if k != "runner"}
+    _run_job(Job(**fields), folder)
 
 
 def _run_job(job: Job, folder: Path) -> None:
@@ -281,28 +298,70 @@ def run_batch(
         }
     )
     write_json(out / "run.json", run_info)
-    outcomes: list[JobOutcome] = []
-    todo = []
-    for job in config.jobs:
-        if not force and job_done(out, job.job_id):
-            outcomes.append(JobOutcome(job.job_id, job.label, "skipped"))
-        else:
-            todo.append(job)
-    log.info(
-        "run %s: %d jobs, %d done already, %d to run",
-        config.name,
-        len(config.jobs),
-        len(config.jobs) - len(todo),
-        len(todo),
+    payloads = [j.to_dict() for j in config.jobs]
+    t_jobs = time.perf_counter()
+    outcomes = run_payloads(
+        payloads,
+        out,
+        workers=workers,
+        scheduler=scheduler,
+        force=force,
+        progress=progress,
+        on_outcome=on_outcome,
+        name=config.name,
     )
+    todo = [o for o in outcomes if o.status != "skipped"]
+    jobs_s = time.perf_counter() - t_jobs
+    t_combine = time.perf_counter()
+    combine_results(config, out, outcomes)
+    write_json(
+        out / "timing.json",
+        {
+            "jobs_run": len(todo),
+            "jobs_phase_s": jobs_s,
+            "combine_s": time.perf_counter() - t_combine,
+            "workers": workers,
+            "scheduler": str(scheduler) if scheduler else None,
+        },
+    )
+    return outcomes
+
+
+def run_payloads(
+    payloads: list[dict[str, Any]],
+    out_dir: str | os.PathLike[str],
+    *,
+    workers: int = 1,
+    scheduler: Any = None,
+    force: bool = False,
+    progress: bool = False,
+    on_outcome: Callable[[JobOutcome], None] | None = None,
+    name: str = "run",
+) -> list[JobOutcome]:
+    """Execute job dicts (see :func:`execute_job`) not yet done in ``out_dir``.
+
+    The execution part of :func:`run_batch`, shared with other job sources (e.g. user-study
+    stimuli): skip finished jobs, show a progress bar with done / failed / remaining and
+    ETA, log every outcome, run on worker processes or a Dask cluster.
+    """
     from tqdm import tqdm
 
+    out = Path(out_dir)
+    (out / "jobs").mkdir(parents=True, exist_ok=True)
+    _log_to_file(out / "run.log")
+    outcomes: list[JobOutcome] = []
+    todo = []
+    for p in payloads:
+        if not force and job_done(out, p["job_id"]):
+            outcomes.append(JobOutcome(p["job_id"], p["label"], "skipped"))
+        else:
+            todo.append(p)
+    total = len(payloads)
+    log.info(
+        "run %s: %d jobs, %d done already, %d to run", name, total, total - len(todo), len(todo)
+    )
     bar = tqdm(
-        total=len(config.jobs),
-        initial=len(config.jobs) - len(todo),
-        desc="jobs",
-        unit="job",
-        disable=not progress,
+        total=total, initial=total - len(todo), desc="jobs", unit="job", disable=not progress
     )
     failed = 0
 
@@ -325,34 +384,21 @@ def run_batch(
         bar.set_postfix(
             done=sum(x.status != "failed" for x in outcomes),
             failed=failed,
-            remaining=len(config.jobs) - len(outcomes),
+            remaining=total - len(outcomes),
         )
         if on_outcome:
             on_outcome(o)
 
-    payloads = [j.to_dict() for j in todo]
-    t_jobs = time.perf_counter()
-    if scheduler is not None:
-        _run_dask(payloads, str(out), scheduler, record)
-    elif workers <= 0:
-        for p in payloads:
-            record(execute_job(p, str(out)))
-    else:
-        _run_local(payloads, str(out), workers, record)
-    bar.close()
-    jobs_s = time.perf_counter() - t_jobs
-    t_combine = time.perf_counter()
-    combine_results(config, out, outcomes)
-    write_json(
-        out / "timing.json",
-        {
-            "jobs_run": len(todo),
-            "jobs_phase_s": jobs_s,
-            "combine_s": time.perf_counter() - t_combine,
-            "workers": workers,
-            "scheduler": str(scheduler) if scheduler else None,
-        },
-    )
+    try:
+        if scheduler is not None:
+            _run_dask(todo, str(out), scheduler, record)
+        elif workers <= 0:
+            for p in todo:
+                record(execute_job(p, str(out)))
+        else:
+            _run_local(todo, str(out), workers, record)
+    finally:
+        bar.close()
     return outcomes
 
 
