@@ -44,9 +44,8 @@ def test_figure_config_errors(tmp_path):
     )
     with pytest.raises(InputError, match="unknown key 'colour'"):
         load_figure(p)
-    p.write_text(
-        'name = "x"\ntitle = "t"\npaper = "p"\ninput = "builtin:thrown"\n[[panels]]\nshow = "hologram"\n'
-    )
+    head = 'name = "x"\ntitle = "t"\npaper = "p"\ninput = "builtin:thrown"\n'
+    p.write_text(head + '[[panels]]\nshow = "hologram"\n')
     with pytest.raises(InputError, match="show must be one of"):
         load_figure(p)
 
