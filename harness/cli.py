@@ -453,6 +453,41 @@ def figures(out_dir: str, quick: bool, only: tuple[str, ...]) -> None:
     click.echo(f"{len(results)} figures and a contact sheet in {out_dir} ({dt:.1f} s)")
 
 
+@main.command("stimuli")
+@click.argument("design_file", metavar="DESIGN.toml", type=click.Path(dir_okay=False))
+@click.option(
+    "--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Study folder."
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=0),
+    default=1,
+    show_default=True,
+    help="Local single-threaded worker processes (0: run jobs in this process).",
+)
+@click.option("--scheduler", help="Dask distributed scheduler address (tcp://host:8786).")
+@click.option("--force", is_flag=True, help="Render every stimulus again.")
+def stimuli_cmd(
+    design_file: str, out_dir: str, workers: int, scheduler: str | None, force: bool
+) -> None:
+    """Blinded user-study stimuli and participant orders from DESIGN.toml; resumable."""
+    from harness.stimuli import generate_stimuli
+
+    result = generate_stimuli(
+        design_file,
+        out_dir,
+        workers=workers,
+        scheduler=scheduler,
+        force=force,
+        progress=sys.stderr.isatty(),
+    )
+    click.echo(result.summary())
+    if result.failed:
+        labels = ", ".join(o.label for o in result.failed)
+        click.echo(f"error: {len(result.failed)} stimulus job(s) failed: {labels}", err=True)
+        sys.exit(1)
+
+
 @main.command()
 @click.option(
     "--out", "out_dir", default="renders/demo", show_default=True, type=click.Path(file_okay=False)

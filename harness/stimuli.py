@@ -1,0 +1,1289 @@
+"""User-study stimuli (``smear stimuli DESIGN.toml``): blinded videos and per-participant orders.
+
+A design file declares factors, the conditions they make (a full factorial or a listed
+subset), how videos are rendered, and how many participants see the conditions in which
+order. Every condition becomes one stimulus, rendered as one resumable job of
+:func:`harness.batch.run_payloads`.
+
+Example (``experiments/study_demo.toml``)::
+
+    name = "study-demo"
+    seed = 0                     # one seed, split per stage (blinding, orders, rendering)
+    participants = 4
+    repetitions = 1              # times each condition is shown to each participant
+
+    [video]                      # every key optional (these are the defaults)
+    width = 256                  # even (H.264 yuv420p)
+    height = 256
+    fps = 24
+    duration = 2.0               # seconds: every video has round(fps * duration) frames
+    crf = 18
+    spp = 16
+    preset = "medium"            # x264 preset
+    fit = "loop"                 # clip shorter than the video: "loop", "hold" or "strict"
+
+    [[factors]]
+    name = "style"               # levels name [styles.NAME] tables
+    levels = ["none", "ours"]
+
+    [[factors]]
+    name = "intensity"           # global smear length, multiplies beta
+    levels = [0.5, 1.5]
+
+    [[factors]]
+    name = "animation"           # levels name [animations.NAME] tables
+    levels = ["bend"]
+
+    [presentation]
+    scheme = "full"              # "full" (factorial) or "subset" (with conditions = [...])
+    order = "latin"              # "latin" (Williams design) or "shuffle"
+    # no_repeat = true           # shuffle only: no condition twice in a row
+    # max_tries = 100            # shuffle only: rejection-sampling tries per block
+
+    [styles.none]                # the style-file format (weights + ops), or file = "x.toml"
+    ops = [{ op = "scale", length = 0.0 }]
+
+    [styles.ours]
+
+    [animations.bend]
+    source = "builtin:capsule_bend"   # or a file, relative to the design file
+    frames = "8:32"                   # optional; clip = "Run" for glTF files
+
+    [cameras.front]              # keys of the scene's [camera] section
+    azimuth = 0.0
+
+    [scene]                      # optional: light, ground, material (clay or gltf), camera,
+    [scene.light]                # render (filter, max_depth, background); size, spp and
+    key_intensity = 1.6          # seed come from [video] and the design seed
+
+Factors
+-------
+``style`` (names of ``[styles.NAME]`` tables), ``intensity`` (non-negative numbers: a
+``scale`` op of that length appended after the style's ops), ``animation`` (names of
+``[animations.NAME]`` tables), ``camera`` (names of ``[cameras.NAME]`` tables, applied over
+the scene's camera), ``stepped`` (integers >= 1: a ``stepped`` op with ``every`` = the level
+appended last; 1 is full rate, 2 on twos, 3 on threes). A known factor left out of the
+design takes its default: the only table of its kind if exactly one is defined, else the
+identity style (named ``ours``) or the scene's camera; ``intensity`` 1 and ``stepped`` 1 add
+no op; an animation is always needed. Unknown factors, keys, levels and tables are errors
+(:class:`~harness.errors.InputError` naming the design file and the key).
+
+Frames
+------
+Each animation is sampled at the video's ``fps`` (built-ins and glTF clips are evaluated at
+that rate; caches and mesh sequences are shown at it frame for frame), cut to ``frames``,
+and smeared as a whole. Every video has exactly ``N = round(fps * duration)`` frames
+(Python's ``round``, halves to even). A clip of ``T >= N`` frames shows its first ``N``
+frames; a shorter one is extended by ``fit``: ``loop`` (frame ``k`` shows clip frame
+``k mod T``), ``hold`` (the last frame is held) or ``strict`` (an error). Smearing happens
+before the extension, so a loop's seam is a cut, not a smeared jump.
+
+Rendering
+---------
+The camera, the lights and the ground are placed for the *unsmeared* frames shown, so all
+conditions of one animation and camera share the same framing and lighting: the smear is
+the only thing that changes (the scene's ``camera.margin`` leaves room for it). All
+stimuli share one sampler seed, drawn from the design seed. The MP4 is H.264 yuv420p at a
+constant rate, written deterministically (:func:`harness.render.video.write_mp4`); the
+poster PNG is the middle frame (index ``N // 2``) composited over white like the video.
+
+Blinding
+--------
+A stimulus's id is the first 10 hex digits of ``HMAC-SHA256(key, condition)``, with the
+condition as canonical JSON (``{"factor": level, ...}``, sorted keys) and a 32-byte key
+drawn from the design seed's ``blind`` stage. Ids are stable for the same design and seed,
+change with the seed, and say nothing about the condition without the key (which is never
+written; ``manifest.csv`` is the unblinding table).
+
+Orders
+------
+``latin``: a Williams design over the ``n`` conditions. For even ``n`` it has ``n`` rows,
+each a Latin-square row, and every ordered pair of distinct conditions follows each other
+exactly once (first-order carry-over balance). For odd ``n`` no single square is
+carry-over balanced, so the design has ``2n`` rows: the ``n`` rows and their mirror images;
+the first ``n`` rows are still a Latin square (position balance over any ``n`` consecutive
+participants) and carry-over is balanced over ``2n`` participants. Participant ``p``
+(0-based) sees row ``(p + j) mod R`` in repetition block ``j`` (``R`` rows), so every block
+is a Latin square over the participants as well.
+
+``shuffle``: participant ``p`` gets generator ``p`` spawned from the ``order`` stage (adding
+participants leaves the earlier orders unchanged); each repetition block is a uniform
+random permutation of the conditions. With ``no_repeat``, a block whose first condition is
+the previous block's last is redrawn (rejection sampling, so blocks stay uniform among the
+valid ones) up to ``max_tries`` times; the one impossible case (one condition shown more
+than once) is an error when the design is read.
+
+Outputs
+-------
+::
+
+    OUT/stimuli/stim_<id>.mp4, .png   the blinded stimuli (hard links or copies)
+    OUT/manifest.csv                  one row per stimulus: id, files, every factor's level,
+                                      the resolved parameters, sha256 of the MP4 and PNG
+    OUT/orders/participant_<p>.csv    participant, trial, blind_id, repetition, video, poster
+    OUT/design.json                   the resolved design (defaults filled, conditions listed)
+    OUT/manifest.json                 seeds, versions, design checksum, variants, timings
+    OUT/jobs/<id>-<hash>/             one job per stimulus (the videos and its manifest.json)
+    OUT/run.log, OUT/failed/          the batch runner's log and failures
+
+Everything but the ``manifest.json`` files and ``run.log`` (which hold times and command
+lines) is byte-identical for the same design, seed and machine. Trials, repetitions and
+participants are numbered from 0.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import glob
+import hashlib
+import hmac
+import io
+import itertools
+import json
+import logging
+import math
+import os
+import shutil
+import time
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from harness.batch import JobOutcome, job_done, run_payloads
+from harness.errors import InputError
+from harness.manifest import base_manifest, write_json
+
+log = logging.getLogger(__name__)
+
+FACTORS = ("style", "intensity", "animation", "camera", "stepped")
+FIT_MODES = ("loop", "hold", "strict")
+SCHEMES = ("full", "subset")
+ORDERS = ("latin", "shuffle")
+#: Hex digits of a blinded id (40 bits: collisions are checked, and practically never occur).
+BLIND_ID_LENGTH = 10
+#: The seed stages, in the order they are spawned from the design seed.
+SEED_STAGES = ("blind", "order", "render")
+RUNNER = "harness.stimuli:run_stimulus_job"
+
+_TOP = {
+    "name",
+    "seed",
+    "participants",
+    "repetitions",
+    "video",
+    "factors",
+    "presentation",
+    "styles",
+    "animations",
+    "cameras",
+    "scene",
+}
+_VIDEO_DEFAULTS: dict[str, Any] = {
+    "width": 256,
+    "height": 256,
+    "fps": 24,
+    "duration": 2.0,
+    "crf": 18,
+    "spp": 16,
+    "preset": "medium",
+    "fit": "loop",
+}
+_FACTOR_KEYS = {"name", "levels"}
+_PRESENTATION_KEYS = {"scheme", "conditions", "order", "no_repeat", "max_tries"}
+_ANIMATION_KEYS = {"source", "clip", "frames"}
+_SCENE_RENDER_FROM_VIDEO = {"width", "height", "spp", "seed"}
+
+
+# ----------------------------------------------------------------------------- the design
+
+
+@dataclass(frozen=True)
+class VideoSpec:
+    """How every stimulus video is encoded (see the module notes)."""
+
+    width: int = 256
+    height: int = 256
+    fps: float = 24.0
+    duration: float = 2.0
+    crf: float = 18.0
+    spp: int = 16
+    preset: str = "medium"
+    fit: str = "loop"
+
+    @property
+    def n_frames(self) -> int:
+        """Frames of every video: ``round(fps * duration)``."""
+        return round(self.fps * self.duration)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self) | {"n_frames": self.n_frames}
+
+
+@dataclass(frozen=True)
+class Factor:
+    name: str
+    levels: tuple[Any, ...]
+
+
+@dataclass(frozen=True)
+class Presentation:
+    scheme: str = "full"
+    order: str = "latin"
+    no_repeat: bool = False
+    max_tries: int = 100
+
+
+@dataclass(frozen=True)
+class Stimulus:
+    """One condition: its blinded id, the levels and the resolved parameters.
+
+    Attributes
+    ----------
+    index : int
+        Position of the condition in the design (factorial order, or the subset's order).
+    blind_id : str
+    condition : mapping factor -> level
+        Only the design's factors.
+    style : mapping
+        The resolved style table (its ops followed by the intensity and stepped ops).
+    style_name, animation_name, camera_name : str
+        Level names (or defaults) of the style, animation and camera.
+    intensity : float
+    stepped : int
+    animation : mapping
+        ``source`` as written, ``clip``, ``frames``.
+    camera : mapping
+        Every key of the scene's camera section.
+    """
+
+    index: int
+    blind_id: str
+    condition: Mapping[str, Any]
+    style_name: str
+    style: Mapping[str, Any]
+    style_base_dir: str
+    intensity: float
+    animation_name: str
+    animation: Mapping[str, Any]
+    animation_path: str
+    camera_name: str
+    camera: Mapping[str, Any]
+    stepped: int
+
+    @property
+    def video(self) -> str:
+        return f"stim_{self.blind_id}.mp4"
+
+    @property
+    def poster(self) -> str:
+        return f"stim_{self.blind_id}.png"
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One row of a participant's order."""
+
+    participant: int
+    trial: int
+    blind_id: str
+    repetition: int
+    condition: int  # index of the stimulus (never written to the order files)
+
+
+@dataclass(frozen=True)
+class StudyDesign:
+    """A design file resolved: factors, conditions as stimuli, orders' inputs, video."""
+
+    name: str
+    seed: int
+    participants: int
+    repetitions: int
+    video: VideoSpec
+    factors: tuple[Factor, ...]
+    presentation: Presentation
+    stimuli: tuple[Stimulus, ...]
+    scene: Mapping[str, Any]
+    render_seed: int
+    source: str
+    resolved: Mapping[str, Any] = field(default_factory=dict)
+
+
+def _check(where: str, table: Any, allowed: set[str], what: str) -> Mapping[str, Any]:
+    if not isinstance(table, Mapping):
+        raise InputError(where, f"{what} must be a table")
+    for key in table:
+        if key not in allowed:
+            raise InputError(
+                where, f"unknown key {key!r} in {what} (allowed: {', '.join(sorted(allowed))})"
+            )
+    return table
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def seed_stages(seed: int) -> dict[str, np.random.SeedSequence]:
+    """The design seed split into one :class:`numpy.random.SeedSequence` per stage
+    (:data:`SEED_STAGES`: ``blind``, ``order``, ``render``)."""
+    children = np.random.SeedSequence(seed).spawn(len(SEED_STAGES))
+    return dict(zip(SEED_STAGES, children, strict=True))
+
+
+def load_design(path: str | os.PathLike[str]) -> StudyDesign:
+    """Read and resolve a design file.
+
+    Raises
+    ------
+    InputError
+        Missing file, invalid TOML, unknown keys, factors, levels or tables, bad values;
+        the message names the file and the key.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(p, "design file not found")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise InputError(p, f"invalid TOML: {err}") from None
+    return parse_design(data, source=str(p), base_dir=str(p.resolve().parent))
+
+
+def parse_design(data: Mapping[str, Any], *, source: str, base_dir: str = ".") -> StudyDesign:
+    """Validate a design table (from TOML) and resolve its conditions (module notes)."""
+    where = source
+    _check(where, data, _TOP, "the design")
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise InputError(where, "name must be a non-empty string")
+    seed = data.get("seed", 0)
+    if not _is_int(seed) or seed < 0:
+        raise InputError(where, f"seed must be a non-negative integer, got {seed!r}")
+    if "participants" not in data:
+        raise InputError(where, "participants is required (the number of participants)")
+    participants = data["participants"]
+    if not _is_int(participants) or participants < 1:
+        raise InputError(where, f"participants must be a positive integer, got {participants!r}")
+    repetitions = data.get("repetitions", 1)
+    if not _is_int(repetitions) or repetitions < 1:
+        raise InputError(where, f"repetitions must be a positive integer, got {repetitions!r}")
+    video = _parse_video(where, data.get("video", {}))
+    scene = _parse_scene(where, data.get("scene", {}))
+    styles = _parse_styles(where, data.get("styles", {}), base_dir)
+    animations = _parse_animations(where, data.get("animations", {}), base_dir)
+    cameras = _parse_cameras(where, data.get("cameras", {}), scene["camera"])
+    factors = _parse_factors(where, data.get("factors", []), styles, animations, cameras)
+    presentation, levels_list = _parse_presentation(
+        where, data.get("presentation", {}), factors, repetitions
+    )
+    stages = seed_stages(seed)
+    key = stages["blind"].generate_state(8, dtype=np.uint32).astype("<u4").tobytes()
+    render_seed = int(stages["render"].generate_state(1, dtype=np.uint32)[0] & 0x7FFFFFFF)
+    ids = [blind_id(key, cond) for cond in levels_list]
+    if len(set(ids)) != len(ids):  # pragma: no cover (a 40-bit collision)
+        raise InputError(where, "two conditions got the same blinded id; change the seed")
+    factor_names = [f.name for f in factors]
+    stimuli = []
+    for i, (cond, bid) in enumerate(zip(levels_list, ids, strict=True)):
+        stimuli.append(
+            _resolve_stimulus(
+                where, i, bid, cond, factor_names, styles, animations, cameras, scene["camera"]
+            )
+        )
+    resolved = {
+        "name": name,
+        "seed": seed,
+        "participants": participants,
+        "repetitions": repetitions,
+        "video": video.to_dict(),
+        "factors": [{"name": f.name, "levels": list(f.levels)} for f in factors],
+        "presentation": dataclasses.asdict(presentation) | {"conditions": levels_list},
+        "styles": {k: v["table"] for k, v in styles.items()},
+        "animations": {k: v["table"] for k, v in animations.items()},
+        "cameras": cameras,
+        "scene": scene,
+        "render_seed": render_seed,
+        "seed_stages": list(SEED_STAGES),
+    }
+    return StudyDesign(
+        name=name,
+        seed=seed,
+        participants=participants,
+        repetitions=repetitions,
+        video=video,
+        factors=tuple(factors),
+        presentation=presentation,
+        stimuli=tuple(stimuli),
+        scene=scene,
+        render_seed=render_seed,
+        source=source,
+        resolved=resolved,
+    )
+
+
+def _parse_video(where: str, table: Any) -> VideoSpec:
+    t = dict(_check(where, table, set(_VIDEO_DEFAULTS), "[video]"))
+    v = _VIDEO_DEFAULTS | t
+    for key in ("width", "height"):
+        if not _is_int(v[key]) or v[key] < 2 or v[key] % 2:
+            raise InputError(
+                where, f"[video] {key} must be an even integer >= 2 (yuv420p), got {v[key]!r}"
+            )
+    if not _is_int(v["spp"]) or v["spp"] < 1:
+        raise InputError(where, f"[video] spp must be a positive integer, got {v['spp']!r}")
+    for key in ("fps", "duration"):
+        if not _is_num(v[key]) or v[key] <= 0:
+            raise InputError(where, f"[video] {key} must be a positive number, got {v[key]!r}")
+    if not _is_num(v["crf"]) or not 0 <= v["crf"] <= 51:
+        raise InputError(where, f"[video] crf must be a number in [0, 51], got {v['crf']!r}")
+    from harness.render.video import X264_PRESETS
+
+    if v["preset"] not in X264_PRESETS:
+        raise InputError(where, f"[video] preset must be one of {', '.join(X264_PRESETS)}")
+    if v["fit"] not in FIT_MODES:
+        raise InputError(where, f"[video] fit must be one of {', '.join(FIT_MODES)}")
+    spec = VideoSpec(
+        width=v["width"],
+        height=v["height"],
+        fps=float(v["fps"]),
+        duration=float(v["duration"]),
+        crf=float(v["crf"]),
+        spp=v["spp"],
+        preset=v["preset"],
+        fit=v["fit"],
+    )
+    if spec.n_frames < 1:
+        raise InputError(where, "[video] round(fps * duration) must be at least 1 frame")
+    return spec
+
+
+def _parse_scene(where: str, table: Any) -> dict[str, Any]:
+    from harness.render.scene import parse_scene
+
+    t = _check(where, table, {"camera", "light", "ground", "material", "render"}, "[scene]")
+    render = t.get("render", {})
+    if isinstance(render, Mapping):
+        for key in sorted(_SCENE_RENDER_FROM_VIDEO & set(render)):
+            raise InputError(
+                where,
+                f"[scene.render] {key} is set by "
+                + ("the design seed" if key == "seed" else f"[video] {key}"),
+            )
+    try:
+        spec = parse_scene(dict(t), source=where)
+    except TypeError as err:
+        raise InputError(where, f"[scene]: {err}") from None
+    except InputError as err:
+        raise InputError(where, f"[scene]: {err.problem}") from None
+    if spec.material.mode not in ("clay", "gltf"):
+        raise InputError(where, "[scene.material] mode must be 'clay' or 'gltf' for stimuli")
+    return spec.to_dict()
+
+
+def _parse_styles(where: str, table: Any, base_dir: str) -> dict[str, dict[str, Any]]:
+    from harness.styles import load_style, parse_style
+
+    if not isinstance(table, Mapping):
+        raise InputError(where, "styles must be tables [styles.NAME]")
+    out: dict[str, dict[str, Any]] = {}
+    for sname, t in table.items():
+        what = f"[styles.{sname}]"
+        if not isinstance(t, Mapping):
+            raise InputError(where, f"{what} must be a table")
+        if "file" in t:
+            if set(t) - {"file"}:
+                raise InputError(where, f"{what}: a style file cannot be combined with other keys")
+            spec = load_style(Path(base_dir) / str(t["file"]))
+            style = {k: v for k, v in spec.raw.items() if k != "name"}
+            sdir = spec.base_dir
+        else:
+            style = {k: v for k, v in t.items() if k != "name"}
+            if "name" in t and t["name"] != sname:
+                raise InputError(where, f"{what}: name must be {sname!r} (the table's name)")
+            sdir = base_dir
+        style = {"name": str(sname), **style}
+        parse_style(style, source=f"{where} {what}", base_dir=sdir)  # validate now
+        out[str(sname)] = {"table": style, "base_dir": sdir}
+    return out
+
+
+def _parse_animations(where: str, table: Any, base_dir: str) -> dict[str, dict[str, Any]]:
+    from harness.load import BUILTIN_PREFIX, parse_frame_range
+    from harness.procedural import BUILTINS
+
+    if not isinstance(table, Mapping):
+        raise InputError(where, "animations must be tables [animations.NAME]")
+    out: dict[str, dict[str, Any]] = {}
+    for aname, t in table.items():
+        what = f"[animations.{aname}]"
+        _check(where, t, _ANIMATION_KEYS, what)
+        src = t.get("source")
+        if not isinstance(src, str) or not src:
+            raise InputError(where, f"{what} needs source = 'builtin:NAME' or a file")
+        clip = t.get("clip")
+        if clip is not None and not (isinstance(clip, str) or _is_int(clip)):
+            raise InputError(where, f"{what} clip must be a name or an index")
+        frames = t.get("frames")
+        if frames is not None:
+            if not isinstance(frames, str):
+                raise InputError(where, f"{what} frames must be a string 'A:B'")
+            try:
+                parse_frame_range(frames)
+            except ValueError as err:
+                raise InputError(where, f"{what} frames: {err}") from None
+        if src.startswith(BUILTIN_PREFIX):
+            if src[len(BUILTIN_PREFIX) :] not in BUILTINS:
+                raise InputError(
+                    where, f"{what} source: unknown built-in (known: {', '.join(sorted(BUILTINS))})"
+                )
+            if clip is not None:
+                raise InputError(where, f"{what}: built-in animations have no clips")
+            path = src
+        else:
+            p = Path(src) if Path(src).is_absolute() else Path(base_dir) / src
+            if not p.exists() and not any(c in src for c in "*?["):
+                raise InputError(where, f"{what} source: {p} not found")
+            path = str(p)
+        table_out = {"source": src, "clip": clip, "frames": frames}
+        out[str(aname)] = {"table": table_out, "path": path}
+    return out
+
+
+def _parse_cameras(where: str, table: Any, base: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    from harness.render.scene import CameraSpec, SceneSpec
+
+    if not isinstance(table, Mapping):
+        raise InputError(where, "cameras must be tables [cameras.NAME]")
+    keys = {f.name for f in dataclasses.fields(CameraSpec)}
+    out: dict[str, dict[str, Any]] = {}
+    for cname, t in table.items():
+        what = f"[cameras.{cname}]"
+        _check(where, t, keys, what)
+        for k in ("azimuth", "elevation", "fov", "margin"):
+            if k in t and not _is_num(t[k]):
+                raise InputError(where, f"{what} {k} must be a number, got {t[k]!r}")
+        values = {k: float(v) if _is_num(v) else v for k, v in t.items()}
+        try:
+            spec = SceneSpec().replace(camera={**base, **values})
+        except InputError as err:
+            raise InputError(where, f"{what}: {err.problem}") from None
+        out[str(cname)] = dataclasses.asdict(spec.camera)
+    return out
+
+
+def _parse_factors(
+    where: str,
+    factors: Any,
+    styles: Mapping[str, Any],
+    animations: Mapping[str, Any],
+    cameras: Mapping[str, Any],
+) -> list[Factor]:
+    if not isinstance(factors, list) or not factors:
+        raise InputError(where, "the design needs at least one [[factors]] table")
+    tables = {"style": styles, "animation": animations, "camera": cameras}
+    out: list[Factor] = []
+    for i, t in enumerate(factors):
+        what = f"factors[{i}]"
+        _check(where, t, _FACTOR_KEYS, what)
+        fname = t.get("name")
+        if fname not in FACTORS:
+            raise InputError(
+                where, f"{what}: unknown factor {fname!r} (known: {', '.join(FACTORS)})"
+            )
+        if any(f.name == fname for f in out):
+            raise InputError(where, f"{what}: factor {fname!r} is declared twice")
+        levels = t.get("levels")
+        if not isinstance(levels, list) or not levels:
+            raise InputError(where, f"{what} ({fname}): levels must be a non-empty list")
+        clean: list[Any] = []
+        for j, level in enumerate(levels):
+            clean.append(_check_level(where, f"{what} ({fname}) levels[{j}]", fname, level, tables))
+        if len(set(clean)) != len(clean):
+            raise InputError(where, f"{what} ({fname}): levels must be distinct")
+        out.append(Factor(name=fname, levels=tuple(clean)))
+    names = {f.name for f in out}
+    if "animation" not in names and len(animations) != 1:
+        raise InputError(
+            where,
+            "no animation factor: define exactly one [animations.NAME] table"
+            + (f" (there are {len(animations)})" if animations else ""),
+        )
+    for fname in ("style", "camera"):
+        if fname not in names and len(tables[fname]) > 1:
+            raise InputError(
+                where, f"several [{fname}s] tables but no {fname} factor: which one is meant?"
+            )
+    return out
+
+
+def _check_level(where: str, what: str, fname: str, level: Any, tables: Mapping[str, Any]) -> Any:
+    if fname in tables:
+        if not isinstance(level, str) or level not in tables[fname]:
+            have = ", ".join(sorted(tables[fname])) or "none"
+            raise InputError(
+                where, f"{what}: {level!r} is not a [{fname}s.NAME] table (defined: {have})"
+            )
+        return level
+    if fname == "intensity":
+        if not _is_num(level) or level < 0:
+            raise InputError(where, f"{what}: intensity must be a number >= 0, got {level!r}")
+        return float(level)
+    if not _is_int(level) or level < 1:  # stepped
+        raise InputError(where, f"{what}: stepped must be an integer >= 1, got {level!r}")
+    return level
+
+
+def _parse_presentation(
+    where: str, table: Any, factors: Sequence[Factor], repetitions: int
+) -> tuple[Presentation, list[dict[str, Any]]]:
+    t = _check(where, table, _PRESENTATION_KEYS, "[presentation]")
+    scheme = t.get("scheme", "full")
+    if scheme not in SCHEMES:
+        raise InputError(where, f"[presentation] scheme must be one of {', '.join(SCHEMES)}")
+    order = t.get("order", "latin")
+    if order not in ORDERS:
+        raise InputError(where, f"[presentation] order must be one of {', '.join(ORDERS)}")
+    no_repeat = t.get("no_repeat", False)
+    if not isinstance(no_repeat, bool):
+        raise InputError(where, "[presentation] no_repeat must be true or false")
+    if no_repeat and order != "shuffle":
+        raise InputError(where, "[presentation] no_repeat applies to order = 'shuffle' only")
+    max_tries = t.get("max_tries", 100)
+    if not _is_int(max_tries) or max_tries < 1:
+        raise InputError(where, "[presentation] max_tries must be a positive integer")
+    by_name = {f.name: f for f in factors}
+    if scheme == "full":
+        if "conditions" in t:
+            raise InputError(where, "[presentation] conditions need scheme = 'subset'")
+        conditions = [
+            dict(zip(by_name, combo, strict=True))
+            for combo in itertools.product(*[f.levels for f in factors])
+        ]
+    else:
+        raw = t.get("conditions")
+        if not isinstance(raw, list) or not raw:
+            raise InputError(
+                where, "[presentation] scheme = 'subset' needs conditions = [{factor = level}]"
+            )
+        conditions = []
+        for i, c in enumerate(raw):
+            what = f"[presentation] conditions[{i}]"
+            if not isinstance(c, Mapping):
+                raise InputError(where, f"{what} must be a table {{factor = level}}")
+            for key in c:
+                if key not in by_name:
+                    raise InputError(
+                        where,
+                        f"{what}: unknown factor {key!r} (the design's: {', '.join(by_name)})",
+                    )
+            cond = {}
+            for fname, factor in by_name.items():
+                if fname not in c:
+                    raise InputError(where, f"{what}: no level for factor {fname!r}")
+                level = c[fname]
+                if fname == "intensity" and _is_num(level):
+                    level = float(level)
+                if level not in factor.levels or isinstance(level, bool):
+                    raise InputError(
+                        where,
+                        f"{what}: {fname} = {level!r} is not one of its levels "
+                        f"({', '.join(map(repr, factor.levels))})",
+                    )
+                cond[fname] = level
+            if cond in conditions:
+                raise InputError(where, f"{what} repeats an earlier condition")
+            conditions.append(cond)
+    if no_repeat and len(conditions) == 1 and repetitions > 1:
+        raise InputError(
+            where,
+            "[presentation] no_repeat is impossible: one condition shown "
+            f"{repetitions} times is always shown twice in a row",
+        )
+    return Presentation(scheme, order, no_repeat, max_tries), conditions
+
+
+def _resolve_stimulus(
+    where: str,
+    index: int,
+    bid: str,
+    cond: Mapping[str, Any],
+    factor_names: Sequence[str],
+    styles: Mapping[str, dict[str, Any]],
+    animations: Mapping[str, dict[str, Any]],
+    cameras: Mapping[str, dict[str, Any]],
+    base_camera: Mapping[str, Any],
+) -> Stimulus:
+    from harness.styles import parse_style
+
+    if "style" in cond:
+        style_name = cond["style"]
+    elif styles:
+        style_name = next(iter(styles))
+    else:
+        style_name = "ours"
+    entry = styles.get(style_name, {"table": {"name": "ours"}, "base_dir": "."})
+    table = json.loads(json.dumps(entry["table"]))  # a deep copy
+    ops = list(table.get("ops", []))
+    intensity = float(cond.get("intensity", 1.0))
+    stepped = int(cond.get("stepped", 1))
+    if "intensity" in factor_names:
+        ops.append({"op": "scale", "length": intensity})
+    if "stepped" in factor_names:
+        if any(op.get("op") == "stepped" for op in table.get("ops", [])):
+            raise InputError(
+                where, f"[styles.{style_name}] has a stepped op and the design a stepped factor"
+            )
+        ops.append({"op": "stepped", "every": stepped})
+    if ops:
+        table["ops"] = ops
+    parse_style(table, source=f"{where} (condition {index})", base_dir=entry["base_dir"])
+    anim_name = cond.get("animation", next(iter(animations)) if animations else "")
+    anim = animations[anim_name]
+    if "camera" in cond:
+        camera_name = cond["camera"]
+    elif cameras:
+        camera_name = next(iter(cameras))
+    else:
+        camera_name = "default"
+    camera = cameras.get(camera_name, dict(base_camera))
+    return Stimulus(
+        index=index,
+        blind_id=bid,
+        condition={k: cond[k] for k in factor_names},
+        style_name=style_name,
+        style=table,
+        style_base_dir=entry["base_dir"],
+        intensity=intensity,
+        animation_name=anim_name,
+        animation=anim["table"],
+        animation_path=anim["path"],
+        camera_name=camera_name,
+        camera=camera,
+        stepped=stepped,
+    )
+
+
+# ----------------------------------------------------------------------------- blinding
+
+
+def canonical_condition(condition: Mapping[str, Any]) -> bytes:
+    """A condition as canonical JSON bytes (sorted keys, no spaces)."""
+    return json.dumps(dict(condition), sort_keys=True, separators=(",", ":")).encode()
+
+
+def blind_id(key: bytes, condition: Mapping[str, Any], *, length: int = BLIND_ID_LENGTH) -> str:
+    """Blinded id of a condition: the first ``length`` hex digits of
+    ``HMAC-SHA256(key, canonical_condition(condition))``."""
+    return hmac.new(key, canonical_condition(condition), hashlib.sha256).hexdigest()[:length]
+
+
+# ----------------------------------------------------------------------------- orders
+
+
+def williams_rows(n: int) -> list[list[int]]:
+    """Rows of a Williams design over conditions ``0..n-1``.
+
+    For even ``n``: ``n`` rows; each is a Latin-square row and every ordered pair of
+    distinct conditions is adjacent exactly once. For odd ``n``: ``2n`` rows, the ``n``
+    rows of the same construction and their reverses (carry-over balanced over all ``2n``).
+
+    Example: ``williams_rows(4) == [[0, 1, 3, 2], [1, 2, 0, 3], [2, 3, 1, 0], [3, 0, 2, 1]]``.
+    """
+    if n < 1:
+        raise ValueError(f"a Williams design needs at least 1 condition, got {n}")
+    first = [0] + [(j + 1) // 2 if j % 2 else n - j // 2 for j in range(1, n)]
+    rows = [[(x + r) % n for x in first] for r in range(n)]
+    if n % 2 and n > 1:
+        rows += [row[::-1] for row in rows]
+    return rows
+
+
+def latin_orders(n: int, *, participants: int, repetitions: int) -> list[list[tuple[int, int]]]:
+    """``(condition, repetition)`` per trial for each participant: participant ``p``
+    sees Williams row ``(p + j) mod R`` in repetition block ``j``."""
+    rows = williams_rows(n)
+    return [
+        [(c, j) for j in range(repetitions) for c in rows[(p + j) % len(rows)]]
+        for p in range(participants)
+    ]
+
+
+def shuffle_order(
+    n: int,
+    *,
+    repetitions: int,
+    rng: np.random.Generator,
+    no_repeat: bool = False,
+    max_tries: int = 100,
+) -> list[tuple[int, int]]:
+    """One participant's ``(condition, repetition)`` per trial: each repetition block a
+    random permutation of ``0..n-1``; with ``no_repeat`` a block starting with the previous
+    block's last condition is redrawn (rejection, at most ``max_tries`` draws).
+
+    Raises
+    ------
+    ValueError
+        When no valid order exists (``n == 1`` shown more than once with ``no_repeat``) or
+        none was drawn in ``max_tries`` tries.
+    """
+    if no_repeat and n == 1 and repetitions > 1:
+        raise ValueError("no_repeat is impossible with one condition shown more than once")
+    out: list[tuple[int, int]] = []
+    prev: int | None = None
+    for j in range(repetitions):
+        for _ in range(max_tries):
+            perm = [int(c) for c in rng.permutation(n)]
+            if not (no_repeat and prev is not None and perm[0] == prev):
+                break
+        else:
+            raise ValueError(f"no_repeat: no valid block {j} in {max_tries} tries; raise max_tries")
+        out += [(c, j) for c in perm]
+        prev = perm[-1]
+    return out
+
+
+def participant_orders(design: StudyDesign) -> list[list[Trial]]:
+    """Every participant's trials (see the module notes)."""
+    n = len(design.stimuli)
+    pres = design.presentation
+    if pres.order == "latin":
+        seqs = latin_orders(n, participants=design.participants, repetitions=design.repetitions)
+    else:
+        children = seed_stages(design.seed)["order"].spawn(design.participants)
+        seqs = []
+        for p in range(design.participants):
+            try:
+                seqs.append(
+                    shuffle_order(
+                        n,
+                        repetitions=design.repetitions,
+                        rng=np.random.default_rng(children[p]),
+                        no_repeat=pres.no_repeat,
+                        max_tries=pres.max_tries,
+                    )
+                )
+            except ValueError as err:
+                raise InputError(design.source, f"[presentation] participant {p}: {err}") from None
+    return [
+        [Trial(p, t, design.stimuli[c].blind_id, rep, c) for t, (c, rep) in enumerate(seq)]
+        for p, seq in enumerate(seqs)
+    ]
+
+
+# ----------------------------------------------------------------------------- jobs
+
+
+def frame_indices(n_source: int, n_out: int, *, fit: str = "loop") -> NDArray[np.int64]:
+    """Clip frame shown at each of ``n_out`` video frames (see the module notes)."""
+    k = np.arange(n_out, dtype=np.int64)
+    if n_source >= n_out:
+        return k
+    if fit == "loop":
+        return k % n_source
+    if fit == "hold":
+        return np.minimum(k, n_source - 1)
+    if fit == "strict":
+        raise ValueError(
+            f"the clip has {n_source} frames, the video needs {n_out} (fit = 'strict')"
+        )
+    raise ValueError(f"fit must be one of {', '.join(FIT_MODES)}, got {fit!r}")
+
+
+def _source_digest(path: str) -> str:
+    """Content checksum of a file input (or the files of a folder), for job ids."""
+    if path.startswith("builtin:"):
+        return path
+    p = Path(path)
+    if p.is_file():
+        files = [p]
+    elif p.is_dir():
+        files = sorted(q for q in p.iterdir() if q.is_file())
+    else:  # a glob pattern of frames
+        files = sorted(Path(f) for f in glob.glob(path) if Path(f).is_file())
+    if p.is_file() and p.suffix.lower() == ".gltf":
+        files += sorted(p.parent.glob("*.bin"))
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest() if files else f"unresolved:{path}"
+
+
+def stimulus_payloads(design: StudyDesign) -> list[dict[str, Any]]:
+    """One job dict per stimulus for :func:`harness.batch.run_payloads`.
+
+    The job id is ``<blind id>-<hash>``, the hash covering everything the job renders
+    (so an edited design re-renders exactly the stimuli it changes); the label is the
+    blinded file stem, so logs do not reveal conditions either.
+    """
+    video = design.video.to_dict()
+    out = []
+    for s in design.stimuli:
+        scene = json.loads(json.dumps(design.scene))
+        scene["camera"] = dict(s.camera)
+        scene["render"] |= {
+            "width": design.video.width,
+            "height": design.video.height,
+            "spp": design.video.spp,
+            "seed": design.render_seed,
+        }
+        payload = {
+            "blind_id": s.blind_id,
+            "condition": dict(s.condition),
+            "style": {"table": s.style, "base_dir": s.style_base_dir},
+            "animation": {**s.animation, "path": s.animation_path},
+            "scene": scene,
+            "video": video,
+        }
+        identity = json.loads(json.dumps(payload))
+        identity["style"].pop("base_dir")
+        identity["animation"]["path"] = _source_digest(s.animation_path)
+        digest = hashlib.sha256(
+            json.dumps(identity, sort_keys=True, separators=(",", ":")).encode()
+        ).hexdigest()
+        out.append(
+            {
+                "job_id": f"{s.blind_id}-{digest[:8]}",
+                "label": f"stim_{s.blind_id}",
+                "runner": RUNNER,
+                **payload,
+            }
+        )
+    return out
+
+
+def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> None:
+    """Runner of one stimulus job: smear, render and encode ``stim_<id>.mp4`` and
+    ``stim_<id>.png`` into ``folder``, then its ``manifest.json``."""
+    from harness.load import load_animation, parse_frame_range, source_checksum
+    from harness.render.images import write_png
+    from harness.render.mitsuba_backend import MitsubaRenderer
+    from harness.render.pipeline import build_parts
+    from harness.render.scene import camera_path, parse_scene
+    from harness.render.video import write_mp4
+    from harness.styles import build_style, parse_style
+    from smear import smear_animation
+
+    out = Path(folder)
+    label = job["label"]
+    video = job["video"]
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    a = job["animation"]
+    anim = load_animation(
+        a["path"],
+        clip=a.get("clip"),
+        fps=float(video["fps"]),
+        frames=parse_frame_range(a["frames"]) if a.get("frames") else None,
+    )
+    timings["load"] = time.perf_counter() - t
+    t = time.perf_counter()
+    spec = parse_style(
+        job["style"]["table"], source=f"stimulus {label}", base_dir=job["style"]["base_dir"]
+    )
+    res = smear_animation(anim, weights=spec.weights, style=build_style(spec, anim))
+    timings["smear"] = time.perf_counter() - t
+    n_out = int(video["n_frames"])
+    try:
+        idx = frame_indices(anim.n_frames, n_out, fit=video["fit"])
+    except ValueError as err:
+        raise InputError(anim.source, str(err)) from None
+    P = res.positions[idx]
+    X_shown = anim.X[idx]
+    t = time.perf_counter()
+    scene = parse_scene(job["scene"], source=f"stimulus {label}")
+    parts = build_parts(anim.F, anim.n_vertices, scene, anim=anim)
+    cams = camera_path(X_shown, scene.camera, aspect=scene.render.width / scene.render.height)
+    renderer = MitsubaRenderer(spec=scene, parts=parts, extent=X_shown)
+    images: list[NDArray[np.float32]] = []
+    for k in range(n_out):
+        if k == 0 or not np.array_equal(P[k], P[k - 1]):
+            renderer.set_positions(P[k])
+        renderer.set_camera(cams[k])
+        images.append(renderer.render())
+    timings["render"] = time.perf_counter() - t
+    t = time.perf_counter()
+    mp4, png = f"stim_{job['blind_id']}.mp4", f"stim_{job['blind_id']}.png"
+    write_mp4(
+        out / mp4, images, fps=float(video["fps"]), crf=float(video["crf"]), preset=video["preset"]
+    )
+    write_png(out / png, images[n_out // 2], background=(1.0, 1.0, 1.0))
+    timings["encode"] = time.perf_counter() - t
+    manifest = base_manifest("stimulus")
+    manifest.update(
+        {
+            "job": job,
+            "render_seed": scene.render.seed,
+            "variant": renderer.choice.variant,
+            "variant_reason": renderer.choice.reason,
+            "input": {
+                "source": anim.source,
+                "sha256": source_checksum(anim),
+                "clip": anim.clip,
+                "frames": anim.n_frames,
+                "vertices": anim.n_vertices,
+            },
+            "frames_shown": idx.tolist(),
+            "poster_frame": n_out // 2,
+            "timings_s": timings,
+            "outputs": {mp4: _sha256(out / mp4), png: _sha256(out / png)},
+        }
+    )
+    write_json(out / "manifest.json", manifest)
+
+
+# ----------------------------------------------------------------------------- the run
+
+
+@dataclass
+class StimuliResult:
+    """What :func:`generate_stimuli` made."""
+
+    out_dir: Path
+    design: StudyDesign
+    outcomes: list[JobOutcome]
+    orders: list[list[Trial]]
+    seconds: float
+
+    @property
+    def failed(self) -> list[JobOutcome]:
+        return [o for o in self.outcomes if o.status == "failed"]
+
+    def summary(self) -> str:
+        """A few lines for the command line."""
+        done = sum(o.status == "done" for o in self.outcomes)
+        skipped = sum(o.status == "skipped" for o in self.outcomes)
+        lines = [
+            f"study {self.design.name}: {len(self.design.stimuli)} stimuli "
+            f"({done} rendered, {skipped} already done, {len(self.failed)} failed), "
+            f"{self.design.participants} participants x "
+            f"{len(self.design.stimuli) * self.design.repetitions} trials, "
+            f"{self.seconds:.1f} s",
+            f"stimuli in {self.out_dir / 'stimuli'}, key in {self.out_dir / 'manifest.csv'}",
+        ]
+        lines += [f"FAILED {o.label} ({o.job_id}): {o.error}" for o in self.failed]
+        return "\n".join(lines)
+
+
+def generate_stimuli(
+    design_path: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    *,
+    workers: int = 1,
+    scheduler: Any = None,
+    force: bool = False,
+    progress: bool = False,
+) -> StimuliResult:
+    """Render every stimulus of a design (resumable) and write the study folder.
+
+    Parameters
+    ----------
+    design_path : path-like
+        The design TOML file (see the module notes).
+    out_dir : path-like
+        Study folder; finished stimuli found there are not rendered again.
+    workers : int
+        Local worker processes (0: in this process); ignored with ``scheduler``.
+    scheduler : str or distributed.Client, optional
+        Dask scheduler address or client.
+    force : bool
+        Render every stimulus again.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    StimuliResult
+
+    Raises
+    ------
+    InputError
+        A bad design (nothing is rendered then).
+    """
+    t0 = time.perf_counter()
+    design = load_design(design_path)
+    orders = participant_orders(design)  # before rendering: bad orders fail fast
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    payloads = stimulus_payloads(design)
+    t_jobs = time.perf_counter()
+    outcomes = run_payloads(
+        payloads,
+        out,
+        workers=workers,
+        scheduler=scheduler,
+        force=force,
+        progress=progress,
+        name=design.name,
+    )
+    jobs_s = time.perf_counter() - t_jobs
+    rows, variants = _collect(design, payloads, out)
+    _write_text(out / "manifest.csv", _csv_text(rows))
+    _write_orders(out / "orders", orders, design)
+    _write_text(out / "design.json", json.dumps(design.resolved, indent=2) + "\n")
+    manifest = base_manifest("stimuli")
+    stages = seed_stages(design.seed)
+    design_file = Path(design_path)
+    manifest.update(
+        {
+            "design": {
+                "source": str(design_file.resolve()),
+                "sha256": _sha256(design_file),
+                "name": design.name,
+            },
+            "seed": design.seed,
+            "seed_stages": {
+                k: {"entropy": str(ss.entropy), "spawn_key": list(ss.spawn_key)}
+                for k, ss in stages.items()
+            },
+            "render_seed": design.render_seed,
+            "blinding": {
+                "method": "HMAC-SHA256 of the canonical condition JSON",
+                "key": "32 bytes from the 'blind' seed stage (not written)",
+                "id_hex_digits": BLIND_ID_LENGTH,
+            },
+            "order": dataclasses.asdict(design.presentation),
+            "stimuli": len(design.stimuli),
+            "participants": design.participants,
+            "repetitions": design.repetitions,
+            "variants": sorted(variants),
+            "jobs": [
+                {"job_id": o.job_id, "status": o.status, "seconds": o.seconds, "error": o.error}
+                for o in outcomes
+            ],
+            "timings_s": {"jobs": jobs_s, "total": time.perf_counter() - t0},
+            "outputs": ["stimuli/", "manifest.csv", "orders/", "design.json"],
+        }
+    )
+    write_json(out / "manifest.json", manifest)
+    result = StimuliResult(
+        out_dir=out,
+        design=design,
+        outcomes=outcomes,
+        orders=orders,
+        seconds=time.perf_counter() - t0,
+    )
+    log.debug("%s", result.summary())
+    return result
+
+
+def _collect(
+    design: StudyDesign, payloads: list[dict[str, Any]], out: Path
+) -> tuple[list[dict[str, Any]], set[str]]:
+    """Link finished stimuli into ``stimuli/`` and build the ``manifest.csv`` rows."""
+    stim_dir = out / "stimuli"
+    stim_dir.mkdir(exist_ok=True)
+    wanted = {s.video for s in design.stimuli} | {s.poster for s in design.stimuli}
+    for f in stim_dir.glob("stim_*"):  # stale stimuli of an earlier design
+        if f.name not in wanted:
+            f.unlink()
+    rows = []
+    variants: set[str] = set()
+    for s, p in zip(design.stimuli, payloads, strict=True):
+        job_dir = out / "jobs" / p["job_id"]
+        done = job_done(out, p["job_id"])
+        sums = {}
+        for name in (s.video, s.poster):
+            dest = stim_dir / name
+            dest.unlink(missing_ok=True)
+            if done:
+                _link_or_copy(job_dir / name, dest)
+                sums[name] = _sha256(dest)
+        anim_sha = ""
+        if done:
+            jm = json.loads((job_dir / "manifest.json").read_text())
+            variants.add(str(jm.get("variant", "")))
+            anim_sha = jm.get("input", {}).get("sha256", "")
+        a = s.animation
+        rows.append(
+            {
+                "blind_id": s.blind_id,
+                "video": s.video,
+                "poster": s.poster,
+                "condition": s.index,
+                "style": s.style_name,
+                "intensity": repr(s.intensity),
+                "animation": s.animation_name,
+                "camera": s.camera_name,
+                "stepped": s.stepped,
+                "factors": ";".join(s.condition),
+                "style_json": _compact(s.style),
+                "animation_source": a["source"],
+                "animation_clip": "" if a.get("clip") is None else a["clip"],
+                "animation_frames": a.get("frames") or "",
+                "animation_sha256": anim_sha,
+                "camera_json": _compact(s.camera),
+                "n_frames": design.video.n_frames,
+                "width": design.video.width,
+                "height": design.video.height,
+                "fps": repr(design.video.fps),
+                "mp4_sha256": sums.get(s.video, ""),
+                "png_sha256": sums.get(s.poster, ""),
+                "job_id": p["job_id"],
+                "status": "done" if done else "failed",
+            }
+        )
+    return rows, variants
+
+
+def _write_orders(folder: Path, orders: list[list[Trial]], design: StudyDesign) -> None:
+    folder.mkdir(exist_ok=True)
+    for f in folder.glob("participant_*.csv"):
+        f.unlink()
+    width = max(3, len(str(design.participants - 1)))
+    for p, trials in enumerate(orders):
+        rows = [
+            {
+                "participant": t.participant,
+                "trial": t.trial,
+                "blind_id": t.blind_id,
+                "repetition": t.repetition,
+                "video": f"stim_{t.blind_id}.mp4",
+                "poster": f"stim_{t.blind_id}.png",
+            }
+            for t in trials
+        ]
+        _write_text(folder / f"participant_{p:0{width}d}.csv", _csv_text(rows))
+
+
+def _compact(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"))
+
+
+def _csv_text(rows: list[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _link_or_copy(src: Path, dest: Path) -> None:
+    try:
+        os.link(src, dest)
+    except OSError:
+        shutil.copyfile(src, dest)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
