@@ -489,6 +489,35 @@ def stimuli_cmd(
 
 
 @main.command()
+@click.argument("suite", metavar="[SUITE]", required=False, type=click.Path(dir_okay=False))
+@click.option(
+    "--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Report folder."
+)
+@click.option(
+    "--update-golden", is_flag=True, help="Rewrite the goldens instead of comparing (review!)."
+)
+@click.option(
+    "--golden-dir",
+    type=click.Path(file_okay=False),
+    help="Golden folder (default: the suite's golden_dir).",
+)
+def regress(suite: str | None, out_dir: str, update_golden: bool, golden_dir: str | None) -> None:
+    """Nightly render regression: SUITE (default experiments/regress_suite.toml) against its
+    goldens; writes OUT/report.html and OUT/summary.json; exit status 1 on any regression."""
+    from harness.regress import DEFAULT_SUITE, run_regression
+
+    report = run_regression(
+        Path(suite) if suite else DEFAULT_SUITE,
+        out_dir,
+        update_golden=update_golden,
+        golden_dir=golden_dir,
+        progress=sys.stderr.isatty(),
+    )
+    click.echo(report.format_summary())
+    sys.exit(report.exit_code)
+
+
+@main.command()
 @click.option(
     "--out", "out_dir", default="renders/demo", show_default=True, type=click.Path(file_okay=False)
 )

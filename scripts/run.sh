@@ -2,7 +2,7 @@
 # One-command set-up and run on a fresh Debian/Ubuntu machine with Python 3.11+.
 #
 #   bash scripts/run.sh demo    install, then run the main job (smear demo) on the built-ins
-#   bash scripts/run.sh test    install, then run ruff and the test suite
+#   bash scripts/run.sh test    install, then run ruff, mypy, the tests and the render regression
 #
 # Creates (or reuses) the virtual environment .venv in the repository; installs libLLVM 19
 # with apt-get when possible (Mitsuba's llvm_ad_rgb variant needs libLLVM >= 17).
@@ -69,6 +69,10 @@ PY
     rm -f "$report"
     if [ "$status" -ne 0 ]; then exit "$status"; fi
     if [ "${ran:-0}" -le 0 ]; then echo "error: no test ran" >&2; exit 1; fi
+    # The nightly CPU render regression against its goldens (exit 1 on any regression).
+    regress_out=$(mktemp -d)
+    .venv/bin/smear regress --out "$regress_out"
+    rm -rf "$regress_out"
     ;;
   *)
     echo "usage: bash scripts/run.sh demo|test [args]" >&2
