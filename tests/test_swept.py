@@ -1,0 +1,322 @@
+"""Swept-volume baseline (paper Sec. 3, Fig. 6c): analytic boxes, rigidity, closed surfaces.
+
+Tolerances are in grid cells ``h``. Marching cubes puts each vertex on a grid edge that
+crosses the surface, so a vertex is within one cell of the swept surface; on a planar face
+the clamped distance is linear along grid edges and the vertex is exact, so only the edges
+of a box lose volume, a chamfer of at most ``h^2 / 2`` per unit length (a cell on both
+faces); the tolerance below doubles that.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import igl
+import numpy as np
+import pytest
+
+from harness.procedural import capsule_bend_translate, thrown_object
+from harness.swept import (
+    SweptResult,
+    default_steps,
+    grid_cell,
+    rigid_transform,
+    rigidity_residual,
+    subframe_poses,
+    subframe_rigid_transforms,
+    swept_baseline,
+    swept_volume_deforming,
+    swept_volume_rigid,
+)
+from smear.animation import AnimatedMesh
+
+ASSETS = Path(__file__).resolve().parents[2] / "shared" / "assets"
+KNIGHT = ASSETS / "KayKit_Knight" / "Knight.glb"
+
+_FWN = igl.SignedDistanceType.SIGNED_DISTANCE_TYPE_FAST_WINDING_NUMBER
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _box(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closed, outward-oriented box: corner ``4x + 2y + z`` for ``x, y, z`` in {0, 1}."""
+    corners = np.stack(np.meshgrid(*zip(lo, hi, strict=True), indexing="ij"), axis=-1)
+    F = np.array(
+        [
+            [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+            [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],
+        ],
+        dtype=np.int64,
+    )  # fmt: skip
+    return corners.reshape(8, 3).astype(np.float64), F
+
+
+def _anim(X: np.ndarray, F: np.ndarray, part_ids: np.ndarray | None = None) -> AnimatedMesh:
+    T = X.shape[0]
+    return AnimatedMesh(X=X, F=F, fps=24.0, times=np.arange(T) / 24.0, rest=X[0], part_ids=part_ids)
+
+
+def _volume(V: np.ndarray, F: np.ndarray) -> float:
+    return float(np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6)
+
+
+def _is_closed(F: np.ndarray) -> bool:
+    """Every directed edge once and its reverse once: closed, manifold-edged, oriented."""
+    E = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    n = int(F.max()) + 1
+    key = E[:, 0] * n + E[:, 1]
+    return bool(np.unique(key).size == key.size and np.isin(E[:, 1] * n + E[:, 0], key).all())
+
+
+def _box_sdf(P: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    q = np.abs(P - (lo + hi) / 2) - (hi - lo) / 2
+    return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+
+
+def _rotation_z(theta: float) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _max_step(P: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(P, axis=0), axis=2).max())
+
+
+D = 0.3  # translation of the cube per frame
+FRAME = 2
+
+
+@pytest.fixture(scope="module")
+def cube() -> AnimatedMesh:
+    """Unit cube centred at the origin at frame 2, moving +x by ``D`` per frame."""
+    V, F = _box(np.full(3, -0.5), np.full(3, 0.5))
+    X = np.stack([V + np.array([(t - FRAME) * D, 0.0, 0.0]) for t in range(5)])
+    return _anim(X, F)
+
+
+@pytest.fixture(scope="module")
+def spinning_bar() -> AnimatedMesh:
+    """A 1.2 x 0.4 x 0.3 bar spinning about +z by 0.35 rad per frame (rigid)."""
+    V, F = _box(np.array([-0.6, -0.2, -0.15]), np.array([0.6, 0.2, 0.15]))
+    X = np.stack([V @ _rotation_z(0.35 * t).T for t in range(5)])
+    return _anim(X, F)
+
+
+# --------------------------------------------------------------------------- rigid fits
+
+
+def test_rigid_transform_recovers_rotation_and_excludes_reflections():
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(30, 3))
+    R = _rotation_z(0.7) @ np.array([[1.0, 0, 0], [0, np.cos(0.4), -np.sin(0.4)],
+                                     [0, np.sin(0.4), np.cos(0.4)]])  # fmt: skip
+    M = rigid_transform(A, A @ R.T + [1.0, -2.0, 0.5])
+    np.testing.assert_allclose(M[:3, :3], R, atol=1e-12)
+    np.testing.assert_allclose(M[:3, 3], [1.0, -2.0, 0.5], atol=1e-12)
+    np.testing.assert_array_equal(M[3], [0, 0, 0, 1])
+    mirrored = rigid_transform(A, A * [-1.0, 1.0, 1.0])
+    assert np.linalg.det(mirrored[:3, :3]) == pytest.approx(1.0)
+
+
+def test_rigidity_residual_zero_for_rigid_positive_for_deforming(spinning_bar):
+    assert rigidity_residual(spinning_bar.X) < 1e-12
+    thrown = thrown_object(n_frames=8, resolution=16)
+    assert rigidity_residual(thrown.X) < 1e-6
+    capsule = capsule_bend_translate(n_frames=12, resolution=12)
+    assert rigidity_residual(capsule.X[4:7]) > 1e-3
+    scale = np.ones((5, 1, 3))
+    scale[:, 0, 2] += 0.1 * np.arange(5)  # growing along z
+    stretched = spinning_bar.X * scale
+    assert rigidity_residual(stretched) > 1e-3
+
+
+# --------------------------------------------------------------------------- sub-frame poses
+
+
+def test_subframe_poses_sample_the_window_uniformly_through_the_keys(cube):
+    times, P = subframe_poses(cube.X, FRAME, steps=3)
+    np.testing.assert_allclose(times, FRAME + np.arange(-3, 4) / 3)
+    np.testing.assert_array_equal(P[3], cube.X[FRAME])
+    np.testing.assert_allclose(P[[0, 6]], cube.X[[FRAME - 1, FRAME + 1]], atol=1e-12)
+    # linear motion stays linear on the Catmull-Rom trajectory
+    shift = np.broadcast_to(D * (times - FRAME)[:, None], P.shape[:2])
+    np.testing.assert_allclose(P[:, :, 0] - cube.X[FRAME, :, 0], shift, atol=1e-12)
+    # the window is clamped to the animation: frame 0 sweeps [0, 1] only
+    times0, _ = subframe_poses(cube.X, 0, steps=2)
+    np.testing.assert_allclose(times0, [0.0, 0.5, 1.0])
+    times_last, _ = subframe_poses(cube.X, 4, steps=2)
+    np.testing.assert_allclose(times_last, [3.0, 3.5, 4.0])
+
+
+@pytest.mark.parametrize("name", ["cube", "spinning_bar", "capsule"])
+def test_default_steps_move_at_most_one_cell_per_step(name, request):
+    anim = (
+        capsule_bend_translate(n_frames=12) if name == "capsule" else request.getfixturevalue(name)
+    )
+    f = 5 if name == "capsule" else FRAME
+    cell = grid_cell(anim.X, f, grid_res=40)
+    s = default_steps(anim.X, f, cell=cell)
+    assert _max_step(subframe_poses(anim.X, f, steps=s)[1]) <= cell * (1 + 1e-9)
+    assert s == 1 or _max_step(subframe_poses(anim.X, f, steps=s - 1)[1]) > cell  # no more
+    # for rigid keys, the rigid fits follow the same poses (the spline blend of a rotation
+    # is not quite rigid: a small fraction of a cell)
+    if name != "capsule":
+        M = np.stack(subframe_rigid_transforms(anim.X, f, steps=s))
+        moved = np.einsum("kij,nj->kni", M[:, :3, :3], anim.X[f]) + M[:, None, :3, 3]
+        P = subframe_poses(anim.X, f, steps=s)[1]
+        np.testing.assert_allclose(moved, P, atol=0.05 * cell)
+        assert _max_step(moved) <= 1.05 * cell
+
+
+# --------------------------------------------------------------------------- analytic box
+
+
+@pytest.mark.parametrize(
+    ("method", "grid_res"),
+    [("rigid", 32), ("deforming", 32), ("deforming", 48), ("deforming-exact", 32)],
+)
+def test_translating_cube_sweeps_the_analytic_box(cube, method, grid_res):
+    lo, hi = np.array([-0.5 - D, -0.5, -0.5]), np.array([0.5 + D, 0.5, 0.5])
+    if method == "rigid":
+        V, F = swept_volume_rigid(cube.X, cube.F, FRAME, grid_res=grid_res)
+    else:
+        tol = 0.0 if method == "deforming-exact" else 0.25
+        V, F = swept_volume_deforming(cube.X, cube.F, FRAME, grid_res=grid_res, affine_tol=tol)
+    h = grid_cell(cube.X, FRAME, grid_res=grid_res)
+    assert h == pytest.approx((1 + 2 * D) / grid_res)
+    assert _is_closed(F)
+    edge_length = 4 * (hi - lo).sum()
+    assert abs(_volume(V, F) - np.prod(hi - lo)) <= h**2 * edge_length
+    assert np.abs(_box_sdf(V, lo, hi)).max() <= h  # one-sided Hausdorff to the box surface
+    np.testing.assert_allclose(V.min(axis=0), lo, atol=h)
+    np.testing.assert_allclose(V.max(axis=0), hi, atol=h)
+
+
+# --------------------------------------------------------------------------- rigid vs deforming
+
+
+def test_spinning_bar_is_rigid_and_both_paths_agree(spinning_bar):
+    f = FRAME
+    res = swept_baseline(spinning_bar, f, grid_res=32)
+    assert isinstance(res, SweptResult)
+    assert res.method == "rigid" and res.grid_res == 32 and res.seconds > 0
+    h = grid_cell(spinning_bar.X, f, grid_res=32)
+    assert res.steps == default_steps(spinning_bar.X, f, cell=h)
+    V2, F2 = swept_volume_deforming(spinning_bar.X, spinning_bar.F, f, grid_res=32)
+    assert _is_closed(res.F) and _is_closed(F2)
+    # both contain every keyframe of the window, to within a cell
+    for k in (f - 1, f, f + 1):
+        for V, F in ((res.V, res.F), (V2, F2)):
+            S = igl.signed_distance(spinning_bar.X[k], V, F, sign_type=_FWN)[0]
+            assert S.max() <= h
+    # same volume to within the chamfer of both: 2 cells deep along the bar's 8 long edges
+    length = 8 * 1.2 + 8 * 0.4
+    assert abs(_volume(res.V, res.F) - _volume(V2, F2)) <= 2 * h**2 * length
+    # and the same surface: each one's vertices within a cell of the other
+    for Va, (Vb, Fb) in ((res.V, (V2, F2)), (V2, (res.V, res.F))):
+        assert np.sqrt(igl.point_mesh_squared_distance(Va, Vb, Fb)[0]).max() <= 1.5 * h
+
+
+@pytest.mark.parametrize("affine_tol", [0.0, 0.25])
+def test_sweep_contains_every_subframe_pose(spinning_bar, affine_tol):
+    """Both deforming variants (pose by pose, and one grid through affine maps)."""
+    X, F = spinning_bar.X, spinning_bar.F
+    V, SF = swept_volume_deforming(X, F, FRAME, grid_res=32, affine_tol=affine_tol)
+    h = grid_cell(X, FRAME, grid_res=32)
+    _, P = subframe_poses(X, FRAME, steps=default_steps(X, FRAME, cell=h))
+    centroids = P[:, F].mean(axis=2)  # (K,m,3)
+    points = np.concatenate([P.reshape(-1, 3), centroids.reshape(-1, 3)])
+    assert igl.signed_distance(points, V, SF, sign_type=_FWN)[0].max() <= h
+
+
+def test_skinned_capsule_is_deforming_closed_and_contains_the_frame():
+    anim = capsule_bend_translate(n_frames=12, resolution=12)
+    f = 5
+    res = swept_baseline(anim, f, grid_res=40)
+    assert res.method == "deforming"
+    assert _is_closed(res.F)
+    assert _volume(res.V, res.F) > 0
+    h = grid_cell(anim.X, f, grid_res=40)
+    for k in (f - 1, f, f + 1):
+        S = igl.signed_distance(anim.X[k], res.V, res.F, sign_type=_FWN)[0]
+        assert S.max() <= h
+    # the sweep is longer than the frame along the motion (+x)
+    assert np.ptp(res.V[:, 0]) > np.ptp(anim.X[f, :, 0]) + 2 * h
+    assert res.steps == default_steps(anim.X, f, cell=h)
+
+
+def test_open_overlapping_components_in_parts():
+    """An open box (no top), a closed box through it and a bar spinning next to them."""
+    Vo, Fo = _box(np.array([-0.5, -0.5, -0.5]), np.array([0.5, 0.5, 0.5]))
+    top = np.isin(Fo, [1, 3, 5, 7]).all(axis=1)  # z = +0.5 face
+    Fo = Fo[~top]
+    Vc, Fc = _box(np.array([-0.2, -0.2, -0.8]), np.array([0.2, 0.2, 0.8]))
+    Vb, Fb = _box(np.array([0.8, -0.1, -0.1]), np.array([1.6, 0.1, 0.1]))
+    F = np.concatenate([Fo, Fc + 8, Fb + 16])
+    parts = np.repeat(np.arange(3), 8)
+    X = []
+    for t in range(5):
+        shift = np.array([0.2 * t, 0.0, 0.0])
+        X.append(np.concatenate([Vo + shift, Vc + shift, Vb @ _rotation_z(0.2 * t).T]))
+    anim = _anim(np.stack(X), F, parts)
+    res = swept_baseline(anim, FRAME, grid_res=40)
+    assert res.method == "deforming"
+    assert _is_closed(res.F)
+    h = grid_cell(anim.X, FRAME, grid_res=40)
+    S = igl.signed_distance(anim.X[FRAME], res.V, res.F, sign_type=_FWN)[0]
+    assert S.max() <= h
+    # the open box is swept as the solid it almost encloses (winding number > 1/2 inside)
+    centre = np.array([[0.2 * FRAME, 0.35, 0.0]])
+    assert igl.fast_winding_number(res.V, res.F, centre)[0] > 0.5
+
+
+def test_cavities_are_filled_unless_asked_not_to(cube):
+    Vo, Fo = _box(np.full(3, -0.5), np.full(3, 0.5))
+    Vi, Fi = _box(np.full(3, -0.3), np.full(3, 0.3))
+    F = np.concatenate([Fo, Fi[:, ::-1] + 8])  # a hollow box: inner wall facing inwards
+    V = np.concatenate([Vo, Vi])
+    X = np.stack([V + np.array([(t - FRAME) * 0.1, 0.0, 0.0]) for t in range(5)])
+    kept = swept_volume_deforming(X, F, FRAME, grid_res=40, fill_cavities=False)
+    filled = swept_volume_deforming(X, F, FRAME, grid_res=40)
+    h = grid_cell(X, FRAME, grid_res=40)
+    outer = 1.2 * 1.0 * 1.0
+    cavity = 0.4 * 0.6 * 0.6  # the part of the cavity inside every pose
+    edges = 4 * (1.2 + 2.0) + 4 * (0.4 + 1.2)
+    assert abs(_volume(*filled) - outer) <= h**2 * edges
+    assert abs(_volume(*kept) - (outer - cavity)) <= h**2 * edges
+    assert _is_closed(filled[1]) and _is_closed(kept[1])
+
+
+# --------------------------------------------------------------------------- the Knight
+
+
+@pytest.mark.slow
+@pytest.mark.assets
+@pytest.mark.skipif(not KNIGHT.exists(), reason="needs ../shared/assets/KayKit_Knight")
+def test_knight_frame_at_128_within_time_budget():
+    from harness.load import load_animation
+
+    anim = load_animation(KNIGHT, clip="2H_Melee_Attack_Spin")
+    t0 = time.perf_counter()
+    res = swept_baseline(anim, 30, grid_res=128)
+    seconds = time.perf_counter() - t0
+    print(f"Knight frame 30 swept volume at 128^3: {seconds:.2f}s, {res.F.shape[0]} triangles")
+    assert res.method == "deforming"
+    assert seconds <= 10.0  # target 5 s on 2 cores, 2x margin
+    assert _is_closed(res.F)
+    h = grid_cell(anim.X, 30, grid_res=128)
+    S = igl.signed_distance(anim.X[30], res.V, res.F, sign_type=_FWN)[0]
+    assert np.mean(S <= h) > 0.99  # thin blade edges, spike tips and the cape are lost
+
+
+def test_bad_inputs_are_rejected(cube):
+    with pytest.raises(ValueError, match="frame 5 outside"):
+        swept_baseline(cube, 5, grid_res=16)
+    with pytest.raises(ValueError, match="parts must have shape"):
+        swept_volume_deforming(cube.X, cube.F, FRAME, grid_res=16, parts=np.zeros(3))
+    with pytest.raises(ValueError, match="steps must be"):
+        subframe_poses(cube.X, FRAME, steps=0)
+    with pytest.raises(ValueError, match="point sets"):
+        rigid_transform(np.zeros((4, 3)), np.zeros((5, 3)))
