@@ -298,7 +298,9 @@ def run_batch(
         }
     )
     write_json(out / "run.json", run_info)
-    payloads = [j.to_dict() for j in config.jobs]
+    # Longest jobs first (swept volumes are the slowest by far): with several workers the
+    # short ones then fill in around them instead of one long job finishing last alone.
+    payloads = sorted((j.to_dict() for j in config.jobs), key=lambda p: p["kind"] != "swept")
     t_jobs = time.perf_counter()
     outcomes = run_payloads(
         payloads,

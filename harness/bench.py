@@ -140,3 +140,54 @@ def format_report(rows: list[dict[str, Any]]) -> str:
         "peak <= 3x positions"
     )
     return "\n".join(lines)
+
+
+def run_batch_bench(
+    *, workers: tuple[int, ...] = (1, 2), config: Path | None = None
+) -> dict[str, Any]:
+    """Jobs-phase seconds of the 16-job throughput config for each worker count.
+
+    Each run starts from an empty folder; the jobs phase (from the first job submitted to
+    the last one finished, worker start-up included) is timed by the runner itself, the
+    tables and plots written afterwards are reported apart.
+    """
+    import json
+    import tempfile
+
+    from harness.batch import run_batch
+    from harness.runconfig import load_run_config
+
+    cfg_path = (
+        config or Path(__file__).resolve().parents[1] / "experiments" / "batch_throughput.toml"
+    )
+    cfg = load_run_config(cfg_path)
+    result: dict[str, Any] = {"config": str(cfg_path), "jobs": len(cfg.jobs), "runs": []}
+    for w in workers:
+        with tempfile.TemporaryDirectory() as tmp:
+            outcomes = run_batch(cfg, tmp, workers=w)
+            t = json.loads((Path(tmp) / "timing.json").read_text())
+            failed = sum(o.status == "failed" for o in outcomes)
+            result["runs"].append(
+                {
+                    "workers": w,
+                    "jobs_phase_s": t["jobs_phase_s"],
+                    "combine_s": t["combine_s"],
+                    "failed": failed,
+                }
+            )
+    base = result["runs"][0]["jobs_phase_s"]
+    for r in result["runs"]:
+        r["speedup"] = base / r["jobs_phase_s"]
+    return result
+
+
+def format_batch_report(r: dict[str, Any]) -> str:
+    lines = [f"batch throughput: {r['jobs']} jobs of {r['config']}"]
+    for run in r["runs"]:
+        lines.append(
+            f"  {run['workers']} worker(s): jobs phase {run['jobs_phase_s']:.1f} s "
+            f"({r['jobs'] / run['jobs_phase_s']:.2f} jobs/s, {run['speedup']:.2f}x), "
+            f"tables and plots {run['combine_s']:.1f} s, {run['failed']} failed"
+        )
+    lines.append("target: 2 workers >= 1.8x one worker")
+    return "\n".join(lines)

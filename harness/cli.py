@@ -538,6 +538,9 @@ def demo(out_dir: str, quick: bool) -> None:
 )
 @click.option("--assets", type=click.Path(file_okay=False), help="Folder of the shared assets.")
 @click.option("--render", "with_render", is_flag=True, help="Also benchmark Mitsuba rendering.")
+@click.option(
+    "--batch", "with_batch", is_flag=True, help="Also benchmark batch throughput (1 vs 2 workers)."
+)
 @click.option("--variant", help="Mitsuba variant for --render.")
 def bench(
     quick: bool,
@@ -545,6 +548,7 @@ def bench(
     json_path: str | None,
     assets: str | None,
     with_render: bool,
+    with_batch: bool,
     variant: str | None,
 ) -> None:
     """Time the weights pre-process and stylize+stretch; measure peak memory."""
@@ -558,6 +562,12 @@ def bench(
 
         render_result = run_render_bench(quick=quick, variant=variant)
         click.echo(format_render_report(render_result))
+    batch_result = None
+    if with_batch:
+        from harness.bench import format_batch_report, run_batch_bench
+
+        batch_result = run_batch_bench()
+        click.echo(format_batch_report(batch_result))
     if json_path:
         from harness.manifest import base_manifest, write_json
 
@@ -565,6 +575,8 @@ def bench(
         data["results"] = rows
         if render_result is not None:
             data["render"] = render_result
+        if batch_result is not None:
+            data["batch"] = batch_result
         write_json(json_path, data)
 
 
