@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+import tomllib
+from pathlib import Path
+from typing import Any
 
 
 class InputError(ValueError):
@@ -12,3 +15,15 @@ class InputError(ValueError):
         self.path = os.fspath(path)
         self.problem = problem
         super().__init__(f"{self.path}: {problem}")
+
+
+def read_toml(path: str | os.PathLike[str], *, what: str) -> dict[str, Any]:
+    """The table of a TOML file; a missing file or invalid TOML is an :class:`InputError`
+    naming the file (``what`` says which kind of file, e.g. ``"style file"``)."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(p, f"{what} not found")
+    try:
+        return tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise InputError(p, f"invalid TOML: {err}") from None

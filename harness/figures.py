@@ -27,7 +27,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,7 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from harness.errors import InputError
+from harness.errors import InputError, read_toml
 from harness.load import load_animation, parse_frame_range
 from harness.render.scene import SceneSpec, parse_scene
 from harness.styles import StyleSpec, build_style, parse_style
@@ -91,12 +90,7 @@ class FigureSpec:
 def load_figure(path: str | Path) -> FigureSpec:
     """Read a figure config; errors name the file and the key."""
     p = Path(path)
-    if not p.is_file():
-        raise InputError(p, "figure config not found")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise InputError(p, f"invalid TOML: {err}") from None
+    data = read_toml(p, what="figure config")
     for key in data:
         if key not in _TOP:
             raise InputError(p, f"unknown key {key!r} (allowed: {', '.join(sorted(_TOP))})")

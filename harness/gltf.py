@@ -139,6 +139,24 @@ _HANDLED_EXTENSIONS = frozenset({"KHR_mesh_quantization"})
 _MAX_CHUNK_ELEMENTS = 2_000_000  # frames x vertices blended at once while skinning
 
 
+def decode_data_uri(uri: str) -> tuple[bytes, str]:
+    """Bytes and media type of a ``data:`` URI (base64 or percent-encoded).
+
+    Raises
+    ------
+    ValueError
+        On a malformed payload.
+    """
+    header, _, payload = uri.partition(",")
+    media = header[5:].split(";")[0]
+    try:
+        if header.endswith(";base64"):
+            return base64.b64decode(payload, validate=True), media
+        return urllib.parse.unquote_to_bytes(payload), media
+    except binascii.Error as exc:
+        raise ValueError(str(exc)) from None
+
+
 @dataclass(frozen=True)
 class ClipInfo:
     """One animation clip of a glTF file.
@@ -221,13 +239,9 @@ class _Document:
         elif not isinstance(uri, str):
             raise self.fail(f"buffers[{index}] has a uri that is not a string")
         elif uri.startswith("data:"):
-            header, _, payload = uri.partition(",")
             try:
-                if header.endswith(";base64"):
-                    data = base64.b64decode(payload, validate=True)
-                else:
-                    data = urllib.parse.unquote_to_bytes(payload)
-            except (binascii.Error, ValueError) as exc:
+                data, _ = decode_data_uri(uri)
+            except ValueError as exc:
                 raise self.fail(f"buffers[{index}] has a malformed data URI ({exc})") from exc
             where = "its data URI"
         else:

@@ -5,10 +5,12 @@ from __future__ import annotations
 import datetime as _dt
 import importlib.metadata
 import json
+import math
 import os
 import platform
 import subprocess
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -61,17 +63,24 @@ def git_commit() -> str | None:
     return head + ("+dirty" if dirty else "")
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+def jsonable(value: Any, *, strict: bool = False) -> Any:
+    """``value`` with numpy scalars/arrays, paths and tuples turned into JSON types.
+
+    With ``strict``, non-finite floats become the strings ``"nan"``, ``"inf"``, ``"-inf"``
+    (JSON has no literal for them).
+    """
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v, strict=strict) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
+        return [jsonable(v, strict=strict) for v in value]
     if isinstance(value, np.ndarray):
-        return value.tolist()
+        return jsonable(value.tolist(), strict=strict)
+    if isinstance(value, np.generic):
+        value = value.item()
     if isinstance(value, Path):
         return str(value)
+    if strict and isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
     return value
 
 
@@ -91,5 +100,5 @@ def write_json(path: str | os.PathLike[str], data: dict[str, Any]) -> None:
     """Write JSON atomically (temporary file, then rename)."""
     p = Path(path)
     tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n")
+    tmp.write_text(json.dumps(jsonable(data), indent=2, sort_keys=False) + "\n")
     os.replace(tmp, p)

@@ -96,6 +96,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.errors import InputError
+from harness.manifest import jsonable
 from harness.styles import StyleSpec, parse_style
 
 log = logging.getLogger(__name__)
@@ -172,7 +173,7 @@ class RegressionCase:
             "view": self.view,
             "frames": list(self.frames),
             "views": self.views,
-            "scene": _jsonable(self.scene.to_dict()),
+            "scene": jsonable(self.scene.to_dict()),
             "variant": variant,
         }
 
@@ -475,7 +476,7 @@ class CaseResult:
             "timings": {k: round(v, 4) for k, v in self.timings.items()},
             "failed_checks": [c.name for c in self.failed_checks],
             "checks": [c.to_dict() for c in self.checks],
-            "settings": _jsonable(self.settings),
+            "settings": jsonable(self.settings),
         }
 
 
@@ -657,7 +658,7 @@ def run_regression(
         html=out / "report.html",
         summary_json=out / "summary.json",
     )
-    write_json(report.summary_json, _jsonable_strict(report.to_dict()))
+    write_json(report.summary_json, _strict(report.to_dict()))
     manifest = base_manifest("regress")
     manifest.update(
         {
@@ -669,7 +670,7 @@ def run_regression(
             "timings": {"total": seconds, **{c.name: c.seconds for c in results}},
         }
     )
-    write_json(out / "manifest.json", _jsonable_strict(manifest))
+    write_json(out / "manifest.json", _strict(manifest))
     report.html.write_text(_html_report(report), encoding="utf-8")
     return report
 
@@ -891,7 +892,7 @@ def _write_golden(
     _write_npz(golden / "geometry.npz", geometry)
     for label, src in images.items():
         shutil.copyfile(src, golden / f"{label}.exr")
-    data = {"case": case.name, "settings": _jsonable(settings), "images": sorted(images)}
+    data = {"case": case.name, "settings": jsonable(settings), "images": sorted(images)}
     (golden / "case.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
 
 
@@ -911,7 +912,7 @@ def _notes(
     stored = _read_json(golden / "case.json")
     if stored is not None:
         old = _flatten(stored.get("settings", {}))
-        new = _flatten(_jsonable(settings))
+        new = _flatten(jsonable(settings))
         changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
         inputs = [k for k in changed if k == "input_checksum"]
         changed = [k for k in changed if k != "input_checksum"]
@@ -1112,30 +1113,8 @@ def _num(x: float) -> float | str:
     return x
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, Path):
-        return str(value)
-    return value
-
-
-def _jsonable_strict(value: Any) -> Any:
-    """Like :func:`_jsonable`, with non-finite floats as strings (valid JSON everywhere)."""
-    value = _jsonable(value)
-    if isinstance(value, dict):
-        return {k: _jsonable_strict(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_jsonable_strict(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return _num(value)
-    return value
+def _strict(value: Any) -> Any:
+    return jsonable(value, strict=True)
 
 
 _CSS = """

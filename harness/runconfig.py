@@ -49,13 +49,12 @@ import hashlib
 import itertools
 import json
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from harness.errors import InputError
+from harness.errors import InputError, read_toml
 from harness.styles import load_style, parse_style
 
 _TOP = {"name", "seed", "inputs", "styles", "baselines", "metrics", "render"}
@@ -134,12 +133,7 @@ def load_run_config(path: str | os.PathLike[str], *, inputs: list[str] | None = 
         Missing file, invalid TOML, unknown keys or bad values, naming the file.
     """
     p = Path(path)
-    if not p.is_file():
-        raise InputError(p, "run config not found")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise InputError(p, f"invalid TOML: {err}") from None
+    data = read_toml(p, what="run config")
     return parse_run_config(data, source=str(p), base_dir=str(p.parent), inputs=inputs)
 
 

@@ -146,7 +146,6 @@ import math
 import os
 import shutil
 import time
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -156,7 +155,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.batch import JobOutcome, job_done, run_payloads
-from harness.errors import InputError
+from harness.errors import InputError, read_toml
 from harness.manifest import base_manifest, write_json
 
 log = logging.getLogger(__name__)
@@ -350,12 +349,7 @@ def load_design(path: str | os.PathLike[str]) -> StudyDesign:
         the message names the file and the key.
     """
     p = Path(path)
-    if not p.is_file():
-        raise InputError(p, "design file not found")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise InputError(p, f"invalid TOML: {err}") from None
+    data = read_toml(p, what="design file")
     return parse_design(data, source=str(p), base_dir=str(p.resolve().parent))
 
 

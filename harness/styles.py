@@ -50,7 +50,6 @@ import importlib
 import importlib.util
 import os
 import sys
-import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -58,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from harness.errors import InputError
+from harness.errors import InputError, read_toml
 from smear import (
     AnimatedMesh,
     Clamp,
@@ -191,12 +190,7 @@ def load_style(path: str | os.PathLike[str]) -> StyleSpec:
         Missing file, invalid TOML, unknown keys, bad values.
     """
     p = Path(path)
-    if not p.is_file():
-        raise InputError(p, "style file not found")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise InputError(p, f"invalid TOML: {err}") from None
+    data = read_toml(p, what="style file")
     return parse_style(data, source=str(p), base_dir=str(p.parent))
 
 

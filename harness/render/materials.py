@@ -48,8 +48,6 @@ bilinear or nearest. ``COLOR_0`` is not multiplied in.
 
 from __future__ import annotations
 
-import base64
-import binascii
 import logging
 import math
 import os
@@ -65,7 +63,7 @@ import OpenImageIO as oiio
 from numpy.typing import ArrayLike, NDArray
 
 from harness.errors import InputError
-from harness.gltf import _Document, _is_int, _open, _read_nodes, _scene_order
+from harness.gltf import _Document, _is_int, _open, _read_nodes, _scene_order, decode_data_uri
 from harness.render.images import srgb_to_linear
 from smear.animation import AnimatedMesh
 
@@ -448,15 +446,11 @@ def _decode_image(reader: _Reader, index: int) -> Texture:
         if not isinstance(uri, str):
             raise doc.fail(f"{what} has a uri that is not a string")
         if uri.startswith("data:"):
-            header, _, payload = uri.partition(",")
             try:
-                if header.endswith(";base64"):
-                    data = base64.b64decode(payload, validate=True)
-                else:
-                    data = urllib.parse.unquote_to_bytes(payload)
-            except (binascii.Error, ValueError) as exc:
+                data, media = decode_data_uri(uri)
+            except ValueError as exc:
                 raise doc.fail(f"{what} has a malformed data URI ({exc})") from exc
-            media = header[5:].split(";")[0] or mime
+            media = media or mime
             pixels = _decode_bytes(doc, data, media, f"{what} (data URI)")
         else:
             file = doc.path.parent / urllib.parse.unquote(uri)

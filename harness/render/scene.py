@@ -47,7 +47,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -55,7 +54,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from harness.errors import InputError
+from harness.errors import InputError, read_toml
 
 FloatArray = NDArray[np.float64]
 
@@ -205,12 +204,7 @@ def load_scene(path: str | os.PathLike[str] | None) -> SceneSpec:
     if path is None:
         return SceneSpec()
     p = Path(path)
-    if not p.is_file():
-        raise InputError(p, "scene file not found")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise InputError(p, f"invalid TOML: {err}") from None
+    data = read_toml(p, what="scene file")
     try:
         return parse_scene(data, source=str(p))
     except TypeError as err:  # pragma: no cover (keys are checked first)
