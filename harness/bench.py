@@ -191,3 +191,75 @@ def format_batch_report(r: dict[str, Any]) -> str:
         )
     lines.append("target: 2 workers >= 1.8x one worker")
     return "\n".join(lines)
+
+
+def run_baseline_bench(*, quick: bool = False, repeat: int = 3) -> list[dict[str, Any]]:
+    """Seconds of the self-intersection count (100k-triangle mesh, a Knight frame) and of
+    the swept-volume baseline of one Knight frame at 128^3 (best of ``repeat``)."""
+    from harness.metrics import self_intersections
+    from harness.swept import swept_baseline
+
+    rows: list[dict[str, Any]] = []
+    big = two_bone_cylinder(n_vertices=5_000 if quick else 50_000, n_frames=3)
+    V, F = big.X[1], big.F
+    t = _best(lambda: self_intersections(V, F), repeat)
+    rows.append(
+        {
+            "measure": "self_intersections",
+            "mesh": f"cylinder {F.shape[0]} triangles",
+            "seconds": t,
+            "count": self_intersections(V, F),
+            "target_s": 2.0,
+        }
+    )
+    path = knight_path()
+    if path.is_file():
+        knight = load_animation(path, clip="2H_Melee_Attack_Spin")
+        KV, KF = knight.X[30], knight.F
+        t = _best(lambda: self_intersections(KV, KF), repeat)
+        rows.append(
+            {
+                "measure": "self_intersections",
+                "mesh": f"Knight frame 30, {KF.shape[0]} triangles",
+                "seconds": t,
+                "count": self_intersections(KV, KF),
+                "target_s": 0.2,
+            }
+        )
+        grid = 48 if quick else 128
+        res = None
+        best = float("inf")
+        for _ in range(1 if quick else repeat):
+            res = swept_baseline(knight, 30, grid_res=grid)
+            best = min(best, res.seconds)
+        assert res is not None
+        rows.append(
+            {
+                "measure": f"swept volume {grid}^3 ({res.method}, {res.steps} steps)",
+                "mesh": "Knight frame 30",
+                "seconds": best,
+                "count": res.F.shape[0],
+                "target_s": 5.0,
+            }
+        )
+    else:
+        rows.append(
+            {
+                "measure": "Knight cases",
+                "mesh": f"skipped: {path} not found",
+                "seconds": float("nan"),
+                "count": 0,
+                "target_s": float("nan"),
+            }
+        )
+    return rows
+
+
+def format_baseline_report(rows: list[dict[str, Any]]) -> str:
+    lines = ["baselines and metrics:"]
+    for r in rows:
+        lines.append(
+            f"  {r['measure']:<42} {r['mesh']:<34} {r['seconds']:7.3f} s "
+            f"(target <= {r['target_s']} s; count/faces {r['count']})"
+        )
+    return "\n".join(lines)

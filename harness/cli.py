@@ -38,6 +38,8 @@ def main(verbose: int, quiet: bool) -> None:
     """Smear frames for animated meshes (Basset, Bénard, Barla 2023)."""
     level = logging.WARNING if quiet else (logging.DEBUG if verbose > 1 else logging.INFO)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", force=True)
+    for handler in logging.getLogger().handlers:  # run logs may lower logger levels later
+        handler.setLevel(level)
 
 
 def _frames_option(value: str | None) -> tuple[int | None, int | None] | None:
@@ -541,6 +543,12 @@ def demo(out_dir: str, quick: bool) -> None:
 @click.option(
     "--batch", "with_batch", is_flag=True, help="Also benchmark batch throughput (1 vs 2 workers)."
 )
+@click.option(
+    "--baselines",
+    "with_baselines",
+    is_flag=True,
+    help="Also time self-intersections and swept volumes.",
+)
 @click.option("--variant", help="Mitsuba variant for --render.")
 def bench(
     quick: bool,
@@ -549,6 +557,7 @@ def bench(
     assets: str | None,
     with_render: bool,
     with_batch: bool,
+    with_baselines: bool,
     variant: str | None,
 ) -> None:
     """Time the weights pre-process and stylize+stretch; measure peak memory."""
@@ -562,6 +571,12 @@ def bench(
 
         render_result = run_render_bench(quick=quick, variant=variant)
         click.echo(format_render_report(render_result))
+    baseline_rows = None
+    if with_baselines:
+        from harness.bench import format_baseline_report, run_baseline_bench
+
+        baseline_rows = run_baseline_bench(quick=quick)
+        click.echo(format_baseline_report(baseline_rows))
     batch_result = None
     if with_batch:
         from harness.bench import format_batch_report, run_batch_bench
@@ -577,6 +592,8 @@ def bench(
             data["render"] = render_result
         if batch_result is not None:
             data["batch"] = batch_result
+        if baseline_rows is not None:
+            data["baselines"] = baseline_rows
         write_json(json_path, data)
 
 
