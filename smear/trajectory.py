@@ -118,6 +118,7 @@ def stretch(
     beta: FloatArray,
     *,
     frames: IntArray | None = None,
+    block: int = 8192,
 ) -> FloatArray:
     """Stretched positions ``p'_i(f) = Q(i, f, beta_i(f))``, Eq. (6).
 
@@ -130,6 +131,8 @@ def stretch(
     frames : (S,) int64 array or None
         The frame each row of ``beta`` starts from (default ``arange(T)``, ``S = T``).
         Stepped timing passes the kept frames here.
+    block : int
+        Vertices processed together (a cache-size choice; any value gives the same result).
 
     Returns
     -------
@@ -158,18 +161,30 @@ def stretch(
         raise ValueError(f"frames must lie in [0, {T})")
     out = np.empty((f_all.size, n, 3), dtype=np.float64)
     flat = X.reshape(T, 3 * n)
-    basis = np.empty((6, 3 * n))
+    oflat = out.reshape(f_all.size, 3 * n)
+    # Rows near the ends read phantom keys: build their five key frames once.
+    ends = {
+        int(f): np.stack([_phantom_frame(X, k).reshape(-1) for k in range(f - 2, f + 3)])
+        for f in np.unique(f_all)
+        if not 2 <= f <= T - 3
+    }
+    bs = min(block, n)
+    basis = np.empty((6, 3 * bs))
     basis[0] = 1.0
-    weights = np.empty((5, 3 * n))
+    weights = np.empty((5, 3 * bs))
+    # Blocks of vertices, all frames inside: a block's weights and key frames stay in cache
+    # and consecutive frames share four of their five keys.
+    for v0 in range(0, n, bs):
+        v1 = min(n, v0 + bs)
+        cols = slice(3 * v0, 3 * v1)
+        m = 3 * (v1 - v0)
+        for r, f in enumerate(f_all):
+            keys = ends[int(f)][:, cols] if int(f) in ends else flat[f - 2 : f + 3, cols]
+            _five_key_weights(beta[r, v0:v1], basis[:, :m], weights[:, :m])
+            np.einsum("mj,mj->j", weights[:, :m], keys, out=oflat[r, cols])
+    # Vertices moved by a frame or more leave the five-frame window: evaluate them exactly.
     a = np.empty(n)
     for r, f in enumerate(f_all):
-        if 2 <= f <= T - 3:
-            keys = flat[f - 2 : f + 3]
-        else:
-            keys = np.stack([_phantom_frame(X, k).reshape(-1) for k in range(f - 2, f + 3)])
-        _five_key_weights(beta[r], basis, weights)
-        np.einsum("mj,mj->j", weights, keys, out=out[r].reshape(-1))
-        # Vertices moved by a frame or more leave the five-frame window: evaluate exactly.
         far = np.flatnonzero(np.abs(beta[r], out=a) >= 1.0)
         if far.size:
             out[r, far] = trajectory_points(X, f + beta[r, far], far)

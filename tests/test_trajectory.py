@@ -116,3 +116,13 @@ def test_bad_beta_is_rejected():
         stretch(X, np.zeros((3, 2)))
     with pytest.raises(ValueError, match="NaN"):
         stretch(X, np.full((4, 2), np.nan))
+
+
+def test_vertex_blocks_do_not_change_the_result():
+    X = _curvy(T=9, n=50)
+    beta = np.random.default_rng(6).uniform(-1.5, 1.5, size=(9, 50))
+    np.testing.assert_allclose(stretch(X, beta, block=7), stretch(X, beta), atol=1e-13)
+    frames = np.array([0, 0, 2, 2, 4, 4, 6, 6, 8])
+    np.testing.assert_allclose(
+        stretch(X, beta, frames=frames, block=3), stretch(X, beta, frames=frames), atol=1e-13
+    )
