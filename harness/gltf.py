@@ -89,6 +89,7 @@ import math
 import os
 import struct
 import urllib.parse
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeGuard
@@ -996,9 +997,13 @@ def _faces(doc: _Document, prim: Json, n: int, what: str) -> IntArray | None:
     return out
 
 
-def _read_parts(doc: _Document, nodes: _Nodes, scene: list[int], skins: list[_Skin]) -> list[_Part]:
+def _scene_primitives(
+    doc: _Document, nodes: _Nodes, scene: list[int]
+) -> Iterator[tuple[int, Json, Json, Any, str]]:
+    """Every primitive of every mesh node of the scene, in part order:
+    ``(node index, node, mesh, primitive, part name)``. The one place that defines the
+    order and names of parts (the materials reader walks the same)."""
     gltf_nodes = doc.items("nodes")
-    parts: list[_Part] = []
     for n in scene:
         node = gltf_nodes[n]
         if node.get("mesh") is None:
@@ -1009,14 +1014,19 @@ def _read_parts(doc: _Document, nodes: _Nodes, scene: list[int], skins: list[_Sk
         prims = mesh.get("primitives", [])
         if not isinstance(prims, list):
             raise doc.fail(f"meshes[{mesh_index}] has malformed primitives")
+        for p, prim in enumerate(prims):
+            yield n, node, mesh, prim, f"{nodes.names[n]}/{mesh_name or f'mesh{mesh_index}'}/{p}"
+
+
+def _read_parts(doc: _Document, nodes: _Nodes, scene: list[int], skins: list[_Skin]) -> list[_Part]:
+    parts: list[_Part] = []
+    for n, node, mesh, prim, name in _scene_primitives(doc, nodes, scene):
         skin = node.get("skin")
         if skin is not None:
             doc.item("skins", skin, f"node {nodes.names[n]!r}")
-        for p, prim in enumerate(prims):
-            name = f"{nodes.names[n]}/{mesh_name or f'mesh{mesh_index}'}/{p}"
-            part = _read_part(doc, n, name, prim, mesh, node, skin, skins)
-            if part is not None:
-                parts.append(part)
+        part = _read_part(doc, n, name, prim, mesh, node, skin, skins)
+        if part is not None:
+            parts.append(part)
     return parts
 
 

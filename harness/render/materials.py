@@ -63,7 +63,15 @@ import OpenImageIO as oiio
 from numpy.typing import ArrayLike, NDArray
 
 from harness.errors import InputError
-from harness.gltf import _Document, _is_int, _open, _read_nodes, _scene_order, decode_data_uri
+from harness.gltf import (
+    _Document,
+    _is_int,
+    _open,
+    _read_nodes,
+    _scene_order,
+    _scene_primitives,
+    decode_data_uri,
+)
 from harness.render.images import srgb_to_linear
 from smear.animation import AnimatedMesh
 
@@ -271,35 +279,24 @@ def _part_materials(doc: _Document) -> list[tuple[str, Material]]:
     """
     nodes = _read_nodes(doc)
     scene = _scene_order(doc, nodes)
-    gltf_nodes = doc.items("nodes")
     reader = _Reader(doc)
     out: list[tuple[str, Material]] = []
-    for n in scene:
-        node = gltf_nodes[n]
-        if node.get("mesh") is None:
+    for _, _, _, prim, name in _scene_primitives(doc, nodes, scene):
+        # the loader's skip rules (harness.gltf._read_part), in the same order
+        if not isinstance(prim, dict) or not isinstance(prim.get("attributes"), dict):
+            raise doc.fail(f"primitive {name!r} has no attributes object")
+        if prim["attributes"].get("POSITION") is None:
             continue
-        mesh_index = node["mesh"]
-        mesh = doc.item("meshes", mesh_index, f"node {nodes.names[n]!r}")
-        mesh_name = mesh["name"] if isinstance(mesh.get("name"), str) and mesh["name"] else None
-        prims = mesh.get("primitives", [])
-        if not isinstance(prims, list):
-            raise doc.fail(f"meshes[{mesh_index}] has malformed primitives")
-        for p, prim in enumerate(prims):
-            name = f"{nodes.names[n]}/{mesh_name or f'mesh{mesh_index}'}/{p}"
-            if not isinstance(prim, dict) or not isinstance(prim.get("attributes"), dict):
-                raise doc.fail(f"primitive {name!r} has no attributes object")
-            if prim["attributes"].get("POSITION") is None:
-                continue
-            if prim.get("mode", 4) not in _TRIANGLE_MODES:
-                continue
-            index = prim.get("material")
-            if index is None:
-                out.append((name, DEFAULT_MATERIAL))
-                continue
-            if index not in reader.materials:
-                doc.item("materials", index, f"primitive {name!r}")
-                reader.materials[index] = _read_material(reader, index)
-            out.append((name, reader.materials[index]))
+        if prim.get("mode", 4) not in _TRIANGLE_MODES:
+            continue
+        index = prim.get("material")
+        if index is None:
+            out.append((name, DEFAULT_MATERIAL))
+            continue
+        if index not in reader.materials:
+            doc.item("materials", index, f"primitive {name!r}")
+            reader.materials[index] = _read_material(reader, index)
+        out.append((name, reader.materials[index]))
     return out
 
 
