@@ -127,6 +127,7 @@ def test_cameras_frame_the_animation(capsule):
     assert d > r  # outside the bounding sphere
     follow = camera_path(res.positions, TINY.camera.__class__(path="follow"))
     assert len({f.origin for f in follow}) > 1
+    np.testing.assert_allclose(follow[7].target, res.positions[7].mean(axis=0))  # the centroid
     tt = turntable_cameras(res.positions[10], TINY.camera, 4)
     dists = [np.linalg.norm(np.array(t.origin) - np.array(t.target)) for t in tt]
     np.testing.assert_allclose(dists, dists[0])

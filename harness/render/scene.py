@@ -271,16 +271,14 @@ def camera_path(frames: FloatArray, spec: CameraSpec, *, aspect: float = 1.0) ->
     """One camera per frame of ``frames`` ``(T,n,3)``.
 
     ``fixed`` frames the bounding box of the whole animation; ``follow`` keeps the same
-    distance and angles but aims at each frame's bounding-box centre (the radius is the
-    largest single-frame radius, so the subject never leaves the picture).
+    distance and angles but aims at each frame's vertex centroid (the radius is the largest
+    distance of a vertex from its frame's centroid, so the subject never leaves the picture).
     """
     X = np.asarray(frames, dtype=np.float64)
     if spec.path == "follow":
-        radius = max(bounding_sphere(X[t])[1] for t in range(X.shape[0]))
-        return [
-            frame_camera(bounding_sphere(X[t])[0], radius, spec, aspect=aspect)
-            for t in range(X.shape[0])
-        ]
+        centroids = X.mean(axis=1)
+        radius = max(float(np.linalg.norm(X - centroids[:, None], axis=2).max()), 1e-9)
+        return [frame_camera(c, radius, spec, aspect=aspect) for c in centroids]
     center, radius = bounding_sphere(X)
     pose = frame_camera(center, radius, spec, aspect=aspect)
     return [pose] * X.shape[0]
