@@ -382,20 +382,27 @@ def compare(
     click.echo(f"compared {len(panels)} panels into {out_file} ({img.shape[1]}x{img.shape[0]})")
 
 
+def _worker_options(command: Any) -> Any:
+    """``--workers`` and ``--scheduler``, shared by the commands that run batches of jobs."""
+    command = click.option(
+        "--scheduler", help="Dask distributed scheduler address (tcp://host:8786)."
+    )(command)
+    return click.option(
+        "--workers",
+        type=click.IntRange(min=0),
+        default=1,
+        show_default=True,
+        help="Local single-threaded worker processes (0: run jobs in this process).",
+    )(command)
+
+
 @main.command("run")
 @click.argument("config_file", metavar="CONFIG.toml", type=click.Path(dir_okay=False))
 @click.option(
     "--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Run folder."
 )
 @click.option("--input", "inputs", multiple=True, help="Replace the config's inputs (repeatable).")
-@click.option(
-    "--workers",
-    type=click.IntRange(min=0),
-    default=1,
-    show_default=True,
-    help="Local single-threaded worker processes (0: run jobs in this process).",
-)
-@click.option("--scheduler", help="Dask distributed scheduler address (tcp://host:8786).")
+@_worker_options
 @click.option("--force", is_flag=True, help="Redo finished jobs.")
 def run_cmd(
     config_file: str,
@@ -460,14 +467,7 @@ def figures(out_dir: str, quick: bool, only: tuple[str, ...]) -> None:
 @click.option(
     "--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Study folder."
 )
-@click.option(
-    "--workers",
-    type=click.IntRange(min=0),
-    default=1,
-    show_default=True,
-    help="Local single-threaded worker processes (0: run jobs in this process).",
-)
-@click.option("--scheduler", help="Dask distributed scheduler address (tcp://host:8786).")
+@_worker_options
 @click.option("--force", is_flag=True, help="Render every stimulus again.")
 def stimuli_cmd(
     design_file: str, out_dir: str, workers: int, scheduler: str | None, force: bool
