@@ -3,7 +3,7 @@
 Usage: python experiments/stepped.py [--quick] [--out DIR]
 """
 
-from harness.figures import run_figure_script
+from harness.workflows.figures import run_figure_script
 
 if __name__ == "__main__":
     run_figure_script("stepped")

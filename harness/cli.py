@@ -12,7 +12,7 @@ from typing import Any
 import click
 
 from harness.errors import InputError
-from harness.load import load_animation, parse_frame_range
+from harness.io.load import load_animation, parse_frame_range
 from harness.styles import StyleSpec, default_style_spec, load_style
 from smear import AnimationError, StyleError
 
@@ -77,7 +77,7 @@ def info(input_path: str, clip: str | None, fps: float | None) -> None:
     if anim.attributes:
         click.echo(f"attributes {', '.join(sorted(anim.attributes))}")
     if Path(input_path).suffix.lower() in (".gltf", ".glb"):
-        from harness.gltf import list_clips
+        from harness.io.gltf import list_clips
 
         clips = list_clips(input_path)
         click.echo(f"clips     {len(clips)}")
@@ -168,7 +168,7 @@ def bake(
     ascii_ply: bool,
 ) -> None:
     """Smear INPUT and write per-frame PLY meshes, smear.npz and manifest.json."""
-    from harness.bake import bake as run_bake
+    from harness.workflows.bake import bake as run_bake
 
     spec = _style_from_options(
         style_file,
@@ -413,8 +413,8 @@ def run_cmd(
     force: bool,
 ) -> None:
     """Run a batch of jobs (inputs x styles x baselines) with metrics; resumable."""
-    from harness.batch import format_summary, run_batch
-    from harness.runconfig import load_run_config
+    from harness.workflows.batch import format_summary, run_batch
+    from harness.workflows.runconfig import load_run_config
 
     config = load_run_config(config_file, inputs=list(inputs) or None)
     t0 = time.perf_counter()
@@ -448,7 +448,7 @@ def run_cmd(
 @click.option("--only", multiple=True, help="Only this figure (repeatable), e.g. fig3.")
 def figures(out_dir: str, quick: bool, only: tuple[str, ...]) -> None:
     """The paper's figures from experiments/figures/*.toml, plus a contact sheet."""
-    from harness.figures import make_figures
+    from harness.workflows.figures import make_figures
 
     t0 = time.perf_counter()
     results = make_figures(
@@ -473,7 +473,7 @@ def stimuli_cmd(
     design_file: str, out_dir: str, workers: int, scheduler: str | None, force: bool
 ) -> None:
     """Blinded user-study stimuli and participant orders from DESIGN.toml; resumable."""
-    from harness.stimuli import generate_stimuli
+    from harness.workflows.stimuli import generate_stimuli
 
     result = generate_stimuli(
         design_file,
@@ -506,7 +506,7 @@ def stimuli_cmd(
 def regress(suite: str | None, out_dir: str, update_golden: bool, golden_dir: str | None) -> None:
     """Nightly render regression: SUITE (default experiments/regress_suite.toml) against its
     goldens; writes OUT/report.html and OUT/summary.json; exit status 1 on any regression."""
-    from harness.regress import DEFAULT_SUITE, run_regression
+    from harness.workflows.regress import DEFAULT_SUITE, run_regression
 
     report = run_regression(
         Path(suite) if suite else DEFAULT_SUITE,
@@ -526,7 +526,7 @@ def regress(suite: str | None, out_dir: str, update_golden: bool, golden_dir: st
 @click.option("--quick", is_flag=True, help="Fewer frames (for smoke tests).")
 def demo(out_dir: str, quick: bool) -> None:
     """The main job on the built-in procedural animations."""
-    from harness.demo import run_demo
+    from harness.workflows.demo import run_demo
 
     summary = run_demo(Path(out_dir), quick=quick, progress=sys.stderr.isatty())
     click.echo(summary)
@@ -561,30 +561,30 @@ def bench(
     variant: str | None,
 ) -> None:
     """Time the weights pre-process and stylize+stretch; measure peak memory."""
-    from harness.bench import format_report, run_bench
+    from harness.workflows.bench import format_report, run_bench
 
     rows = run_bench(quick=quick, repeat=1 if quick else repeat, assets=assets)
     click.echo(format_report(rows))
     render_result = None
     if with_render:
-        from harness.bench_render import format_render_report, run_render_bench
+        from harness.workflows.bench_render import format_render_report, run_render_bench
 
         render_result = run_render_bench(quick=quick, variant=variant)
         click.echo(format_render_report(render_result))
     baseline_rows = None
     if with_baselines:
-        from harness.bench import format_baseline_report, run_baseline_bench
+        from harness.workflows.bench import format_baseline_report, run_baseline_bench
 
         baseline_rows = run_baseline_bench(quick=quick)
         click.echo(format_baseline_report(baseline_rows))
     batch_result = None
     if with_batch:
-        from harness.bench import format_batch_report, run_batch_bench
+        from harness.workflows.bench import format_batch_report, run_batch_bench
 
         batch_result = run_batch_bench()
         click.echo(format_batch_report(batch_result))
     if json_path:
-        from harness.manifest import base_manifest, write_json
+        from harness.io.manifest import base_manifest, write_json
 
         data = base_manifest("bench")
         data["results"] = rows

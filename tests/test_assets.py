@@ -16,8 +16,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness.assets import shared_assets_dir
-from harness.load import load_animation
+from harness.io.assets import shared_assets_dir
+from harness.io.load import load_animation
 from smear import (
     AnimatedMesh,
     Custom,

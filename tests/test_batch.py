@@ -13,10 +13,10 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from harness.batch import job_done, run_batch
 from harness.cli import main
 from harness.errors import InputError
-from harness.runconfig import load_run_config
+from harness.workflows.batch import job_done, run_batch
+from harness.workflows.runconfig import load_run_config
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -11,9 +11,9 @@ from click.testing import CliRunner
 
 from harness.cli import main
 from harness.errors import InputError
-from harness.load import load_animation, parse_frame_range, select_frames
-from harness.npzcache import save_npz
-from harness.ply import read_ply
+from harness.io.load import load_animation, parse_frame_range, select_frames
+from harness.io.npzcache import save_npz
+from harness.io.ply import read_ply
 from harness.procedural import capsule_translate
 
 REPO = Path(__file__).resolve().parents[1]

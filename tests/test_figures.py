@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from harness.assets import shared_assets_dir
 from harness.cli import main
 from harness.errors import InputError
-from harness.figures import (
+from harness.io.assets import shared_assets_dir
+from harness.io.load import load_animation
+from harness.render.images import read_image
+from harness.workflows.figures import (
     FIGURE_DIR,
     figure_configs,
     load_figure,
@@ -20,8 +22,6 @@ from harness.figures import (
     painted_ramp,
     secant_plane_quads,
 )
-from harness.load import load_animation
-from harness.render.images import read_image
 
 EXPECTED = {"fig3", "fig4", "fig5", "fig6", "fig7", "stepped", "naive"}
 

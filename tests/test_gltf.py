@@ -1,4 +1,4 @@
-"""Tests of the glTF 2.0 animation loader (``harness.gltf``).
+"""Tests of the glTF 2.0 animation loader (``harness.io.gltf``).
 
 Three kinds of checks: tiny synthetic glTF files written into ``tmp_path`` with answers
 computed by hand (samplers, tail rule, skinning, accessor decoding, errors), real assets
@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from harness.errors import InputError
-from harness.gltf import ClipInfo, list_clips, load_gltf
+from harness.io.gltf import ClipInfo, list_clips, load_gltf
 
 ASSETS = Path(__file__).resolve().parents[2] / "shared" / "assets"
 
@@ -537,7 +537,7 @@ def test_animated_matrix_node_is_decomposed(
     b.node(root=True, name="framed", mesh=b.mesh(indices=[0, 1, 2]), matrix=M.T.ravel().tolist())
     b.animation([(0, "translation", [0.0, 1.0], [[0, 0, 0], [0, 0, 1]], "LINEAR")])
     path = b.write(tmp_path / "matrix_anim.gltf")
-    with caplog.at_level(logging.WARNING, logger="harness.gltf"):
+    with caplog.at_level(logging.WARNING, logger="harness.io.gltf"):
         mesh = load_gltf(path, fps=1)
     assert any(
         "framed" in r.getMessage() and "decomposed" in r.getMessage() for r in caplog.records
@@ -678,7 +678,7 @@ def test_eight_influences_renormalised_and_rigid_parts(
     b.doc["skins"] = [{"joints": [0, 1], "inverseBindMatrices": b.accessor(ibm, FLOAT, "MAT4")}]
     b.animation([(1, "translation", [0.0, 1.0], [[0, 1, 0], [2, 1, 0]], "LINEAR")])
     path = b.write(tmp_path / "eight.gltf")
-    with caplog.at_level(logging.INFO, logger="harness.gltf"):
+    with caplog.at_level(logging.INFO, logger="harness.io.gltf"):
         mesh = load_gltf(path, fps=1)
     assert mesh.part_names == ("prop/mesh0/0", "body/mesh1/0", "free/mesh2/0")
     skin = mesh.skin
@@ -795,7 +795,7 @@ def test_strip_fan_and_skipped_points(tmp_path: Path, caplog: pytest.LogCaptureF
     b.node(root=True, name="n", mesh=0)
     b.animation([(0, "scale", [0.0, 1.0], [[1, 1, 1], [2, 2, 2]], "LINEAR")])
     path = b.write(tmp_path / "modes.gltf")
-    with caplog.at_level(logging.WARNING, logger="harness.gltf"):
+    with caplog.at_level(logging.WARNING, logger="harness.io.gltf"):
         mesh = load_gltf(path)
     assert mesh.part_names == ("n/m/0", "n/m/1", "n/m/3")
     assert mesh.n_vertices == 5 + 4 + 3

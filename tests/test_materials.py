@@ -16,7 +16,7 @@ import pytest
 from PIL import Image
 
 from harness.errors import InputError
-from harness.gltf import _open, load_gltf
+from harness.io.gltf import _open, load_gltf
 from harness.render.materials import (
     CLAY,
     DEFAULT_MATERIAL,
@@ -69,7 +69,7 @@ def knight() -> tuple[Any, tuple[Material, ...]]:
 
 
 def _read_container(path: Path) -> tuple[dict[str, Any], bytes | None]:
-    """JSON and BIN chunk of a .gltf / .glb, parsed here independently of harness.gltf
+    """JSON and BIN chunk of a .gltf / .glb, parsed here independently of harness.io.gltf
     (pygltflib takes about 9 s to load Knight.glb's 8,712 channels)."""
     data = path.read_bytes()
     if data[:4] != b"glTF":

@@ -1,4 +1,4 @@
-"""harness.meshseq: OBJ/PLY sequences, one file per frame."""
+"""harness.io.meshseq: OBJ/PLY sequences, one file per frame."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 from plyfile import PlyData, PlyElement
 
 from harness.errors import InputError
-from harness.meshseq import load_mesh_sequence, read_mesh
-from harness.ply import write_ply
+from harness.io.meshseq import load_mesh_sequence, read_mesh
+from harness.io.ply import write_ply
 
 
 def icosahedron() -> tuple[np.ndarray, np.ndarray]:

@@ -14,7 +14,7 @@ import pytest
 import trimesh
 
 from harness import metrics as M
-from harness.assets import knight_path
+from harness.io.assets import knight_path
 
 KNIGHT = knight_path()
 
@@ -189,7 +189,7 @@ def test_noisy_sphere_matches_bruteforce() -> None:
 @pytest.mark.assets
 @pytest.mark.skipif(not KNIGHT.is_file(), reason=f"{KNIGHT} not found")
 def test_knight_frame_matches_bruteforce() -> None:
-    from harness.load import load_animation
+    from harness.io.load import load_animation
 
     anim = load_animation(KNIGHT, clip="2H_Melee_Attack_Spin")
     # The Knight's parts interpenetrate and touch along T-junctions: thousands of pairs,

@@ -1,4 +1,4 @@
-"""harness.npzcache: exact NPZ round trips and clear errors on bad caches."""
+"""harness.io.npzcache: exact NPZ round trips and clear errors on bad caches."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from harness.errors import InputError
-from harness.npzcache import SKELETON_KEYS, load_npz, save_npz
+from harness.io.npzcache import SKELETON_KEYS, load_npz, save_npz
 from smear.animation import AnimatedMesh, Skeleton, SkinWeights
 
 T, N = 4, 8
@@ -166,7 +166,7 @@ def test_frames_give_times_when_times_absent(tmp_path: Path) -> None:
 def test_unknown_keys_warn(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     V, F = box()
     np.savez(tmp_path / "m.npz", positions=np.stack([V, V]), faces=F, colour=np.zeros(3), zz=1)
-    with caplog.at_level(logging.WARNING, logger="harness.npzcache"):
+    with caplog.at_level(logging.WARNING, logger="harness.io.npzcache"):
         anim = load_npz(tmp_path / "m.npz")
     assert anim.n_frames == 2
     (rec,) = [r for r in caplog.records if r.levelno == logging.WARNING]
@@ -183,7 +183,7 @@ def test_skin_weights_renormalised_with_warning(
     w[2] = 0.0  # an uninfluenced vertex stays at 0
     arrays["skin_weights"] = w
     path = _write(tmp_path, arrays)
-    with caplog.at_level(logging.WARNING, logger="harness.npzcache"):
+    with caplog.at_level(logging.WARNING, logger="harness.io.npzcache"):
         anim = load_npz(path)
     assert anim.skin is not None
     sums = anim.skin.weights.sum(axis=1)

@@ -1,4 +1,4 @@
-"""harness.ply: PLY writing/reading with extra vertex properties."""
+"""harness.io.ply: PLY writing/reading with extra vertex properties."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import trimesh
 from plyfile import PlyData, PlyElement
 
 from harness.errors import InputError
-from harness.ply import fan_triangulate, read_ply, write_ply
+from harness.io.ply import fan_triangulate, read_ply, write_ply
 
 
 def grid_mesh(k: int) -> tuple[np.ndarray, np.ndarray]:

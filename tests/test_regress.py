@@ -1,4 +1,4 @@
-"""The nightly render regression (harness.regress): goldens, planted regressions, reports.
+"""The nightly render regression (harness.workflows.regress): goldens, planted regressions, reports.
 
 A tiny suite (32x32, 4 spp) is written into a temporary folder with goldens made there by
 ``update_golden=True``; the real suite (experiments/regress_suite.toml) is validated and
@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import regress
 from harness.errors import InputError
-from harness.regress import DEFAULT_SUITE, load_suite, run_regression
+from harness.workflows import regress
+from harness.workflows.regress import DEFAULT_SUITE, load_suite, run_regression
 
 TINY_SUITE = """
 name = "tiny"

@@ -15,10 +15,10 @@ import pytest
 from click.testing import CliRunner
 from conftest import GOLDEN_DIR
 
-from harness.assets import shared_assets_dir
 from harness.cli import main
 from harness.errors import InputError
-from harness.load import load_animation
+from harness.io.assets import shared_assets_dir
+from harness.io.load import load_animation
 from harness.render.colors import weight_colors, weights_to_display
 from harness.render.images import compare_images, image_digest, read_image, write_exr
 from harness.render.mitsuba_backend import MitsubaRenderer, RenderPart, single_part
@@ -146,7 +146,7 @@ def test_determinism_in_process(capsule):
 
 _PROC = """
 import numpy as np
-from harness.load import load_animation
+from harness.io.load import load_animation
 from harness.render.images import image_digest
 from harness.render.pipeline import render_frames
 from harness.render.scene import SceneSpec

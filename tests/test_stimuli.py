@@ -14,7 +14,7 @@ import pytest
 
 from harness.errors import InputError
 from harness.render.video import video_info
-from harness.stimuli import (
+from harness.workflows.stimuli import (
     canonical_condition,
     frame_indices,
     generate_stimuli,

@@ -16,8 +16,7 @@ import igl
 import numpy as np
 import pytest
 
-from harness.procedural import capsule_bend_translate, thrown_object
-from harness.swept import (
+from harness.baselines.swept import (
     SweptResult,
     default_steps,
     grid_cell,
@@ -29,6 +28,7 @@ from harness.swept import (
     swept_volume_deforming,
     swept_volume_rigid,
 )
+from harness.procedural import capsule_bend_translate, thrown_object
 from smear.animation import AnimatedMesh
 
 ASSETS = Path(__file__).resolve().parents[2] / "shared" / "assets"
@@ -296,7 +296,7 @@ def test_cavities_are_filled_unless_asked_not_to(cube):
 @pytest.mark.assets
 @pytest.mark.skipif(not KNIGHT.exists(), reason="needs ../shared/assets/KayKit_Knight")
 def test_knight_frame_at_128_within_time_budget():
-    from harness.load import load_animation
+    from harness.io.load import load_animation
 
     anim = load_animation(KNIGHT, clip="2H_Melee_Attack_Spin")
     t0 = time.perf_counter()

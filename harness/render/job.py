@@ -20,8 +20,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.errors import InputError
-from harness.load import load_animation
-from harness.manifest import base_manifest, write_json
+from harness.io.load import load_animation
+from harness.io.manifest import base_manifest, write_json
 from harness.render.pipeline import render_frames, write_images, write_videos
 from harness.render.scene import SceneSpec
 from smear import AnimatedMesh, compute_weights
@@ -44,7 +44,7 @@ def open_source(
     source: str | Path, *, original: bool = False, clip: str | int | None = None
 ) -> RenderSource:
     """A bake folder (``smear.npz`` + ``manifest.json``) or any input of
-    :func:`harness.load.load_animation`. With ``original``, a bake folder renders its input
+    :func:`harness.io.load.load_animation`. With ``original``, a bake folder renders its input
     animation instead of the smeared one."""
     p = Path(source)
     npz = p / "smear.npz"
@@ -55,7 +55,7 @@ def open_source(
         src = inp.get("source")
         if src and (src.startswith("builtin:") or Path(src).exists()):
             frames = manifest.get("options", {}).get("frames")
-            from harness.load import parse_frame_range
+            from harness.io.load import parse_frame_range
 
             anim = load_animation(
                 src,

@@ -9,7 +9,7 @@ Public API
 ``CLAY``, ``DEFAULT_MATERIAL``
     The neutral material for figures and the glTF default material.
 ``read_gltf_materials(path) -> tuple[Material, ...]``
-    One material per part of :func:`harness.gltf.load_gltf`, in its part order.
+    One material per part of :func:`harness.io.gltf.load_gltf`, in its part order.
 ``sample_texture(material, uv) -> (n,4)``
     Base color ``factor * texture(uv)``: glTF texture conventions, wrap modes, bilinear or
     nearest filtering. The reference the renderer's texture lookup is tested against.
@@ -18,7 +18,7 @@ Public API
 
 Part order
 ----------
-The file is opened with the loader's own container reader (``harness.gltf._open``), and the
+The file is opened with the loader's own container reader (``harness.io.gltf._open``), and the
 parts are enumerated with its scene traversal (``_read_nodes``, ``_scene_order``) and its
 skip rules: nodes of the default scene depth-first in ``children`` order, every primitive
 of every mesh node, except primitives without ``POSITION`` or whose ``mode`` is not a
@@ -63,7 +63,7 @@ import OpenImageIO as oiio
 from numpy.typing import ArrayLike, NDArray
 
 from harness.errors import InputError
-from harness.gltf import (
+from harness.io.gltf import (
     _Document,
     _is_int,
     _open,
@@ -274,7 +274,7 @@ class _Reader:
 def _part_materials(doc: _Document) -> list[tuple[str, Material]]:
     """``(part name, material)`` for every part, in the loader's part order.
 
-    Mirrors ``harness.gltf._read_parts`` / ``_read_part``: same traversal, same names,
+    Mirrors ``harness.io.gltf._read_parts`` / ``_read_part``: same traversal, same names,
     same skipped primitives (no ``POSITION``, or a non-triangle ``mode``).
     """
     nodes = _read_nodes(doc)
@@ -282,7 +282,7 @@ def _part_materials(doc: _Document) -> list[tuple[str, Material]]:
     reader = _Reader(doc)
     out: list[tuple[str, Material]] = []
     for _, _, _, prim, name in _scene_primitives(doc, nodes, scene):
-        # the loader's skip rules (harness.gltf._read_part), in the same order
+        # the loader's skip rules (harness.io.gltf._read_part), in the same order
         if not isinstance(prim, dict) or not isinstance(prim.get("attributes"), dict):
             raise doc.fail(f"primitive {name!r} has no attributes object")
         if prim["attributes"].get("POSITION") is None:

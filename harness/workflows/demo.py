@@ -15,9 +15,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from harness.bake import bake
-from harness.load import load_animation
+from harness.io.load import load_animation
 from harness.styles import StyleSpec, default_style_spec
+from harness.workflows.bake import bake
 from smear import AnimatedMesh, SmearResult, WeightOptions
 
 #: Frame shown in each comparison, as a fraction of the clip: bent and moving for the

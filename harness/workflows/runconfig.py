@@ -318,7 +318,7 @@ def _expand_sweeps(table: Mapping[str, Any]) -> list[dict[str, Any]]:
 
 
 def _with_ids(jobs: list[Job]) -> list[Job]:
-    from harness.load import BUILTIN_PREFIX
+    from harness.io.load import BUILTIN_PREFIX
 
     checks: dict[str, str] = {}
     out = []

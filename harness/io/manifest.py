@@ -42,7 +42,7 @@ def package_versions() -> dict[str, str | None]:
 
 def git_commit() -> str | None:
     """Commit of the source tree this code runs from (with ``+dirty`` if modified)."""
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     try:
         head = subprocess.run(
             ["git", "-C", str(root), "rev-parse", "HEAD"],

@@ -14,7 +14,7 @@ def shared_assets_dir() -> Path:
     env = os.environ.get(ASSETS_ENV)
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "shared" / "assets"
+    return Path(__file__).resolve().parents[3] / "shared" / "assets"
 
 
 def knight_path() -> Path:

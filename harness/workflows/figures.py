@@ -35,12 +35,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.errors import InputError, read_toml
-from harness.load import load_animation, parse_frame_range
+from harness.io.load import load_animation, parse_frame_range
 from harness.render.scene import SceneSpec, parse_scene
 from harness.styles import StyleSpec, build_style, parse_style
 from smear import AnimatedMesh, SmearResult, compute_weights, smear_animation
 
-FIGURE_DIR = Path(__file__).resolve().parents[1] / "experiments" / "figures"
+FIGURE_DIR = Path(__file__).resolve().parents[2] / "experiments" / "figures"
 _SHOWS = ("original", "smear", "weights", "smear_weights", "planes", "swept", "painted")
 _TOP = {
     "name",
@@ -253,7 +253,7 @@ class _Figure:
             w = np.asarray(anim.attributes["_PAINT"]) * 2.0 - 1.0
             return {"V": anim.X[f], "F": anim.F, "weights": w}
         if p.show == "swept":
-            from harness.swept import swept_baseline
+            from harness.baselines.swept import swept_baseline
 
             grid = 48 if self.quick else self.spec.swept_grid
             sv = swept_baseline(anim, f, grid_res=grid)
@@ -335,7 +335,7 @@ class _Figure:
 
 
 def _slice(anim: AnimatedMesh, lo: int, hi: int) -> AnimatedMesh:
-    from harness.load import select_frames
+    from harness.io.load import select_frames
 
     return select_frames(anim, lo, hi)
 
@@ -366,7 +366,7 @@ def make_figure(spec: FigureSpec, out_dir: str | Path, *, quick: bool = False) -
             fps=fig.anim.fps,
         )
     seconds = time.perf_counter() - t0
-    from harness.manifest import base_manifest, write_json
+    from harness.io.manifest import base_manifest, write_json
 
     info = base_manifest("figure")
     info.update(

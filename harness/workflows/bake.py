@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from harness.load import source_checksum
-from harness.manifest import base_manifest, write_json
-from harness.ply import write_ply
+from harness.io.load import source_checksum
+from harness.io.manifest import base_manifest, write_json
+from harness.io.ply import write_ply
 from harness.styles import StyleSpec, build_style, default_style_spec
 from smear import AnimatedMesh, SmearResult, compute_weights, smear_animation
 

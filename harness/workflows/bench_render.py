@@ -20,11 +20,11 @@ import sys
 import time
 from typing import Any
 
-from harness.assets import knight_path
+from harness.io.assets import knight_path
 
 
 def _measure(width: int, height: int, spp: int, frames: int, variant: str | None) -> dict[str, Any]:
-    from harness.load import load_animation
+    from harness.io.load import load_animation
     from harness.render.pipeline import render_frames
     from harness.render.scene import SceneSpec
     from smear import smear_animation
@@ -75,7 +75,7 @@ def _measure(width: int, height: int, spp: int, frames: int, variant: str | None
 def run_render_bench(*, quick: bool = False, variant: str | None = None) -> dict[str, Any]:
     """Run the measurement in a subprocess and return its numbers."""
     args = ["64", "64", "4", "3"] if quick else ["512", "512", "64", "24"]
-    cmd = [sys.executable, "-m", "harness.bench_render", *args, variant or "auto"]
+    cmd = [sys.executable, "-m", "harness.workflows.bench_render", *args, variant or "auto"]
     out = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if out.returncode != 0:
         raise RuntimeError(f"render benchmark failed:\n{out.stderr[-4000:]}")

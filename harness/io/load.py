@@ -70,18 +70,18 @@ def _dispatch(src: str, *, clip: str | int | None, fps: float | None) -> Animate
     path = Path(src)
     suffix = path.suffix.lower()
     if suffix in GLTF_SUFFIXES:
-        from harness.gltf import load_gltf
+        from harness.io.gltf import load_gltf
 
         return load_gltf(path, clip=clip, fps=fps or 24.0)
     if clip is not None:
         raise InputError(src, "only glTF files have animation clips")
     if suffix == ".npz":
-        from harness.npzcache import load_npz
+        from harness.io.npzcache import load_npz
 
         anim = load_npz(path)
         return dataclasses.replace(anim, fps=fps) if fps else anim
     if path.is_dir() or glob.has_magic(src) or suffix in MESH_SUFFIXES:
-        from harness.meshseq import load_mesh_sequence
+        from harness.io.meshseq import load_mesh_sequence
 
         return load_mesh_sequence(src, fps=fps or 24.0)
     if not path.exists():

@@ -3,7 +3,7 @@
 Frame 0 defines the topology (vertex count and triangles); every other frame must match it
 exactly. OBJ files are read with libigl (``igl.read_triangle_mesh``), which fan-triangulates
 polygons ``(v0,v1,v2), (v0,v2,v3), ...`` and keeps vertex order. PLY files are read with
-``plyfile`` (:func:`harness.ply.read_ply`) and fan-triangulated the same way, because the
+``plyfile`` (:func:`harness.io.ply.read_ply`) and fan-triangulated the same way, because the
 installed libigl returns PLY polygons untriangulated and aborts the interpreter on PLY files
 mixing triangles and quads. Vertices are never merged, so OBJ and PLY frames of one mesh can
 be mixed in a sequence.
@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.errors import InputError
-from harness.ply import read_ply
+from harness.io.ply import read_ply
 from smear.animation import AnimatedMesh, AnimationError
 
 __all__ = ["MESH_SUFFIXES", "find_mesh_files", "load_mesh_sequence", "read_mesh"]

@@ -37,8 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from harness.manifest import base_manifest, write_json
-from harness.runconfig import Job, RunConfig, params_hash
+from harness.io.manifest import base_manifest, write_json
+from harness.workflows.runconfig import Job, RunConfig, params_hash
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +65,7 @@ def execute_job(job_dict: dict[str, Any], run_dir: str) -> dict[str, Any]:
     in ``failed/<job_id>.json`` and returned.
 
     ``job_dict`` needs ``job_id`` and ``label``; ``runner`` (``"module:function"``, default
-    the config jobs of :mod:`harness.runconfig`) names the function called as
+    the config jobs of :mod:`harness.workflows.runconfig`) names the function called as
     ``function(job_dict, folder)`` to fill the temporary job folder, which must end with a
     ``manifest.json``.
     """
@@ -80,7 +80,9 @@ def execute_job(job_dict: dict[str, Any], run_dir: str) -> dict[str, Any]:
         if tmp.exists():
             shutil.rmtree(tmp)
         tmp.mkdir(parents=True)
-        module, _, name = job_dict.get("runner", "harness.batch:run_config_job").partition(":")
+        module, _, name = job_dict.get(
+            "runner", "harness.workflows.batch:run_config_job"
+        ).partition(":")
         getattr(importlib.import_module(module), name)(job_dict, tmp)
         if not (tmp / "manifest.json").is_file():
             raise RuntimeError(f"job runner {job_dict.get('runner')} wrote no manifest.json")
@@ -123,7 +125,7 @@ def _run_job(job: Job, folder: Path) -> None:
     """The work of one job, written into ``folder``."""
     import resource
 
-    from harness.load import load_animation, parse_frame_range, source_checksum
+    from harness.io.load import load_animation, parse_frame_range, source_checksum
     from harness.metrics import baseline_metrics, frame_metrics, long_table, save_table
     from harness.styles import build_style, parse_style
     from smear import compute_weights, smear_animation
@@ -183,8 +185,8 @@ def _run_job(job: Job, folder: Path) -> None:
             outputs += _render_stills(job, anim, res.positions, res.delta_bar, folder)
             timings["render"] = time.perf_counter() - t
     else:
-        from harness.ply import write_ply
-        from harness.swept import swept_baseline
+        from harness.baselines.swept import swept_baseline
+        from harness.io.ply import write_ply
 
         assert job.swept is not None
         ours = smear_animation(anim)

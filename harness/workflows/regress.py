@@ -96,13 +96,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.errors import InputError
-from harness.manifest import jsonable
+from harness.io.manifest import jsonable
 from harness.styles import StyleSpec, parse_style
 
 log = logging.getLogger(__name__)
 
 #: The nightly suite of this repository.
-DEFAULT_SUITE = Path(__file__).resolve().parents[1] / "experiments" / "regress_suite.toml"
+DEFAULT_SUITE = Path(__file__).resolve().parents[2] / "experiments" / "regress_suite.toml"
 
 BUILTIN_PREFIX = "builtin:"
 ASSETS_PREFIX = "assets:"
@@ -340,7 +340,7 @@ def parse_suite(
             raise InputError(src, f"{where}: clip must be a name or an index")
         input_frames = c.get("input_frames")
         if input_frames is not None:
-            from harness.load import parse_frame_range
+            from harness.io.load import parse_frame_range
 
             try:
                 parse_frame_range(str(input_frames))
@@ -596,7 +596,7 @@ def run_regression(
     """
     from tqdm import tqdm
 
-    from harness.manifest import base_manifest, write_json
+    from harness.io.manifest import base_manifest, write_json
 
     t0 = time.perf_counter()
     suite = load_suite(suite_path)
@@ -687,8 +687,8 @@ def _init_variant(variant: str) -> tuple[bool, str]:
 
 
 def _load_input(case: RegressionCase) -> tuple[Any, str]:
-    from harness.assets import shared_assets_dir
-    from harness.load import load_animation, parse_frame_range
+    from harness.io.assets import shared_assets_dir
+    from harness.io.load import load_animation, parse_frame_range
 
     src = case.source
     if src.startswith(ASSETS_PREFIX):
@@ -718,7 +718,7 @@ def _run_case(
         if anim is None:
             log.warning("%s skipped: %s", case.name, why)
             return CaseResult(case.name, "skipped", message=why, settings=settings)
-        from harness.load import source_checksum
+        from harness.io.load import source_checksum
 
         settings["input_checksum"] = source_checksum(anim)
         settings["n_vertices"] = int(anim.n_vertices)
@@ -926,7 +926,7 @@ def _notes(
                 "run `smear regress --update-golden`"
             )
     if golden_meta:
-        from harness.manifest import package_versions
+        from harness.io.manifest import package_versions
 
         now = package_versions()
         then = golden_meta.get("versions", {})

@@ -22,8 +22,8 @@ import tracemalloc
 from pathlib import Path
 from typing import Any
 
-from harness.assets import knight_path
-from harness.load import load_animation
+from harness.io.assets import knight_path
+from harness.io.load import load_animation
 from harness.procedural import two_bone_cylinder
 from smear import (
     AnimatedMesh,
@@ -154,11 +154,11 @@ def run_batch_bench(
     import json
     import tempfile
 
-    from harness.batch import run_batch
-    from harness.runconfig import load_run_config
+    from harness.workflows.batch import run_batch
+    from harness.workflows.runconfig import load_run_config
 
     cfg_path = (
-        config or Path(__file__).resolve().parents[1] / "experiments" / "batch_throughput.toml"
+        config or Path(__file__).resolve().parents[2] / "experiments" / "batch_throughput.toml"
     )
     cfg = load_run_config(cfg_path)
     result: dict[str, Any] = {"config": str(cfg_path), "jobs": len(cfg.jobs), "runs": []}
@@ -196,8 +196,8 @@ def format_batch_report(r: dict[str, Any]) -> str:
 def run_baseline_bench(*, quick: bool = False, repeat: int = 3) -> list[dict[str, Any]]:
     """Seconds of the self-intersection count (100k-triangle mesh, a Knight frame) and of
     the swept-volume baseline of one Knight frame at 128^3 (best of ``repeat``)."""
+    from harness.baselines.swept import swept_baseline
     from harness.metrics import self_intersections
-    from harness.swept import swept_baseline
 
     rows: list[dict[str, Any]] = []
     big = two_bone_cylinder(n_vertices=5_000 if quick else 50_000, n_frames=3)

@@ -3,7 +3,7 @@
 A design file declares factors, the conditions they make (a full factorial or a listed
 subset), how videos are rendered, and how many participants see the conditions in which
 order. Every condition becomes one stimulus, rendered as one resumable job of
-:func:`harness.batch.run_payloads`.
+:func:`harness.workflows.batch.run_payloads`.
 
 Example (``experiments/study_demo.toml``)::
 
@@ -154,9 +154,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from harness.batch import JobOutcome, job_done, run_payloads
 from harness.errors import InputError, read_toml
-from harness.manifest import base_manifest, write_json
+from harness.io.manifest import base_manifest, write_json
+from harness.workflows.batch import JobOutcome, job_done, run_payloads
 
 log = logging.getLogger(__name__)
 
@@ -168,7 +168,7 @@ ORDERS = ("latin", "shuffle")
 BLIND_ID_LENGTH = 10
 #: The seed stages, in the order they are spawned from the design seed.
 SEED_STAGES = ("blind", "order", "render")
-RUNNER = "harness.stimuli:run_stimulus_job"
+RUNNER = "harness.workflows.stimuli:run_stimulus_job"
 
 _TOP = {
     "name",
@@ -512,7 +512,7 @@ def _parse_styles(where: str, table: Any, base_dir: str) -> dict[str, dict[str, 
 
 
 def _parse_animations(where: str, table: Any, base_dir: str) -> dict[str, dict[str, Any]]:
-    from harness.load import BUILTIN_PREFIX, parse_frame_range
+    from harness.io.load import BUILTIN_PREFIX, parse_frame_range
     from harness.procedural import BUILTINS
 
     if not isinstance(table, Mapping):
@@ -914,7 +914,7 @@ def _source_digest(path: str) -> str:
 
 
 def stimulus_payloads(design: StudyDesign) -> list[dict[str, Any]]:
-    """One job dict per stimulus for :func:`harness.batch.run_payloads`.
+    """One job dict per stimulus for :func:`harness.workflows.batch.run_payloads`.
 
     The job id is ``<blind id>-<hash>``, the hash covering everything the job renders
     (so an edited design re-renders exactly the stimuli it changes); the label is the
@@ -959,7 +959,7 @@ def stimulus_payloads(design: StudyDesign) -> list[dict[str, Any]]:
 def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> None:
     """Runner of one stimulus job: smear, render and encode ``stim_<id>.mp4`` and
     ``stim_<id>.png`` into ``folder``, then its ``manifest.json``."""
-    from harness.load import load_animation, parse_frame_range, source_checksum
+    from harness.io.load import load_animation, parse_frame_range, source_checksum
     from harness.render.images import write_png
     from harness.render.mitsuba_backend import MitsubaRenderer
     from harness.render.pipeline import build_parts

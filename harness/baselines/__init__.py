@@ -1,0 +1,1 @@
+"""Comparison baselines (swept volumes)."""

@@ -1,0 +1,1 @@
+"""Orchestration: bake, batch runs, figures, stimuli, regression, benchmarks, demo."""
