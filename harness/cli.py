@@ -222,6 +222,31 @@ def _resolution(value: str | None) -> tuple[int, int] | None:
         raise click.BadParameter(f"resolution must be N or WxH, got {value!r}") from None
 
 
+def _look_options(command: Any) -> Any:
+    """``--quality`` and ``--no-denoise``, shared by every command that renders."""
+    command = click.option(
+        "--no-denoise", is_flag=True, help="Keep the raw render (no OIDN denoising)."
+    )(command)
+    return click.option(
+        "--quality",
+        type=click.Choice(["draft", "default", "final"]),
+        help="Preset of samples, denoising and resolution (default: the scene's, = default).",
+    )(command)
+
+
+def _apply_look(
+    scene: Any, quality: str | None, no_denoise: bool, *, resolution: bool = True
+) -> Any:
+    """The scene with a quality preset (and its resolution) and --no-denoise applied."""
+    from harness.render.quality import apply_quality
+
+    if quality:
+        scene = apply_quality(scene, quality, resolution=resolution)
+    if no_denoise:
+        scene = scene.replace(render={"denoise": False})
+    return scene
+
+
 @main.command()
 @click.argument("source", metavar="BAKE_DIR_OR_INPUT")
 @click.option(
@@ -233,7 +258,8 @@ def _resolution(value: str | None) -> tuple[int, int] | None:
 @click.option(
     "--frame", "turntable_frame", type=int, help="Frame of the turntable (default: middle)."
 )
-@click.option("--spp", type=click.IntRange(min=1), help="Samples per pixel (default 64).")
+@_look_options
+@click.option("--spp", type=click.IntRange(min=1), help="Samples per pixel (default 16).")
 @click.option("--res", "resolution", help="N or WxH pixels (default 512).")
 @click.option("--seed", type=click.IntRange(min=0), help="Sampler seed (default 0).")
 @click.option("--weights", is_flag=True, help="Paint delta_bar: white +1, black -1.")
@@ -264,6 +290,8 @@ def render(
     clip: str | None,
     variant: str | None,
     no_video: bool,
+    quality: str | None,
+    no_denoise: bool,
 ) -> None:
     """Render a bake folder, an input animation or a mesh sequence with Mitsuba 3."""
     from harness.render.job import open_source, run_render
@@ -272,7 +300,7 @@ def render(
 
     if weights and beta:
         raise click.BadParameter("choose --weights or --beta, not both")
-    scene = load_scene(scene_file)
+    scene = _apply_look(load_scene(scene_file), quality, no_denoise)
     render_changes: dict[str, Any] = {}
     if spp is not None:
         render_changes["spp"] = spp
@@ -310,7 +338,8 @@ def render(
     n = len(t["frames"])
     later = t["frames"][1:]
     click.echo(
-        f"rendered {n} image(s) with {manifest['variant']} into {out_dir}: "
+        f"rendered {n} image(s) with {manifest['variant']}, {manifest['spp_used']} spp, "
+        f"{'denoised' if manifest['denoised'] else 'not denoised'}, into {out_dir}: "
         f"set-up {t['setup']:.2f} s, first {t['frames'][0]:.2f} s"
         + (f", then {sum(later) / len(later):.2f} s per image" if later else "")
     )
@@ -330,6 +359,7 @@ def render(
 @click.option("--weights", is_flag=True, help="Paint delta_bar on the bakes (inputs stay clay).")
 @click.option("--columns", type=click.IntRange(min=1), help="Grid columns (default: one row).")
 @click.option("--scene", "scene_file", type=click.Path(dir_okay=False), help="Scene TOML file.")
+@_look_options
 @click.option("--spp", type=click.IntRange(min=1), help="Samples per pixel.")
 @click.option("--res", "resolution", help="N or WxH pixels per panel.")
 @click.option("--clip", help="glTF clip for sources that are input files.")
@@ -346,6 +376,8 @@ def compare(
     resolution: str | None,
     clip: str | None,
     variant: str | None,
+    quality: str | None,
+    no_denoise: bool,
 ) -> None:
     """Render several bakes or inputs at one frame side by side, labelled, as one image."""
     from harness.render.compare import Panel, comparison_grid
@@ -356,7 +388,7 @@ def compare(
     names = labels.split(",") if labels else [Path(s).name or s for s in sources]
     if len(names) != len(sources):
         raise click.BadParameter(f"{len(names)} labels for {len(sources)} sources")
-    scene = load_scene(scene_file)
+    scene = _apply_look(load_scene(scene_file), quality, no_denoise)
     changes: dict[str, Any] = {}
     if spp is not None:
         changes["spp"] = spp
@@ -446,13 +478,21 @@ def run_cmd(
 )
 @click.option("--quick", is_flag=True, help="Low resolution and few samples (for CI).")
 @click.option("--only", multiple=True, help="Only this figure (repeatable), e.g. fig3.")
-def figures(out_dir: str, quick: bool, only: tuple[str, ...]) -> None:
+@_look_options
+def figures(
+    out_dir: str, quick: bool, only: tuple[str, ...], quality: str | None, no_denoise: bool
+) -> None:
     """The paper's figures from experiments/figures/*.toml, plus a contact sheet."""
     from harness.workflows.figures import make_figures
 
     t0 = time.perf_counter()
     results = make_figures(
-        out_dir, quick=quick, only=list(only) or None, progress=sys.stderr.isatty()
+        out_dir,
+        quick=quick,
+        only=list(only) or None,
+        progress=sys.stderr.isatty(),
+        quality=quality or "default",
+        denoise=not no_denoise,
     )
     for r in results:
         click.echo(
@@ -469,8 +509,15 @@ def figures(out_dir: str, quick: bool, only: tuple[str, ...]) -> None:
 )
 @_worker_options
 @click.option("--force", is_flag=True, help="Render every stimulus again.")
+@_look_options
 def stimuli_cmd(
-    design_file: str, out_dir: str, workers: int, scheduler: str | None, force: bool
+    design_file: str,
+    out_dir: str,
+    workers: int,
+    scheduler: str | None,
+    force: bool,
+    quality: str | None,
+    no_denoise: bool,
 ) -> None:
     """Blinded user-study stimuli and participant orders from DESIGN.toml; resumable."""
     from harness.workflows.stimuli import generate_stimuli
@@ -482,6 +529,8 @@ def stimuli_cmd(
         scheduler=scheduler,
         force=force,
         progress=sys.stderr.isatty(),
+        quality=quality,
+        denoise=False if no_denoise else None,
     )
     click.echo(result.summary())
     if result.failed:
@@ -524,11 +573,18 @@ def regress(suite: str | None, out_dir: str, update_golden: bool, golden_dir: st
     "--out", "out_dir", default="renders/demo", show_default=True, type=click.Path(file_okay=False)
 )
 @click.option("--quick", is_flag=True, help="Fewer frames (for smoke tests).")
-def demo(out_dir: str, quick: bool) -> None:
+@_look_options
+def demo(out_dir: str, quick: bool, quality: str | None, no_denoise: bool) -> None:
     """The main job on the built-in procedural animations."""
     from harness.workflows.demo import run_demo
 
-    summary = run_demo(Path(out_dir), quick=quick, progress=sys.stderr.isatty())
+    summary = run_demo(
+        Path(out_dir),
+        quick=quick,
+        progress=sys.stderr.isatty(),
+        quality=quality or "default",
+        denoise=not no_denoise,
+    )
     click.echo(summary)
 
 

@@ -34,6 +34,17 @@ from harness.render.scene import (
 from harness.render.video import video_info
 from smear import smear_animation
 
+#: Raw radiance, nothing on top: no denoising, exposure or tone curve.
+PHYSICAL = {"denoise": False, "exposure": 0.0, "tone": "standard"}
+#: Lit by a uniform environment of radiance 1 only (a diffuse surface that sees only the
+#: sky shows its albedo).
+UNIFORM_SKY = {
+    "key_intensity": 0.0,
+    "fill_intensity": 0.0,
+    "rim_intensity": 0.0,
+    "env_intensity": 1.0,
+    "environment": "uniform",
+}
 TINY = SceneSpec().replace(render={"width": 48, "height": 48, "spp": 16, "seed": 0})
 
 
@@ -127,7 +138,13 @@ def test_cameras_frame_the_animation(capsule):
     assert d > r  # outside the bounding sphere
     follow = camera_path(res.positions, TINY.camera.__class__(path="follow"))
     assert len({f.origin for f in follow}) > 1
-    np.testing.assert_allclose(follow[7].target, res.positions[7].mean(axis=0))  # the centroid
+    # the follow camera keeps the centroid at one depth along the view axis (constant size)
+    depth = []
+    for k, pose in enumerate(follow):
+        f = np.array(pose.target) - np.array(pose.origin)
+        f /= np.linalg.norm(f)
+        depth.append(float(np.dot(res.positions[k].mean(axis=0) - np.array(pose.origin), f)))
+    np.testing.assert_allclose(depth, depth[0], rtol=1e-9)
     tt = turntable_cameras(res.positions[10], TINY.camera, 4)
     dists = [np.linalg.norm(np.array(t.origin) - np.array(t.target)) for t in tt]
     np.testing.assert_allclose(dists, dists[0])
@@ -247,10 +264,10 @@ def test_texture_lookup_on_knight():
 
     anim = load_animation(shared_assets_dir() / "KayKit_Knight" / "Knight.glb", clip="Idle")
     spec = SceneSpec().replace(
-        render={"width": 64, "height": 64, "spp": 16, "background": "transparent"},
-        light={"key_intensity": 0.0, "env_intensity": 1.0},
+        render={"width": 64, "height": 64, "spp": 16, "background": "transparent"} | PHYSICAL,
+        light=UNIFORM_SKY,
         ground={"enabled": False},
-        material={"mode": "gltf"},
+        material={"mode": "gltf", "unlit_weights": False},
     )
     V = anim.X[0]
     textured = render_frames(V[None], anim.F, spec=spec, anim=anim).images[0]
@@ -291,8 +308,8 @@ def test_textured_quad_matches_texture():
         "quad", np.arange(4), F, uv=uv, base_color=(1, 1, 1), texture=tex, filter="nearest"
     )
     spec = SceneSpec().replace(
-        render={"width": 32, "height": 32, "spp": 256},
-        light={"key_intensity": 0.0, "env_intensity": 1.0},
+        render={"width": 32, "height": 32, "spp": 256} | PHYSICAL,
+        light=UNIFORM_SKY,
         ground={"enabled": False},
         camera={"azimuth": 0.0, "elevation": 0.0, "fov": 20.0, "margin": 0.6},
     )

@@ -55,6 +55,8 @@ def render_panels(
             r.set_colors(weight_colors(p.weights, colormap=s.material.colormap))
         r.set_camera(cam)
         images.append(r.render())
+    if not images:  # pragma: no cover
+        raise ValueError("nothing rendered")
     return images
 
 

@@ -51,6 +51,7 @@ __all__ = [
     "grid",
     "image_digest",
     "linear_to_srgb",
+    "read_exr_layers",
     "read_image",
     "srgb_to_linear",
     "to_srgb8",
@@ -229,7 +230,11 @@ def _write(path: PathLike, pixels: NDArray[np.generic], spec: oiio.ImageSpec, ki
 
 
 def write_exr(
-    path: PathLike, img: ArrayLike, *, pixel_type: Literal["float", "half"] = "float"
+    path: PathLike,
+    img: ArrayLike,
+    *,
+    pixel_type: Literal["float", "half"] = "float",
+    layers: dict[str, ArrayLike] | None = None,
 ) -> None:
     """Write a linear image to an OpenEXR file.
 
@@ -239,9 +244,14 @@ def write_exr(
         Output file (its folder must exist).
     img : (H,W) or (H,W,C) float array, C in {1,3,4}
         Linear values, written as they are; channels ``Y``, ``R,G,B`` or ``R,G,B,A``
-        (premultiplied alpha, as OpenEXR specifies).
+        (premultiplied alpha, as OpenEXR specifies). This is the image viewers show.
     pixel_type : {"float", "half"}
         32-bit float (exact round trip) or 16-bit half (rounded to nearest).
+    layers : dict of name -> (H,W,C) float array, optional
+        Extra layers stored beside the main image as channels ``name.R``, ``name.G``, ...
+        (``name.X,Y,Z`` for a layer called ``normal``); read back with
+        :func:`read_exr_layers`. Used for the raw (not denoised) beauty and the albedo and
+        normal buffers the denoiser saw.
 
     Raises
     ------
@@ -254,8 +264,20 @@ def write_exr(
         raise ValueError(f"pixel_type must be 'float' or 'half', got {pixel_type!r}")
     a = _as_image(img, what=f"{os.fspath(path)}").astype(np.float32)
     h, w, c = a.shape
-    spec = oiio.ImageSpec(w, h, c, oiio.FLOAT if pixel_type == "float" else oiio.HALF)
-    spec.channelnames = tuple(_channel_names(c))
+    names = _channel_names(c)
+    planes = [a]
+    for layer, values in (layers or {}).items():
+        if not layer.isidentifier():
+            raise ValueError(f"EXR layer name must be an identifier, got {layer!r}")
+        b = _as_image(values, what=f"{os.fspath(path)} layer {layer}").astype(np.float32)
+        if b.shape[:2] != (h, w):
+            raise ValueError(f"layer {layer!r} is {b.shape[:2]}, the image is {(h, w)}")
+        suffixes = ["X", "Y", "Z"] if layer == "normal" and b.shape[2] == 3 else None
+        names += [f"{layer}.{x}" for x in (suffixes or _channel_names(b.shape[2]))]
+        planes.append(b)
+    a = np.concatenate(planes, axis=2) if len(planes) > 1 else a
+    spec = oiio.ImageSpec(w, h, a.shape[2], oiio.FLOAT if pixel_type == "float" else oiio.HALF)
+    spec.channelnames = tuple(names)
     spec.alpha_channel = 3 if c == 4 else -1
     spec.attribute("compression", "zip")
     spec.attribute("DateTime", "")  # otherwise OIIO stamps capDate: same pixels, other bytes
@@ -348,6 +370,9 @@ def read_image(path: PathLike) -> FloatImage:
     if pixels.ndim == 2:
         pixels = pixels[:, :, None]
     if fmt == "openexr":
+        main = [i for i, n in enumerate(spec.channelnames) if "." not in n]
+        if len(main) < pixels.shape[2]:  # extra layers: the main image only
+            pixels = pixels[:, :, main or list(range(pixels.shape[2]))]
         return np.ascontiguousarray(pixels, dtype=np.float32)
     enc = pixels.astype(np.float64) / float(np.iinfo(pixels.dtype).max)
     c = enc.shape[2]
@@ -358,6 +383,36 @@ def read_image(path: PathLike) -> FloatImage:
     if alpha >= 0:
         lin[..., colour] *= enc[..., alpha : alpha + 1]
     return lin.astype(np.float32)
+
+
+def read_exr_layers(path: PathLike) -> dict[str, FloatImage]:
+    """Every layer of an OpenEXR file: ``""`` for the main image, then each named layer
+    (``raw``, ``albedo``, ``normal``, ...) as an ``(H,W,C)`` float32 array, channels in
+    the order they were written (``R,G,B,A``; ``X,Y,Z``)."""
+    name = os.fspath(path)
+    if not os.path.isfile(name):
+        raise InputError(name, "no such file")
+    inp = oiio.ImageInput.open(name)
+    if inp is None or inp.format_name() != "openexr":
+        raise InputError(name, "not an OpenEXR file")
+    try:
+        names = list(inp.spec().channelnames)
+        raw = inp.read_image(oiio.FLOAT)
+        if raw is None:
+            raise InputError(name, f"cannot read pixels: {inp.geterror() or oiio.geterror()}")
+    finally:
+        inp.close()
+    pixels = np.asarray(raw).reshape(raw.shape[0], raw.shape[1], -1)
+    order = {x: i for i, x in enumerate("RGBAXYZ")}
+    groups: dict[str, list[tuple[int, str]]] = {}
+    for i, n in enumerate(names):
+        layer, _, ch = n.rpartition(".")
+        groups.setdefault(layer, []).append((i, ch))
+    out = {}
+    for layer, chans in groups.items():
+        chans.sort(key=lambda t: order.get(t[1], 99))
+        out[layer] = np.ascontiguousarray(pixels[:, :, [i for i, _ in chans]], dtype=np.float32)
+    return out
 
 
 # --------------------------------------------------------------------------- digests, diffs
@@ -636,3 +691,68 @@ def grid(
         pix = np.repeat(im, 3, axis=2) if c == 1 else im
         out[y0 : y0 + h, x0 : x0 + w, : pix.shape[2]] = pix
     return out.astype(np.float32)
+
+
+def weight_colorbar(
+    width: int,
+    *,
+    colormap: str = "gray",
+    title: str = "displacement weight",
+    background: Sequence[float] = (1.0, 1.0, 1.0),
+    label_color: Sequence[float] = (0.0, 0.0, 0.0),
+) -> FloatImage:
+    """A horizontal colorbar of the weight views' map, -1 (past) to +1 (future), with tick
+    labels, as an opaque linear ``(H, width, 3)`` image to stack under a figure.
+
+    The bar's pixels are the exact display colors of :func:`harness.render.colors.
+    weights_to_display` (linear here, so the PNG shows them: -1 is 0 and +1 is 255 in
+    the gray map)."""
+    from harness.render.colors import weights_to_display
+
+    if width < 64:
+        raise ValueError(f"colorbar: width must be >= 64, got {width}")
+    bar_w = max(32, round(width * 0.5))
+    bar_h = max(8, round(width * 0.018))
+    text_h = max(14, round(bar_h * 1.6))
+    h = text_h + bar_h + text_h + 8
+    out = np.empty((h, width, 3), np.float64)
+    out[...] = _as_rgb(background, "background")
+    ink = _as_rgb(label_color, "label_color")
+    x0 = (width - bar_w) // 2
+    w = np.linspace(-1.0, 1.0, bar_w)
+    colors = srgb_to_linear(weights_to_display(w, colormap=colormap)).astype(np.float64)
+    out[text_h : text_h + bar_h, x0 : x0 + bar_w] = colors[None]
+    fs = max(6, round(0.7 * text_h))
+    ref = oiio.ImageBufAlgo.text_size("Hg", fs, LABEL_FONT)
+    baseline = round((text_h - (ref.yend - ref.ybegin)) / 2 - ref.ybegin)
+    m = _text_mask(title, width, text_h, font_size=fs, baseline=baseline)[..., None]
+    out[:text_h] = out[:text_h] * (1.0 - m) + ink * m
+    band = slice(text_h + bar_h + 4, text_h + bar_h + 4 + text_h)
+    for text, x in (("-1 past", x0), ("0", x0 + bar_w // 2), ("+1 future", x0 + bar_w)):
+        cell = 2 * min(x, width - x, width // 4)
+        if cell < 8:
+            continue
+        m = _text_mask(text, cell, text_h, font_size=fs, baseline=baseline)[..., None]
+        region = out[band, x - cell // 2 : x - cell // 2 + cell]
+        region[...] = region * (1.0 - m) + ink * m
+    return out.astype(np.float32)
+
+
+def stack_below(top: ArrayLike, bottom: ArrayLike) -> FloatImage:
+    """``bottom`` centred under ``top`` (both linear; RGB or RGBA), on ``top``'s width."""
+    a = _as_image(top, what="stack_below: top")
+    b = _as_image(bottom, what="stack_below: bottom")
+    c = max(a.shape[2], b.shape[2], 3)
+
+    def fit(x: NDArray[np.float32]) -> NDArray[np.float32]:
+        x = np.repeat(x, 3, axis=2) if x.shape[2] == 1 else x
+        if x.shape[2] < c:
+            x = np.concatenate([x, np.ones((*x.shape[:2], 1), np.float32)], axis=2)
+        return x
+
+    a, b = fit(a), fit(b)
+    W = max(a.shape[1], b.shape[1])
+    out = np.ones((a.shape[0] + b.shape[0], W, c), np.float32)
+    out[: a.shape[0], (W - a.shape[1]) // 2 : (W - a.shape[1]) // 2 + a.shape[1]] = a
+    out[a.shape[0] :, (W - b.shape[1]) // 2 : (W - b.shape[1]) // 2 + b.shape[1]] = b
+    return out

@@ -2,7 +2,8 @@
 
 Output folder::
 
-    OUT/frames/frame_0000.exr/.png   one per frame (sequence), linear EXR with alpha + sRGB PNG
+    OUT/frames/frame_0000.exr/.png   one per frame (sequence): linear EXR (RGBA as shown,
+                                     denoised; layers raw.*, albedo.*, normal.*) + sRGB PNG
     OUT/sequence.mp4, sequence.gif   when several frames are rendered
     OUT/turntable/view_000.exr/.png  with --turntable N, and turntable.mp4/.gif
     OUT/manifest.json                scene description, variant and why, timings, source
@@ -22,7 +23,7 @@ from numpy.typing import NDArray
 from harness.errors import InputError
 from harness.io.load import load_animation
 from harness.io.manifest import base_manifest, write_json
-from harness.render.pipeline import render_frames, write_images, write_videos
+from harness.render.pipeline import exr_writer, render_frames, write_images, write_videos
 from harness.render.scene import SceneSpec
 from smear import AnimatedMesh, compute_weights
 
@@ -141,6 +142,7 @@ def run_render(
             variant=variant,
             progress=progress,
             turntable=turntable,
+            on_frame=exr_writer(out / "turntable", stem="view"),
         )
         files += write_images(res, out / "turntable", stem="view")
         if video and turntable > 1:
@@ -155,6 +157,7 @@ def run_render(
             weights=None if values is None else values[idx],
             variant=variant,
             progress=progress,
+            on_frame=exr_writer(out / "frames", stem="frame"),
         )
         files += write_images(res, out / "frames", stem="frame")
         if video and idx.size > 1:
@@ -164,8 +167,7 @@ def run_render(
     manifest.update(
         {
             "source": src.label,
-            "variant": res.variant,
-            "variant_reason": res.variant_reason,
+            **res.render_info(),
             "scene": scene.to_dict(),
             **what,
             "outputs": [str(Path(f).relative_to(out)) for f in files],

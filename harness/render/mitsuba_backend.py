@@ -8,7 +8,7 @@ computed with numpy for every new pose (deterministic, unlike a parallel scatter
 
 from __future__ import annotations
 
-import dataclasses
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from harness.render.denoise import denoise, denoiser_status
 from harness.render.scene import (
     CameraPose,
     SceneSpec,
@@ -24,9 +25,11 @@ from harness.render.scene import (
     up_vector,
     view_direction,
 )
+from harness.render.studio import light_position, rig_frame, sky_image, sweep_mesh
 from harness.render.variant import init_mitsuba
 from smear import vertex_normals
 
+log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
@@ -105,6 +108,57 @@ class FrameTiming:
     update: float = 0.0
     render: float = 0.0
     readback: float = 0.0
+    aux: float = 0.0
+    denoise: float = 0.0
+    flat: float = 0.0
+
+
+@dataclass
+class FrameBuffers:
+    """The buffers of the last rendered frame (``(H,W,C)`` float32, linear).
+
+    ``shown`` is what the PNG and video show (denoised, exposed, tone-mapped, painted
+    values composited); ``raw`` is the renderer's unbiased beauty before all that;
+    ``albedo`` and ``normal`` are the denoiser's guides (None without denoising).
+    """
+
+    shown: NDArray[np.float32]
+    raw: NDArray[np.float32]
+    albedo: NDArray[np.float32] | None = None
+    normal: NDArray[np.float32] | None = None
+
+    def layers(self) -> dict[str, NDArray[np.float32]]:
+        """Extra EXR layers: the raw beauty and the denoiser's guides."""
+        out = {"raw": self.raw}
+        if self.albedo is not None and self.normal is not None:
+            out |= {"albedo": self.albedo, "normal": self.normal}
+        return out
+
+
+def tone_map(rgb: NDArray[np.float32], *, exposure: float, tone: str) -> NDArray[np.float32]:
+    """Exposure (stops) and tone curve, linear in, display-referred linear out (so the
+    sRGB encoding of the result is the picture).
+
+    ``filmic`` is Narkowicz's fit of the ACES reference rendering transform,
+    ``f(x) = x (2.51 x + 0.03) / (x (2.43 x + 0.59) + 0.14)`` applied to ``0.6 x`` (its
+    intended input scale): a toe that deepens shadows and a shoulder that rolls highlights
+    off instead of clipping them. ``standard`` is the identity (values above 1 clip in
+    the PNG).
+    """
+    x = np.asarray(rgb, dtype=np.float32) * np.float32(2.0**exposure)
+    if tone == "standard":
+        return x
+    x = np.maximum(x, 0.0) * np.float32(0.6)
+    y = (x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14)
+    return np.clip(y, 0.0, 1.0).astype(np.float32)
+
+
+_warned: set[str] = set()
+
+#: Distance of each light from the subject's center, in bounding radii: close enough for
+#: a gentle falloff across the floor (a darker foreground and edges); the rim sits
+#: between the subject and the sweep's wall.
+_LIGHT_DISTANCE = {"key": 4.0, "fill": 4.0, "rim": 2.2}
 
 
 @dataclass
@@ -116,11 +170,23 @@ class MitsubaRenderer:
     spec : SceneSpec
     parts : list of RenderPart
     extent : (T,n,3) or (n,3) float array
-        Points the lights and ground are placed for (usually every frame to be rendered).
+        Points the lights and backdrop are placed for (every frame to be rendered).
     variant : str, optional
         Force a Mitsuba variant (see :func:`harness.render.variant.init_mitsuba`).
     vertex_colors : bool
-        Create a per-vertex color attribute used as reflectance (weight views).
+        Create a per-vertex color attribute used as reflectance (weight views); with
+        ``material.unlit_weights`` the painted values are shown exactly, unshaded.
+
+    Attributes
+    ----------
+    denoised : bool
+        Whether frames are denoised (``render.denoise`` and OIDN available).
+    denoise_note : str
+        Which denoiser, or why frames are not denoised.
+    spp : int
+        Samples per pixel the sampler really takes (``render.spp`` rounded as it needs).
+    last : FrameBuffers or None
+        Buffers of the last frame rendered.
     """
 
     spec: SceneSpec
@@ -139,25 +205,137 @@ class MitsubaRenderer:
         pts = np.asarray(self.extent, dtype=np.float64).reshape(-1, 3)
         center, radius = bounding_sphere(pts)
         self.center, self.radius = center, radius
+        self._pts = pts
         up = up_vector(spec.camera.up)
-        axis = 2 if spec.camera.up == "z" else 1
-        floor = float(pts[:, axis].min())
-        scene: dict[str, Any] = {"type": "scene"}
+        self._up = up
+        self._floor = float(np.min(pts @ up))
         r = spec.render
+        self._flat = self.vertex_colors and spec.material.unlit_weights
+        scene: dict[str, Any] = {"type": "scene"}
+        backdrop = spec.ground.enabled and r.background != "transparent"
         scene["integrator"] = {
             "type": "path",
             "max_depth": int(r.max_depth),
-            "hide_emitters": r.background == "transparent",
+            # lights are never seen directly; with a backdrop the sky is not either
+            "hide_emitters": bool(r.background == "transparent" or backdrop),
         }
         filt = {"box": "box", "gaussian": "gaussian", "tent": "tent"}[r.filter]
+        sensor = self._sensor_dict(filt)
+        scene["sensor"] = sensor
+        lt = spec.light
         T = mi.ScalarTransform4f
-        scene["sensor"] = {
+        sky = sky_image(lt.env_intensity, 0.55 * lt.env_intensity)
+        if lt.env_intensity > 0 and lt.environment == "uniform":
+            scene["environment"] = {
+                "type": "constant",
+                "radiance": {"type": "rgb", "value": float(lt.env_intensity)},
+            }
+        elif lt.env_intensity > 0:
+            scene["environment"] = {
+                "type": "envmap",
+                "bitmap": mi.Bitmap(sky),
+                "to_world": T().rotate([1, 0, 0], 90) if spec.camera.up == "z" else T(),
+            }
+        self._rig = rig_frame(center, self._floor, self._rig_direction(), up)
+        self._lights: list[tuple[str, float, float, float, float]] = []
+        for name in ("key", "fill", "rim"):
+            intensity = float(getattr(lt, f"{name}_intensity"))
+            if intensity <= 0:
+                continue
+            az = float(getattr(lt, f"{name}_azimuth"))
+            el = float(getattr(lt, f"{name}_elevation"))
+            size = max(float(getattr(lt, f"{name}_size")), 1e-3)
+            dist = _LIGHT_DISTANCE[name] * radius
+            rho = size * dist
+            sin_a = min(rho / dist, 0.99)
+            radiance = intensity / (math.pi * sin_a**2)
+            c = light_position(self._rig, center, azimuth=az, elevation=el, distance=dist)
+            scene[f"{name}_light"] = {
+                "type": "sphere",
+                "to_world": T().translate([float(x) for x in c]).scale(float(rho)),
+                "emitter": {"type": "area", "radiance": {"type": "rgb", "value": radiance}},
+            }
+            self._lights.append((name, az, el, dist, rho))
+        self._backdrop = backdrop
+        if backdrop:
+            Vb, Fb = self._backdrop_mesh()
+            mesh = mi.Mesh(
+                "backdrop",
+                vertex_count=Vb.shape[0],
+                face_count=Fb.shape[0],
+                has_vertex_normals=True,
+            )
+            bp = mi.traverse(mesh)
+            bp["vertex_positions"] = _buffer(bp["vertex_positions"], Vb.astype(np.float32))
+            bp["faces"] = _buffer(bp["faces"], Fb.astype(np.uint32))
+            bp["vertex_normals"] = _buffer(
+                bp["vertex_normals"], vertex_normals(Vb, Fb).astype(np.float32)
+            )
+            bp.update()
+            color = [float(c) for c in spec.ground.color]
+            mesh.set_bsdf(
+                mi.load_dict(
+                    {
+                        "type": "twosided",
+                        "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": color}},
+                    }
+                )
+            )
+            scene["backdrop"] = mesh
+        self._keys: list[str] = []
+        for i, part in enumerate(self.parts):
+            key = f"part{i}"
+            scene[key] = self._make_mesh(key, part)
+            self._keys.append(key)
+        self.scene = mi.load_dict(scene)
+        self.params = mi.traverse(self.scene)
+        self.spp = int(self.scene.sensors()[0].sampler().sample_count())
+        if self.spp != r.spp:
+            log.info("%s sampler: %d spp rounded to %d", r.sampler, r.spp, self.spp)
+        # the flat scene: painted parts only, read through their albedo (exact values)
+        self._flat_scene = None
+        if self._flat:
+            flat: dict[str, Any] = {"type": "scene", "sensor": self._sensor_dict(filt)}
+            for key, part in zip(self._keys, self.parts, strict=True):
+                if not part.own_color:
+                    flat[key] = self._make_mesh(key, part)
+            self._flat_scene = mi.load_dict(flat)
+            self._flat_params = mi.traverse(self._flat_scene)
+            self._flat_integrator = mi.load_dict(
+                {
+                    "type": "aov",
+                    "aovs": "albedo:albedo",
+                    "integrator": {"type": "path", "max_depth": 1},
+                }
+            )
+        self.denoised = False
+        self.denoise_note = "off (render.denoise = false)"
+        if r.denoise:
+            ok, why = denoiser_status()
+            self.denoised = ok
+            self.denoise_note = why if ok else f"not denoised: {why}"
+            if not ok and why not in _warned:
+                _warned.add(why)
+                log.warning("rendering without denoising: %s", why)
+        if self.denoised:
+            self._aux_integrator = mi.load_dict(
+                {"type": "aov", "aovs": "albedo:albedo,normal:sh_normal"}
+            )
+        self.last: FrameBuffers | None = None
+        self.setup_seconds = time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ building
+
+    def _sensor_dict(self, filt: str) -> dict[str, Any]:
+        mi, spec, r = self.mi, self.spec, self.spec.render
+        c, up = self.center, up_vector(spec.camera.up)
+        return {
             "type": "perspective",
             "fov": float(spec.camera.fov),
             "fov_axis": "y",
-            "to_world": T().look_at(
-                origin=[float(x) for x in center + 3 * radius * np.array([0, 0, 1.0])],
-                target=[float(x) for x in center],
+            "to_world": mi.ScalarTransform4f().look_at(
+                origin=[float(x) for x in c + view_direction(0.0, 0.0, spec.camera.up)],
+                target=[float(x) for x in c],
                 up=[float(x) for x in up],
             ),
             "film": {
@@ -167,62 +345,43 @@ class MitsubaRenderer:
                 "rfilter": {"type": filt},
                 "pixel_format": "rgba",
             },
-            "sampler": {"type": "independent", "sample_count": int(r.spp)},
+            "sampler": {"type": r.sampler, "sample_count": int(r.spp)},
         }
-        lt = spec.light
-        if self.vertex_colors and spec.material.unlit_weights:
-            lt = dataclasses.replace(lt, key_intensity=0.0, env_intensity=1.0)
-        scene["environment"] = {
-            "type": "constant",
-            "radiance": {"type": "rgb", "value": float(lt.env_intensity)},
-        }
-        if lt.key_intensity > 0:
-            d = view_direction(
-                spec.camera.azimuth + lt.key_azimuth, lt.key_elevation, spec.camera.up
-            )
-            dist = 6.0 * radius
-            rho = max(lt.key_size, 1e-3) * dist
-            sin_a = min(rho / dist, 0.99)
-            radiance = lt.key_intensity / (math.pi * sin_a**2)
-            scene["key_light"] = {
-                "type": "sphere",
-                "center": [float(x) for x in center + dist * d],
-                "radius": float(rho),
-                "emitter": {"type": "area", "radiance": {"type": "rgb", "value": radiance}},
-            }
-        if spec.ground.enabled:
-            size = 40.0 * radius
-            if spec.camera.up == "z":
-                to_world = (
-                    T()
-                    .translate([float(center[0]), float(center[1]), floor])
-                    .scale([size, size, 1.0])
-                )
-            else:
-                to_world = (
-                    T()
-                    .translate([float(center[0]), floor, float(center[2])])
-                    .rotate([1, 0, 0], -90)
-                    .scale([size, size, 1.0])
-                )
-            scene["ground"] = {
-                "type": "rectangle",
-                "to_world": to_world,
-                "bsdf": {
-                    "type": "diffuse",
-                    "reflectance": {"type": "rgb", "value": [float(c) for c in spec.ground.color]},
-                },
-            }
-        self._keys: list[str] = []
-        for i, part in enumerate(self.parts):
-            key = f"part{i}"
-            scene[key] = self._make_mesh(key, part)
-            self._keys.append(key)
-        self.scene = mi.load_dict(scene)
-        self.params = mi.traverse(self.scene)
-        self.setup_seconds = time.perf_counter() - t0
 
-    # ------------------------------------------------------------------ building
+    def _rig_direction(self) -> FloatArray:
+        c = self.spec.camera
+        return view_direction(c.azimuth, c.elevation, c.up)
+
+    def _backdrop_mesh(self) -> tuple[FloatArray, IntArray]:
+        """The sweep (or a plain floor) for the current rig, sized from the extent."""
+        rig, R = self._rig, self.radius
+        rel = self._pts - rig.origin
+        s = rel @ rig.h
+        big = 60.0 * R
+        if self.spec.ground.backdrop == "plane":
+            return sweep_mesh(rig, back=big, curve=0.0, front=big, half_width=big, height=big)
+        gap = 2.0 * R
+        back = max(float(-s.min()), 0.0) + gap
+        return sweep_mesh(rig, back=back, curve=gap, front=big, half_width=big, height=big)
+
+    def _set_rig(self, direction: FloatArray) -> None:
+        """Turn the lights and the backdrop to face a camera seen from ``direction``."""
+        rig = rig_frame(self.center, self._floor, direction, self._up)
+        if np.allclose(rig.h, self._rig.h, atol=1e-9):
+            return
+        self._rig = rig
+        T = self.mi.ScalarTransform4f
+        for name, az, el, dist, rho in self._lights:
+            c = light_position(rig, self.center, azimuth=az, elevation=el, distance=dist)
+            self.params[f"{name}_light.to_world"] = (
+                T().translate([float(x) for x in c]).scale(float(rho))
+            )
+        if self._backdrop:
+            Vb, Fb = self._backdrop_mesh()
+            key = "backdrop.vertex_positions"
+            self.params[key] = _buffer(self.params[key], Vb.astype(np.float32))
+            key = "backdrop.vertex_normals"
+            self.params[key] = _buffer(self.params[key], vertex_normals(Vb, Fb).astype(np.float32))
 
     def _make_mesh(self, key: str, part: RenderPart) -> Any:
         mi = self.mi
@@ -275,19 +434,25 @@ class MitsubaRenderer:
 
     # ------------------------------------------------------------------ per frame
 
+    def _param_sets(self) -> list[Any]:
+        return [self.params] + ([self._flat_params] if self._flat_scene is not None else [])
+
     def set_positions(self, V: FloatArray) -> None:
         """Move every part to the global vertex positions ``V`` ``(n,3)``."""
         V = np.asarray(V, dtype=np.float64)
         for key, part in zip(self._keys, self.parts, strict=True):
             Vp = V[part.vertices]
-            name = f"{key}.vertex_positions"
-            self.params[name] = _buffer(self.params[name], Vp.astype(np.float32))
             # Normals from numpy, not Mitsuba's parallel scatter-add (whose summation order
             # varies from run to run and would change the image in the last bits).
             N = vertex_normals(Vp, part.faces)
             N[~N.any(axis=1)] = (0.0, 0.0, 1.0)  # isolated vertices: any unit vector
-            name = f"{key}.vertex_normals"
-            self.params[name] = _buffer(self.params[name], N.astype(np.float32))
+            for params in self._param_sets():
+                name = f"{key}.vertex_positions"
+                if name not in params:
+                    continue
+                params[name] = _buffer(params[name], Vp.astype(np.float32))
+                name = f"{key}.vertex_normals"
+                params[name] = _buffer(params[name], N.astype(np.float32))
 
     def set_colors(self, C: FloatArray) -> None:
         """Per-vertex linear reflectance ``C`` ``(n,3)`` (needs ``vertex_colors=True``)."""
@@ -297,31 +462,67 @@ class MitsubaRenderer:
         for key, part in zip(self._keys, self.parts, strict=True):
             if part.own_color:
                 continue
-            name = f"{key}.vertex_color"
-            self.params[name] = _buffer(self.params[name], C32[part.vertices])
+            for params in self._param_sets():
+                name = f"{key}.vertex_color"
+                params[name] = _buffer(params[name], C32[part.vertices])
 
     def set_camera(self, pose: CameraPose) -> None:
+        """Aim the camera; the light rig and the backdrop turn with its azimuth."""
         mi = self.mi
-        self.params["sensor.to_world"] = mi.ScalarTransform4f().look_at(
+        to_world = mi.ScalarTransform4f().look_at(
             origin=list(pose.origin), target=list(pose.target), up=list(pose.up)
         )
-        self.params["sensor.x_fov"] = _x_fov(
-            pose.fov, self.spec.render.width, self.spec.render.height
-        )
+        x_fov = _x_fov(pose.fov, self.spec.render.width, self.spec.render.height)
+        for params in self._param_sets():
+            params["sensor.to_world"] = to_world
+            params["sensor.x_fov"] = x_fov
+        self._set_rig(np.asarray(pose.origin) - np.asarray(pose.target))
 
-    def render(self) -> NDArray[np.float32]:
-        """Render with the current state: ``(H,W,4)`` float32 linear RGBA."""
+    def render(self, *, frame: int = 0) -> NDArray[np.float32]:
+        """Render with the current state: ``(H,W,4)`` float32 linear RGBA, as shown.
+
+        ``frame`` changes the seed when ``render.seed_policy`` is ``"frame"``. The buffers
+        (raw beauty, denoiser guides) are kept in :attr:`last`.
+        """
         mi = self.mi
+        r = self.spec.render
         timing = FrameTiming()
         t0 = time.perf_counter()
-        self.params.update()
+        for params in self._param_sets():
+            params.update()
         t1 = time.perf_counter()
-        img = mi.render(self.scene, seed=int(self.spec.render.seed))
-        out = np.array(img, dtype=np.float32)
+        seed = int(r.seed) + (int(frame) if r.seed_policy == "frame" else 0)
+        raw = np.array(mi.render(self.scene, seed=seed), dtype=np.float32)
         t2 = time.perf_counter()
         timing.update, timing.render = t1 - t0, t2 - t1
+        shown = raw.copy()
+        albedo = normal = None
+        rgb = raw[..., :3]
+        if self.denoised:
+            aux = np.array(
+                mi.render(
+                    self.scene, integrator=self._aux_integrator, spp=int(r.aux_spp), seed=seed
+                ),
+                dtype=np.float32,
+            )
+            t3 = time.perf_counter()
+            albedo, normal = aux[..., 0:3], aux[..., 3:6]
+            rgb = denoise(raw, albedo=albedo, normal=normal, prefilter=r.aux_prefilter)
+            timing.aux, timing.denoise = t3 - t2, time.perf_counter() - t3
+        shown[..., :3] = tone_map(rgb, exposure=r.exposure, tone=r.tone)
+        if self._flat_scene is not None:
+            t4 = time.perf_counter()
+            flat = np.array(
+                mi.render(self._flat_scene, integrator=self._flat_integrator, seed=seed),
+                dtype=np.float32,
+            )
+            cover, painted = flat[..., 3:4], flat[..., 4:7]
+            shown[..., :3] = shown[..., :3] * (1.0 - cover) + painted
+            shown[..., 3:4] = np.maximum(shown[..., 3:4], cover)
+            timing.flat = time.perf_counter() - t4
+        self.last = FrameBuffers(shown=shown, raw=raw, albedo=albedo, normal=normal)
         self.timings.append(timing)
-        return out
+        return shown
 
 
 def _x_fov(fov_y: float, width: int, height: int) -> float:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,7 +23,13 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from harness.render.colors import weight_colors
-from harness.render.mitsuba_backend import MitsubaRenderer, RenderPart, single_part, split_by_groups
+from harness.render.mitsuba_backend import (
+    FrameBuffers,
+    MitsubaRenderer,
+    RenderPart,
+    single_part,
+    split_by_groups,
+)
 from harness.render.scene import SceneSpec, camera_path, turntable_cameras
 from smear import AnimatedMesh
 
@@ -91,6 +97,19 @@ class RenderResult:
     timings: dict[str, Any] = field(default_factory=dict)
     variant: str = ""
     variant_reason: str = ""
+    denoised: bool = False
+    denoise_note: str = ""
+    spp: int = 0
+
+    def render_info(self) -> dict[str, Any]:
+        """What a manifest records about how the images were made."""
+        return {
+            "variant": self.variant,
+            "variant_reason": self.variant_reason,
+            "spp_used": self.spp,
+            "denoised": self.denoised,
+            "denoiser": self.denoise_note,
+        }
 
 
 def render_frames(
@@ -103,6 +122,7 @@ def render_frames(
     variant: str | None = None,
     progress: bool = False,
     turntable: int | None = None,
+    on_frame: Callable[[int, FrameBuffers], None] | None = None,
 ) -> RenderResult:
     """Render every frame of ``positions`` ``(S,n,3)`` (or a turntable of its first frame).
 
@@ -119,6 +139,9 @@ def render_frames(
     progress : bool
     turntable : int, optional
         Render this many views orbiting ``positions[0]`` instead of a sequence.
+    on_frame : callable, optional
+        Called as ``on_frame(k, buffers)`` after each image (e.g. to write an EXR with the
+        raw beauty and the denoiser's guides as layers, without keeping them all).
     """
     P = np.asarray(positions, dtype=np.float64)
     S, n, _ = P.shape
@@ -140,7 +163,13 @@ def render_frames(
     r = MitsubaRenderer(
         spec=spec, parts=parts, extent=extent, variant=variant, vertex_colors=colored
     )
-    result = RenderResult(variant=r.choice.variant, variant_reason=r.choice.reason)
+    result = RenderResult(
+        variant=r.choice.variant,
+        variant_reason=r.choice.reason,
+        denoised=r.denoised,
+        denoise_note=r.denoise_note,
+        spp=r.spp,
+    )
     per_frame = []
     last = None
     for k, (f, cam) in enumerate(
@@ -160,16 +189,35 @@ def render_frames(
                 r.set_colors(weight_colors(np.asarray(weights)[f], colormap=spec.material.colormap))
             last = f
         r.set_camera(cam)
-        result.images.append(r.render())
+        result.images.append(r.render(frame=k))
+        if on_frame is not None:
+            assert r.last is not None
+            on_frame(k, r.last)
         per_frame.append(time.perf_counter() - t)
         log.debug("frame %d rendered in %.3f s", k, per_frame[-1])
     result.timings = {
         "setup": r.setup_seconds,
         "frames": per_frame,
         "render_only": [tm.render for tm in r.timings],
+        "aux": [tm.aux for tm in r.timings],
+        "denoise": [tm.denoise for tm in r.timings],
         "total": time.perf_counter() - t0,
     }
     return result
+
+
+def exr_writer(out_dir: Path, *, stem: str = "frame") -> Callable[[int, FrameBuffers], None]:
+    """An ``on_frame`` callback of :func:`render_frames` writing ``stem_0000.exr``: the
+    shown image as the main RGBA, the raw beauty as layer ``raw`` and the denoiser's
+    albedo and normal as layers ``albedo`` and ``normal``."""
+    from harness.render.images import write_exr
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    def write(k: int, buffers: FrameBuffers) -> None:
+        write_exr(out_dir / f"{stem}_{k:04d}.exr", buffers.shown, layers=buffers.layers())
+
+    return write
 
 
 def write_images(
@@ -180,7 +228,8 @@ def write_images(
     exr: bool = True,
     png: bool = True,
 ) -> list[str]:
-    """Write each image as ``stem_0000.exr`` / ``.png`` into ``out_dir``."""
+    """Write each image as ``stem_0000.exr`` / ``.png`` into ``out_dir`` (an EXR already
+    written by :func:`exr_writer` is kept and listed)."""
     from harness.render.images import write_exr, write_png
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -188,7 +237,8 @@ def write_images(
     for i, img in enumerate(result.images):
         base = out_dir / f"{stem}_{i:04d}"
         if exr:
-            write_exr(base.with_suffix(".exr"), img)
+            if not base.with_suffix(".exr").is_file():
+                write_exr(base.with_suffix(".exr"), img)
             files.append(str(base.with_suffix(".exr")))
         if png:
             write_png(base.with_suffix(".png"), img, background=None)

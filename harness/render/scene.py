@@ -4,40 +4,60 @@ Example (every key optional; these are the studio defaults)::
 
     [camera]
     path = "fixed"          # "fixed" (frames the whole animation), "follow" (tracks the
-                            # centroid), or "orbit" (turntables)
+                            # subject at a constant size), or "orbit" (turntables)
     azimuth = 35.0          # degrees around the up axis, 0 = looking along -Z
     elevation = 18.0        # degrees above the horizon
     fov = 30.0              # vertical field of view, degrees
-    margin = 1.15           # distance factor around the bounding sphere
+    margin = 1.15           # the subject's projected box fills 1/margin of the frame
+                            # (width or height, whichever binds)
     up = "y"                # "y" or "z"
 
-    [light]
-    key_intensity = 1.6     # irradiance of the key light at the subject
-    key_azimuth = -40.0     # degrees, relative to the camera azimuth
-    key_elevation = 50.0
-    key_size = 0.5          # radius of the spherical key light / its distance (soft)
-    env_intensity = 0.3     # uniform environment radiance (fill)
+    [light]                 # a key + fill + rim rig that turns with the camera
+    key_intensity = 3.5     # irradiance of the key light at the subject
+    key_azimuth = -55.0     # degrees, relative to the camera azimuth (+ = camera right)
+    key_elevation = 40.0
+    key_size = 0.15         # radius of the spherical light / its distance (soft shadows)
+    fill_intensity = 0.1    # a large, dim light on the other side
+    fill_azimuth = 70.0
+    fill_elevation = 5.0
+    fill_size = 0.8
+    rim_intensity = 2.0     # behind the subject, for a bright silhouette edge
+    rim_azimuth = 160.0
+    rim_elevation = 35.0
+    rim_size = 0.3
+    env_intensity = 0.02    # sky radiance at the zenith (upper hemisphere only)
+    environment = "sky"     # "sky" (zenith to horizon, black below) or "uniform"
 
     [ground]
     enabled = true
-    color = [0.8, 0.8, 0.8] # linear reflectance
+    backdrop = "sweep"      # "sweep": a cyclorama (floor curving into a wall behind the
+                            # subject: no floor edge, no horizon); "plane": a large floor
+    color = [0.12, 0.12, 0.12]  # linear reflectance (a mid-dark gray)
 
     [material]
     mode = "clay"           # "clay" (figures), "gltf" (base color factor + texture),
                             # "weights" (delta_bar painted), "beta"
     color = [0.8, 0.8, 0.8] # clay reflectance (linear)
     colormap = "gray"       # weight views: "gray" (white +1, black -1) or "diverging"
-    unlit_weights = true    # weight views lit by a uniform white sky only, so the colors
-                            # read as painted (soft contact shadows, no key light)
+    unlit_weights = true    # painted values shown exactly (flat, not shaded): +1 is 255
+                            # and -1 is 0 in the PNG; the backdrop stays lit
 
     [render]
     width = 512
     height = 512
-    spp = 64
+    spp = 16                # samples per pixel (rounded as the sampler needs; logged)
+    sampler = "multijitter" # or "stratified", "ldsampler", "orthogonal", "independent"
     seed = 0
+    seed_policy = "fixed"   # "fixed": the same seed every frame (no flicker on still
+                            # parts); "frame": seed + frame index
     filter = "box"          # box is bit-stable; "gaussian" is Mitsuba's default
-    max_depth = 2           # 2 = direct light only (key + environment)
+    max_depth = 3           # 3 = direct light and one bounce of interreflection
     background = "environment"   # or "transparent"
+    denoise = true          # Intel Open Image Denoise on the beauty (raw kept in the EXR)
+    aux_spp = 4             # samples of the albedo + normal pass the denoiser reads
+    aux_prefilter = false   # denoise albedo and normal first (the "final" preset)
+    exposure = 1.0          # stops (x 2^exposure before the tone curve)
+    tone = "filmic"         # "filmic" (soft shoulder and toe) or "standard" (plain sRGB)
 
 Unknown sections or keys are errors naming the key and the file.
 """
@@ -71,17 +91,27 @@ class CameraSpec:
 
 @dataclass(frozen=True)
 class LightSpec:
-    key_intensity: float = 1.6
-    key_azimuth: float = -40.0
-    key_elevation: float = 50.0
-    key_size: float = 0.5
-    env_intensity: float = 0.3
+    key_intensity: float = 3.5
+    key_azimuth: float = -55.0
+    key_elevation: float = 40.0
+    key_size: float = 0.15
+    fill_intensity: float = 0.1
+    fill_azimuth: float = 70.0
+    fill_elevation: float = 5.0
+    fill_size: float = 0.8
+    rim_intensity: float = 2.0
+    rim_azimuth: float = 160.0
+    rim_elevation: float = 35.0
+    rim_size: float = 0.3
+    env_intensity: float = 0.02
+    environment: Literal["sky", "uniform"] = "sky"
 
 
 @dataclass(frozen=True)
 class GroundSpec:
     enabled: bool = True
-    color: tuple[float, float, float] = (0.8, 0.8, 0.8)
+    backdrop: Literal["sweep", "plane"] = "sweep"
+    color: tuple[float, float, float] = (0.12, 0.12, 0.12)
 
 
 @dataclass(frozen=True)
@@ -96,11 +126,20 @@ class MaterialSpec:
 class RenderSettings:
     width: int = 512
     height: int = 512
-    spp: int = 64
+    spp: int = 16
     seed: int = 0
+    seed_policy: Literal["fixed", "frame"] = "fixed"
     filter: Literal["box", "gaussian", "tent"] = "box"
-    max_depth: int = 2
+    sampler: Literal["multijitter", "stratified", "ldsampler", "orthogonal", "independent"] = (
+        "multijitter"
+    )
+    max_depth: int = 3
     background: Literal["environment", "transparent"] = "environment"
+    denoise: bool = True
+    aux_spp: int = 4
+    aux_prefilter: bool = False
+    exposure: float = 1.0
+    tone: Literal["filmic", "standard"] = "filmic"
 
 
 @dataclass(frozen=True)
@@ -140,7 +179,12 @@ _CHOICES = {
     ("material", "mode"): ("clay", "gltf", "weights", "beta"),
     ("material", "colormap"): ("gray", "diverging"),
     ("render", "filter"): ("box", "gaussian", "tent"),
+    ("render", "sampler"): ("multijitter", "stratified", "ldsampler", "orthogonal", "independent"),
     ("render", "background"): ("environment", "transparent"),
+    ("render", "seed_policy"): ("fixed", "frame"),
+    ("render", "tone"): ("filmic", "standard"),
+    ("ground", "backdrop"): ("sweep", "plane"),
+    ("light", "environment"): ("sky", "uniform"),
 }
 
 
@@ -178,7 +222,14 @@ def _validate(spec: SceneSpec, source: str) -> None:
         if value not in allowed:
             raise InputError(source, f"[{section}] {key} must be one of {allowed}, got {value!r}")
     r = spec.render
-    for key in ("width", "height", "spp", "max_depth"):
+    for key in ("denoise", "aux_prefilter"):
+        if not isinstance(getattr(r, key), bool):
+            raise InputError(source, f"[render] {key} must be true or false")
+    if isinstance(r.exposure, bool) or not isinstance(r.exposure, int | float):
+        raise InputError(source, f"[render] exposure must be a number, got {r.exposure!r}")
+    if not -20.0 <= float(r.exposure) <= 20.0:
+        raise InputError(source, f"[render] exposure must be in [-20, 20] stops, got {r.exposure}")
+    for key in ("width", "height", "spp", "max_depth", "aux_spp"):
         v = getattr(r, key)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise InputError(source, f"[render] {key} must be a positive integer, got {v!r}")
@@ -194,9 +245,19 @@ def _validate(spec: SceneSpec, source: str) -> None:
         if len(col) != 3 or not all(isinstance(x, int | float) and 0 <= x <= 1 for x in col):
             raise InputError(source, f"[{section}] {key} must be 3 numbers in [0, 1], got {col!r}")
     lt = spec.light
-    for key in ("key_intensity", "env_intensity", "key_size"):
-        if not getattr(lt, key) >= 0:
-            raise InputError(source, f"[light] {key} must be >= 0, got {getattr(lt, key)}")
+    for f in dataclasses.fields(lt):
+        if f.name == "environment":
+            continue
+        v = getattr(lt, f.name)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise InputError(source, f"[light] {f.name} must be a finite number, got {v!r}")
+        if f.name.endswith(("_intensity", "_size")) and v < 0:
+            raise InputError(source, f"[light] {f.name} must be >= 0, got {v}")
+    for key in ("width", "height"):
+        if getattr(r, key) > 16384:
+            raise InputError(source, f"[render] {key} must be <= 16384, got {getattr(r, key)}")
+    if r.spp > 1 << 20 or r.aux_spp > 1 << 16 or r.max_depth > 64:
+        raise InputError(source, "[render] spp, aux_spp or max_depth is unreasonably large")
 
 
 def load_scene(path: str | os.PathLike[str] | None) -> SceneSpec:
@@ -245,58 +306,34 @@ def bounding_sphere(points: FloatArray) -> tuple[FloatArray, float]:
     return (lo + hi) / 2.0, max(float(np.linalg.norm(hi - lo)) / 2.0, 1e-9)
 
 
-def frame_camera(
-    center: FloatArray,
-    radius: float,
-    spec: CameraSpec,
-    *,
-    aspect: float = 1.0,
-    azimuth: float | None = None,
-) -> CameraPose:
-    """A camera at ``spec``'s angles that sees the whole sphere ``(center, radius)``."""
-    half = math.radians(spec.fov) / 2.0
-    half_h = math.atan(math.tan(half) * min(aspect, 1.0))  # the narrower field of view
-    distance = spec.margin * radius / math.sin(min(half, half_h))
-    d = view_direction(spec.azimuth if azimuth is None else azimuth, spec.elevation, spec.up)
-    origin = np.asarray(center) + distance * d
-    return CameraPose(
-        origin=tuple(float(x) for x in origin),  # type: ignore[arg-type]
-        target=tuple(float(x) for x in center),  # type: ignore[arg-type]
-        up=tuple(float(x) for x in up_vector(spec.up)),  # type: ignore[arg-type]
-        fov=spec.fov,
-    )
-
-
 def camera_path(frames: FloatArray, spec: CameraSpec, *, aspect: float = 1.0) -> list[CameraPose]:
-    """One camera per frame of ``frames`` ``(T,n,3)``.
+    """One camera per frame of ``frames`` ``(T,n,3)``, framed exactly
+    (:mod:`harness.render.framing`): the projected points fill ``1/margin`` of the frame on
+    the binding axis.
 
-    ``fixed`` frames the bounding box of the whole animation; ``follow`` keeps the same
-    distance and angles but aims at each frame's vertex centroid (the radius is the largest
-    distance of a vertex from its frame's centroid, so the subject never leaves the picture).
+    ``fixed`` frames every frame's points at once (one camera); ``follow`` keeps the
+    orientation and the distance to each frame's centroid constant, so the subject keeps
+    its size on screen, and centers each frame's points.
     """
+    from harness.render.framing import fit_camera_spec, follow_cameras
+
     X = np.asarray(frames, dtype=np.float64)
     if spec.path == "follow":
-        centroids = X.mean(axis=1)
-        radius = max(float(np.linalg.norm(X - centroids[:, None], axis=2).max()), 1e-9)
-        return [frame_camera(c, radius, spec, aspect=aspect) for c in centroids]
-    center, radius = bounding_sphere(X)
-    pose = frame_camera(center, radius, spec, aspect=aspect)
+        return follow_cameras(X, spec, aspect=aspect)
+    pose = fit_camera_spec(X, spec, aspect=aspect)
     return [pose] * X.shape[0]
 
 
 def turntable_cameras(
     V: FloatArray, spec: CameraSpec, n_views: int, *, aspect: float = 1.0
 ) -> list[CameraPose]:
-    """``n_views`` cameras orbiting the mesh ``V`` (one frame) at equal azimuth steps."""
+    """``n_views`` cameras orbiting the mesh ``V`` (one frame) at equal azimuth steps, one
+    distance for all views (the subject's scale does not pump while it turns)."""
+    from harness.render.framing import orbit_cameras
+
     if n_views < 1:
         raise ValueError(f"a turntable needs at least 1 view, got {n_views}")
-    center, radius = bounding_sphere(V)
-    return [
-        frame_camera(
-            center, radius, spec, aspect=aspect, azimuth=spec.azimuth + 360.0 * k / n_views
-        )
-        for k in range(n_views)
-    ]
+    return orbit_cameras(V, spec, n_views, aspect=aspect)
 
 
 def ground_height(frames: FloatArray, up: str) -> float:

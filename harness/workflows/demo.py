@@ -35,7 +35,15 @@ DEMO_JOBS: tuple[tuple[str, str, WeightOptions], ...] = (
 )
 
 
-def run_demo(out: Path, *, quick: bool = False, progress: bool = False, render: bool = True) -> str:
+def run_demo(
+    out: Path,
+    *,
+    quick: bool = False,
+    progress: bool = False,
+    render: bool = True,
+    quality: str = "default",
+    denoise: bool = True,
+) -> str:
     """Bake (and render) every demo job under ``out``; return a one-line summary."""
     t0 = time.perf_counter()
     frames = (0, 12) if quick else None
@@ -51,7 +59,9 @@ def run_demo(out: Path, *, quick: bool = False, progress: bool = False, render: 
         total_frames += anim.n_frames
     summary = f"demo: {len(DEMO_JOBS)} bakes, {total_frames} frames of 3 built-ins"
     if render:
-        n_images = _render_demo(out, anims, results, quick=quick, progress=progress)
+        n_images = _render_demo(
+            out, anims, results, quick=quick, progress=progress, quality=quality, denoise=denoise
+        )
         summary += f", {n_images} renders"
     return f"{summary} written to {out} in {time.perf_counter() - t0:.1f} s"
 
@@ -63,16 +73,22 @@ def _render_demo(
     *,
     quick: bool,
     progress: bool,
+    quality: str,
+    denoise: bool,
 ) -> int:
     from harness.render.compare import Panel, comparison_grid
     from harness.render.images import write_png
     from harness.render.pipeline import render_frames, write_images, write_videos
+    from harness.render.quality import apply_quality
     from harness.render.scene import SceneSpec
 
-    size, spp = (64, 4) if quick else (320, 64)
-    spec = SceneSpec().replace(
-        render={"width": size, "height": size, "spp": spp}, camera={"azimuth": 20.0}
+    size = 64 if quick else 400
+    spec = apply_quality(SceneSpec(), "draft" if quick else quality, figure=True)
+    spec = spec.replace(
+        render={"width": size, "height": size, "denoise": denoise}, camera={"azimuth": 20.0}
     )
+    if not quick:
+        spec = apply_quality(spec, quality, figure=True)
     count = 0
     for name, anim in tqdm(anims.items(), desc="render", unit="scene", disable=not progress):
         others = [v for (n, v) in results if n == name and v != "ours"]
@@ -106,7 +122,7 @@ def _render_demo(
     count += len(tt.images)
     bend = results[("capsule_bend", "ours")]
     seq_spec = spec.replace(
-        render={"width": min(size, 256), "height": min(size, 256), "spp": min(spp, 16)}
+        render={"width": min(spec.render.width, 320), "height": min(spec.render.height, 320)}
     )
     seq = render_frames(bend.positions, anims["capsule_bend"].F, spec=seq_spec)
     write_videos(

@@ -213,10 +213,15 @@ class FigureResult:
 class _Figure:
     """Computes and renders one figure."""
 
-    def __init__(self, spec: FigureSpec, *, quick: bool) -> None:
+    def __init__(
+        self, spec: FigureSpec, *, quick: bool, quality: str = "default", denoise: bool = True
+    ) -> None:
+        from harness.render.quality import apply_quality
+
         self.spec = spec
         self.quick = quick
-        self.scene = spec.quick_scene if quick else spec.scene
+        scene = spec.quick_scene if quick else apply_quality(spec.scene, quality, figure=True)
+        self.scene = scene if denoise else scene.replace(render={"denoise": False})
         frames = spec.frames
         anim = load_animation(spec.input, clip=spec.clip, frames=frames)
         if quick and anim.n_frames > 16:  # fewer frames around the shown one
@@ -278,6 +283,7 @@ class _Figure:
         """Images ``[frame][panel]`` with one camera framing every panel over ``frames``."""
         from harness.render.colors import weight_colors
         from harness.render.mitsuba_backend import MitsubaRenderer, RenderPart, single_part
+        from harness.render.pipeline import build_parts
         from harness.render.scene import camera_path
 
         geo = {
@@ -299,7 +305,11 @@ class _Figure:
             for k, f in enumerate(frames):
                 g = geo[(i, f)]
                 V, F = np.asarray(g["V"]), np.asarray(g["F"])
-                parts = [single_part(F, V.shape[0], color=self.scene.material.color)]
+                if not colored and F.shape == self.anim.F.shape and V.shape == self.anim.X[0].shape:
+                    # the input's topology: its own materials when the scene asks for them
+                    parts = build_parts(F, V.shape[0], self.scene, anim=self.anim)
+                else:
+                    parts = [single_part(F, V.shape[0], color=self.scene.material.color)]
                 allV = V
                 if "overlay" in g and g["overlay"][0].size:
                     QV, QF = g["overlay"]
@@ -330,7 +340,7 @@ class _Figure:
                     if allV.shape[0] > V.shape[0]:
                         C = np.concatenate([C, np.zeros((allV.shape[0] - V.shape[0], 3))])
                     renderer.set_colors(C)
-                images[k].append(renderer.render())
+                images[k].append(renderer.render(frame=k))
         return images
 
 
@@ -340,19 +350,31 @@ def _slice(anim: AnimatedMesh, lo: int, hi: int) -> AnimatedMesh:
     return select_frames(anim, lo, hi)
 
 
-def make_figure(spec: FigureSpec, out_dir: str | Path, *, quick: bool = False) -> FigureResult:
-    """Render one figure: ``<name>.png`` (labelled grid), ``<name>.mp4`` with ``video``,
-    and ``<name>.json`` (what the paper's figure shows, the resolved config, timings)."""
-    from harness.render.images import grid, write_png
+def make_figure(
+    spec: FigureSpec,
+    out_dir: str | Path,
+    *,
+    quick: bool = False,
+    quality: str = "default",
+    denoise: bool = True,
+) -> FigureResult:
+    """Render one figure: ``<name>.png`` (labelled grid, with a colorbar under figures that
+    paint weights), ``<name>.mp4`` with ``video``, and ``<name>.json`` (what the paper's
+    figure shows, the resolved config, timings)."""
+    from harness.render.images import grid, stack_below, weight_colorbar, write_png
     from harness.render.video import write_mp4
 
     t0 = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    fig = _Figure(spec, quick=quick)
+    fig = _Figure(spec, quick=quick, quality=quality, denoise=denoise)
     labels = [p.label for p in spec.panels]
     still = fig.render([fig.f])[0]
     image = np.asarray(grid(still, labels=labels, columns=spec.columns), dtype=np.float32)
+    painted = any(p.show in ("weights", "smear_weights", "painted") for p in spec.panels)
+    if painted and image.shape[1] >= 64:
+        bar = weight_colorbar(image.shape[1], colormap=fig.scene.material.colormap)
+        image = stack_below(image, bar)
     png = out / f"{spec.name}.png"
     write_png(png, image)
     video = None
@@ -378,7 +400,8 @@ def make_figure(spec: FigureSpec, out_dir: str | Path, *, quick: bool = False) -
             "input": fig.anim.source,
             "frame": fig.f,
             "config": spec.source,
-            "scene": (spec.quick_scene if quick else spec.scene).to_dict(),
+            "quality": "quick" if quick else quality,
+            "scene": fig.scene.to_dict(),
             "panels": [dataclasses.asdict(p) for p in spec.panels],
             "seconds": seconds,
         }
@@ -398,6 +421,8 @@ def make_figures(
     only: list[str] | None = None,
     folder: Path = FIGURE_DIR,
     progress: bool = False,
+    quality: str = "default",
+    denoise: bool = True,
 ) -> list[FigureResult]:
     """Every figure of ``folder`` (or those named in ``only``) and a contact sheet."""
     from tqdm import tqdm
@@ -413,7 +438,7 @@ def make_figures(
             )
         specs = [s for s in specs if s.name in only]
     results = [
-        make_figure(s, out_dir, quick=quick)
+        make_figure(s, out_dir, quick=quick, quality=quality, denoise=denoise)
         for s in tqdm(specs, desc="figures", disable=not progress)
     ]
     if results:
@@ -430,6 +455,14 @@ def run_figure_script(name: str, argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=f"Render figure {name} of the paper.")
     parser.add_argument("--quick", action="store_true", help="low resolution, few samples")
     parser.add_argument("--out", default="renders/figures", help="output folder")
+    parser.add_argument("--quality", default="default", choices=["draft", "default", "final"])
+    parser.add_argument("--no-denoise", action="store_true", help="keep the raw renders")
     args = parser.parse_args(argv)
-    result = make_figure(load_figure(FIGURE_DIR / f"{name}.toml"), args.out, quick=args.quick)
+    result = make_figure(
+        load_figure(FIGURE_DIR / f"{name}.toml"),
+        args.out,
+        quick=args.quick,
+        quality=args.quality,
+        denoise=not args.no_denoise,
+    )
     print(f"{name}: {result.image}" + (f", {result.video}" if result.video else ""))

@@ -13,8 +13,8 @@ Example (``experiments/study_demo.toml``)::
     repetitions = 1              # times each condition is shown to each participant
 
     [video]                      # every key optional (these are the defaults)
-    width = 256                  # even (H.264 yuv420p)
-    height = 256
+    width = 1280                 # even (H.264 yuv420p); 720p by default
+    height = 720
     fps = 24
     duration = 2.0               # seconds: every video has round(fps * duration) frames
     crf = 18
@@ -54,7 +54,7 @@ Example (``experiments/study_demo.toml``)::
 
     [scene]                      # optional: light, ground, material (clay or gltf), camera,
     [scene.light]                # render (filter, max_depth, background); size, spp and
-    key_intensity = 1.6          # seed come from [video] and the design seed
+    key_intensity = 3.5          # seed come from [video] and the design seed
 
 Factors
 -------
@@ -184,8 +184,8 @@ _TOP = {
     "scene",
 }
 _VIDEO_DEFAULTS: dict[str, Any] = {
-    "width": 256,
-    "height": 256,
+    "width": 1280,
+    "height": 720,
     "fps": 24,
     "duration": 2.0,
     "crf": 18,
@@ -206,8 +206,8 @@ _SCENE_RENDER_FROM_VIDEO = {"width", "height", "spp", "seed"}
 class VideoSpec:
     """How every stimulus video is encoded (see the module notes)."""
 
-    width: int = 256
-    height: int = 256
+    width: int = 1280
+    height: int = 720
     fps: float = 24.0
     duration: float = 2.0
     crf: float = 18.0
@@ -913,8 +913,13 @@ def _source_digest(path: str) -> str:
     return h.hexdigest() if files else f"unresolved:{path}"
 
 
-def stimulus_payloads(design: StudyDesign) -> list[dict[str, Any]]:
+def stimulus_payloads(
+    design: StudyDesign, *, quality: str | None = None, denoise: bool | None = None
+) -> list[dict[str, Any]]:
     """One job dict per stimulus for :func:`harness.workflows.batch.run_payloads`.
+
+    ``quality`` (a preset of :mod:`harness.render.quality`) replaces the design's samples
+    and denoising settings; ``denoise`` switches denoising on or off.
 
     The job id is ``<blind id>-<hash>``, the hash covering everything the job renders
     (so an edited design re-renders exactly the stimuli it changes); the label is the
@@ -931,6 +936,18 @@ def stimulus_payloads(design: StudyDesign) -> list[dict[str, Any]]:
             "spp": design.video.spp,
             "seed": design.render_seed,
         }
+        if quality is not None:
+            from harness.render.quality import get_quality
+
+            q = get_quality(quality)
+            scene["render"] |= {
+                "spp": q.spp,
+                "aux_spp": q.aux_spp,
+                "aux_prefilter": q.aux_prefilter,
+                "denoise": q.denoise,
+            }
+        if denoise is not None:
+            scene["render"]["denoise"] = bool(denoise)
         payload = {
             "blind_id": s.blind_id,
             "condition": dict(s.condition),
@@ -1004,7 +1021,7 @@ def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> Non
         if k == 0 or not np.array_equal(P[k], P[k - 1]):
             renderer.set_positions(P[k])
         renderer.set_camera(cams[k])
-        images.append(renderer.render())
+        images.append(renderer.render(frame=k))
     timings["render"] = time.perf_counter() - t
     t = time.perf_counter()
     mp4, png = f"stim_{job['blind_id']}.mp4", f"stim_{job['blind_id']}.png"
@@ -1020,6 +1037,9 @@ def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> Non
             "render_seed": scene.render.seed,
             "variant": renderer.choice.variant,
             "variant_reason": renderer.choice.reason,
+            "spp_used": renderer.spp,
+            "denoised": renderer.denoised,
+            "denoiser": renderer.denoise_note,
             "input": {
                 "source": anim.source,
                 "sha256": source_checksum(anim),
@@ -1077,8 +1097,13 @@ def generate_stimuli(
     scheduler: Any = None,
     force: bool = False,
     progress: bool = False,
+    quality: str | None = None,
+    denoise: bool | None = None,
 ) -> StimuliResult:
     """Render every stimulus of a design (resumable) and write the study folder.
+
+    ``quality`` and ``denoise`` override the design's sampling and denoising (see
+    :func:`stimulus_payloads`).
 
     Parameters
     ----------
@@ -1109,7 +1134,7 @@ def generate_stimuli(
     orders = participant_orders(design)  # before rendering: bad orders fail fast
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    payloads = stimulus_payloads(design)
+    payloads = stimulus_payloads(design, quality=quality, denoise=denoise)
     t_jobs = time.perf_counter()
     outcomes = run_payloads(
         payloads,

@@ -1,0 +1,92 @@
+"""Quality presets: ``draft``, ``default``, ``final``.
+
+A preset sets the sampling and denoising keys of ``[render]`` and a resolution default;
+everything else of the scene stays as configured. Measured PSNR and seconds of each preset
+(``smear bench --quality``) are in the README.
+
+=========  =====  =======  =======  =========  ==========  ============
+preset     spp    aux_spp  denoise  prefilter  resolution  figure scale
+=========  =====  =======  =======  =========  ==========  ============
+draft      4      1        yes      no         256         0.5
+default    16     4        yes      no         512         1
+final      64     16       yes      yes        1024        2 (>= 1024)
+=========  =====  =======  =======  =========  ==========  ============
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from harness.render.scene import SceneSpec
+
+
+@dataclass(frozen=True)
+class Quality:
+    """One preset.
+
+    Attributes
+    ----------
+    name : str
+    spp, aux_spp : int
+        Samples of the beauty and of the denoiser's albedo + normal pass.
+    denoise, aux_prefilter : bool
+    size : int
+        Default square resolution of ``smear render`` and ``smear compare``.
+    figure_scale : float
+        Factor on the panel sizes of figure configs (which are written for ``default``).
+    min_panel : int
+        Smallest panel side in figures at this preset.
+    """
+
+    name: str
+    spp: int
+    aux_spp: int
+    denoise: bool
+    aux_prefilter: bool
+    size: int
+    figure_scale: float
+    min_panel: int = 0
+
+
+PRESETS: dict[str, Quality] = {
+    "draft": Quality("draft", 4, 1, True, False, 256, 0.5),
+    "default": Quality("default", 16, 4, True, False, 512, 1.0),
+    "final": Quality("final", 64, 16, True, True, 1024, 2.0, min_panel=1024),
+}
+
+QUALITY_NAMES = tuple(PRESETS)
+
+
+def get_quality(name: str) -> Quality:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"quality must be one of {QUALITY_NAMES}, got {name!r}") from None
+
+
+def apply_quality(
+    spec: SceneSpec, name: str, *, resolution: bool = False, figure: bool = False
+) -> SceneSpec:
+    """``spec`` with the preset's sampling and denoising keys.
+
+    With ``resolution`` the film becomes the preset's square ``size``; with ``figure`` the
+    configured width and height are scaled by ``figure_scale`` (and raised so the shorter
+    side is at least ``min_panel``, keeping the aspect).
+    """
+    q = get_quality(name)
+    render: dict[str, object] = {
+        "spp": q.spp,
+        "aux_spp": q.aux_spp,
+        "denoise": q.denoise,
+        "aux_prefilter": q.aux_prefilter,
+    }
+    if resolution:
+        render |= {"width": q.size, "height": q.size}
+    elif figure:
+        w, h = spec.render.width, spec.render.height
+        k = q.figure_scale
+        if q.min_panel and min(w, h) * k < q.min_panel:
+            k = q.min_panel / min(w, h)
+        render |= {"width": max(16, math.ceil(w * k)), "height": max(16, math.ceil(h * k))}
+    return spec.replace(render=render)

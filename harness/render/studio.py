@@ -1,0 +1,128 @@
+"""Studio geometry, pure numpy: a cyclorama sweep, the light rig and the sky.
+
+The subject stands on a *sweep*: a floor that curves up into a wall behind the subject
+(as seen from the camera), far wider and taller than any view, so no floor edge or horizon
+is ever in the picture. The key, fill and rim lights and the sweep are placed in a *rig
+frame* attached to the camera's horizontal direction: for a turntable the whole rig turns
+with the camera, which is the same as the subject turning in front of a fixed studio.
+
+Rig frame: ``h`` the horizontal unit vector from the subject toward the camera, ``up``
+the scene's up axis and ``side = up x h``. Rig coordinates of a point are ``(s, l, y)``:
+depth toward the camera, lateral offset, and height above the floor.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+class Rig(NamedTuple):
+    """The rig frame: origin on the floor under the subject's center, unit axes."""
+
+    origin: FloatArray  # (3,) point on the floor plane under the extent's center
+    h: FloatArray  # (3,) toward the camera, horizontal
+    side: FloatArray  # (3,) lateral
+    up: FloatArray  # (3,)
+
+
+def rig_frame(center: FloatArray, floor: float, direction: FloatArray, up: FloatArray) -> Rig:
+    """The rig for a camera seen from ``direction`` (subject to camera, any elevation).
+
+    ``floor`` is the height of the floor along ``up``. A camera looking straight down the
+    up axis has no horizontal direction; the rig then uses the axis least aligned with up.
+    """
+    u = np.asarray(up, dtype=np.float64)
+    u = u / np.linalg.norm(u)
+    d = np.asarray(direction, dtype=np.float64)
+    h = d - np.dot(d, u) * u
+    if np.linalg.norm(h) < 1e-6:
+        h = np.eye(3)[int(np.argmin(np.abs(u)))]
+        h = h - np.dot(h, u) * u
+    h = h / np.linalg.norm(h)
+    side = np.cross(u, h)
+    c = np.asarray(center, dtype=np.float64)
+    origin = c - np.dot(c, u) * u + floor * u
+    return Rig(origin, h, side, u)
+
+
+def to_world(rig: Rig, s: FloatArray, lateral: FloatArray, height: FloatArray) -> FloatArray:
+    """World points ``(..., 3)`` of rig coordinates (broadcast)."""
+    s, lateral, height = np.broadcast_arrays(
+        np.asarray(s, float), np.asarray(lateral, float), np.asarray(height, float)
+    )
+    return (
+        rig.origin
+        + s[..., None] * rig.h
+        + lateral[..., None] * rig.side
+        + height[..., None] * rig.up
+    )
+
+
+def sweep_mesh(
+    rig: Rig,
+    *,
+    back: float,
+    curve: float,
+    front: float,
+    half_width: float,
+    height: float,
+    segments: int = 24,
+) -> tuple[FloatArray, IntArray]:
+    """A cyclorama: floor from depth ``front`` back to ``-back``, a quarter circle of radius
+    ``curve`` up into a vertical wall at depth ``-back`` rising to ``height``; extruded over
+    ``[-half_width, half_width]`` laterally.
+
+    Returns
+    -------
+    V : (2k,3) float64
+    F : (2(k-1),3) int64, normals facing the subject (toward +s and +up)
+    """
+    if not (back > 0 and front > -back + curve and half_width > 0 and height > curve >= 0):
+        raise ValueError(f"bad sweep: back={back}, curve={curve}, front={front}, height={height}")
+    phi = np.linspace(0.0, math.pi / 2.0, segments + 1)
+    s_arc = -back + curve - curve * np.sin(phi)
+    y_arc = curve - curve * np.cos(phi)
+    s = np.concatenate([[front], s_arc, [-back]])
+    y = np.concatenate([[0.0], y_arc, [height]])
+    k = s.size
+    V = np.concatenate([to_world(rig, s, -half_width, y), to_world(rig, s, half_width, y)])
+    i = np.arange(k - 1)
+    # quad (i, i+1) on the left strip (0..k-1) and right strip (k..2k-1)
+    F = np.concatenate(
+        [np.stack([i, i + 1, k + i], axis=1), np.stack([i + 1, k + i + 1, k + i], axis=1)]
+    ).astype(np.int64)
+    # orient toward the subject: the first floor triangle's normal must point up
+    n = np.cross(V[F[0, 1]] - V[F[0, 0]], V[F[0, 2]] - V[F[0, 0]])
+    if np.dot(n, rig.up) < 0:
+        F = F[:, [0, 2, 1]]
+    return V, F
+
+
+def light_position(
+    rig: Rig, center: FloatArray, *, azimuth: float, elevation: float, distance: float
+) -> FloatArray:
+    """A light ``distance`` from ``center``, at ``azimuth`` degrees around up from the camera
+    direction (positive toward the camera's right) and ``elevation`` above horizontal."""
+    az, el = math.radians(azimuth), math.radians(elevation)
+    d = math.cos(el) * (math.cos(az) * rig.h + math.sin(az) * rig.side) + math.sin(el) * rig.up
+    return np.asarray(center, dtype=np.float64) + distance * d
+
+
+def sky_image(
+    zenith: float, horizon: float, *, width: int = 64, height: int = 32
+) -> NDArray[np.float32]:
+    """A latitude-longitude sky (rows from the zenith down): radiance ``zenith`` overhead
+    falling smoothly to ``horizon`` at the horizon, black below it, so no environment
+    sample is spent under the floor. (H,W,3) float32, +Y (row 0) is up."""
+    theta = (np.arange(height) + 0.5) / height * math.pi  # polar angle of each row
+    cos_t = np.cos(theta)
+    value = np.where(cos_t > 0, horizon + (zenith - horizon) * np.clip(cos_t, 0, 1), 0.0)
+    img = np.repeat(value[:, None], width, axis=1)
+    return np.ascontiguousarray(np.repeat(img[..., None], 3, axis=2), dtype=np.float32)
