@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from harness.errors import InputError
+from harness.render.images import compare_images, read_image
 from harness.workflows import regress
 from harness.workflows.regress import DEFAULT_SUITE, load_suite, run_regression
 
@@ -209,6 +210,49 @@ def test_moved_light_is_caught_by_images(tiny, tmp_path):
     html = report.html.read_text()
     assert "image frame_0020" in html and "frame_0020.diff.png" in html
     assert (report.out_dir / "cases" / "bend-still" / "frame_0020.diff.png").is_file()
+
+
+def _real_suite_one_case(tmp_path: Path, *, denoise: bool, key_scale: float) -> Path:
+    """The repository's suite cut to its first case (capsule_bend-identity-still), with
+    denoising on or off and the key light scaled, in ``tmp_path``."""
+    from harness.render.scene import LightSpec
+
+    text = DEFAULT_SUITE.read_text()
+    first = text.index("[[cases]]")
+    cut = text.find("[[cases]]", first + 1)
+    text = text[:cut] if cut > 0 else text
+    text = text.replace("denoise = true", f"denoise = {'true' if denoise else 'false'}")
+    key = LightSpec().key_intensity * key_scale
+    text += f"scene = {{ light = {{ key_intensity = {key!r} }} }}\n"
+    p = tmp_path / "suite.toml"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("denoise", [True, False], ids=["denoised", "raw"])
+def test_two_percent_key_light_is_caught(tmp_path, denoise):
+    """A key light 2 % brighter fails the real suite's image check, with and without
+    denoising (the denoiser must not hide a lighting regression)."""
+    golden = tmp_path / "golden"
+    same = _real_suite_one_case(tmp_path, denoise=denoise, key_scale=1.0)
+    assert (
+        run_regression(same, tmp_path / "up", update_golden=True, golden_dir=golden).exit_code == 0
+    )
+    if denoise:  # the committed goldens are the denoised look: identical images
+        for exr in golden.glob("*/*.exr"):
+            committed = DEFAULT_SUITE.parent.parent / "tests" / "golden" / "regress"
+            ref = committed / exr.parent.name / exr.name
+            assert compare_images(read_image(exr), read_image(ref)).max_abs == 0.0
+    assert run_regression(same, tmp_path / "again", golden_dir=golden).exit_code == 0
+    brighter = _real_suite_one_case(tmp_path, denoise=denoise, key_scale=1.02)
+    report = run_regression(brighter, tmp_path / "out", golden_dir=golden)
+    assert report.exit_code == 1
+    case = _case(_summary(report), "capsule_bend-identity-still")
+    assert case["failed_checks"] == ["image frame_0020"]
+    image = next(ch for ch in case["checks"] if ch["name"] == "image frame_0020")
+    metrics = {m["metric"]: m for m in image["metrics"]}
+    assert not metrics["mean_abs"]["ok"]
+    assert metrics["mean_abs"]["value"] > 1.5e-3  # measured 2.2e-3, limit 1e-3
 
 
 def test_missing_golden_fails_and_says_how_to_fix(tmp_path):
