@@ -597,6 +597,12 @@ def demo(out_dir: str, quick: bool, quality: str | None, no_denoise: bool) -> No
 @click.option("--assets", type=click.Path(file_okay=False), help="Folder of the shared assets.")
 @click.option("--render", "with_render", is_flag=True, help="Also benchmark Mitsuba rendering.")
 @click.option(
+    "--quality",
+    "with_quality",
+    is_flag=True,
+    help="Also measure PSNR, relMSE and seconds of each quality preset, and flicker.",
+)
+@click.option(
     "--batch", "with_batch", is_flag=True, help="Also benchmark batch throughput (1 vs 2 workers)."
 )
 @click.option(
@@ -605,13 +611,14 @@ def demo(out_dir: str, quick: bool, quality: str | None, no_denoise: bool) -> No
     is_flag=True,
     help="Also time self-intersections and swept volumes.",
 )
-@click.option("--variant", help="Mitsuba variant for --render.")
+@click.option("--variant", help="Mitsuba variant for --render and --quality.")
 def bench(
     quick: bool,
     repeat: int,
     json_path: str | None,
     assets: str | None,
     with_render: bool,
+    with_quality: bool,
     with_batch: bool,
     with_baselines: bool,
     variant: str | None,
@@ -627,6 +634,12 @@ def bench(
 
         render_result = run_render_bench(quick=quick, variant=variant)
         click.echo(format_render_report(render_result))
+    quality_result = None
+    if with_quality:
+        from harness.workflows.bench_quality import format_quality_report, run_quality_bench
+
+        quality_result = run_quality_bench(quick=quick, variant=variant)
+        click.echo(format_quality_report(quality_result))
     baseline_rows = None
     if with_baselines:
         from harness.workflows.bench import format_baseline_report, run_baseline_bench
@@ -646,6 +659,8 @@ def bench(
         data["results"] = rows
         if render_result is not None:
             data["render"] = render_result
+        if quality_result is not None:
+            data["quality"] = quality_result
         if batch_result is not None:
             data["batch"] = batch_result
         if baseline_rows is not None:

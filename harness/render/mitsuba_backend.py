@@ -25,7 +25,7 @@ from harness.render.scene import (
     up_vector,
     view_direction,
 )
-from harness.render.studio import light_position, rig_frame, sky_image, sweep_mesh
+from harness.render.studio import Rig, light_position, rig_frame, sky_image, sweep_mesh
 from harness.render.variant import init_mitsuba
 from smear import vertex_normals
 
@@ -238,6 +238,7 @@ class MitsubaRenderer:
             }
         self._rig = rig_frame(center, self._floor, self._rig_direction(), up)
         self._lights: list[tuple[str, float, float, float, float]] = []
+        self._light_centers: dict[int, FloatArray] = {}
         for name in ("key", "fill", "rim"):
             intensity = float(getattr(lt, f"{name}_intensity"))
             if intensity <= 0:
@@ -249,10 +250,13 @@ class MitsubaRenderer:
             rho = size * dist
             sin_a = min(rho / dist, 0.99)
             radiance = intensity / (math.pi * sin_a**2)
-            c = light_position(self._rig, center, azimuth=az, elevation=el, distance=dist)
+            c = self._light_center(self._rig, az, el, dist, rho)
+            self._light_centers[len(self._lights)] = c
             scene[f"{name}_light"] = {
                 "type": "sphere",
                 "to_world": T().translate([float(x) for x in c]).scale(float(rho)),
+                # a null BSDF: the sphere emits but is never seen or reflected
+                "bsdf": {"type": "null"},
                 "emitter": {"type": "area", "radiance": {"type": "rgb", "value": radiance}},
             }
             self._lights.append((name, az, el, dist, rho))
@@ -357,26 +361,70 @@ class MitsubaRenderer:
         rig, R = self._rig, self.radius
         rel = self._pts - rig.origin
         s = rel @ rig.h
-        big = 60.0 * R
+        big = 25.0 * R
         if self.spec.ground.backdrop == "plane":
             return sweep_mesh(rig, back=big, curve=0.0, front=big, half_width=big, height=big)
         gap = 2.0 * R
         back = max(float(-s.min()), 0.0) + gap
         return sweep_mesh(rig, back=back, curve=gap, front=big, half_width=big, height=big)
 
-    def _set_rig(self, direction: FloatArray) -> None:
-        """Turn the lights and the backdrop to face a camera seen from ``direction``."""
+    def _light_center(
+        self,
+        rig: Rig,
+        az: float,
+        el: float,
+        dist: float,
+        rho: float,
+        pose: CameraPose | None = None,
+    ) -> FloatArray:
+        """A light's center: raised so the whole sphere stays above the floor, and, for a
+        camera ``pose``, raised in elevation until the sphere is out of the picture (a
+        light seen by the camera would hide what is behind it)."""
+        for lift_el in range(0, 90, 5):
+            e = min(el + lift_el, 85.0)
+            c = light_position(rig, self.center, azimuth=az, elevation=e, distance=dist)
+            height = float(np.dot(c, self._up)) - self._floor
+            c = c + max(1.05 * rho + 0.05 * self.radius - height, 0.0) * self._up
+            if pose is None or not self._sphere_in_view(c, rho, pose):
+                return c
+        return c
+
+    def _sphere_in_view(self, c: FloatArray, rho: float, pose: CameraPose) -> bool:
+        """Whether the sphere ``(c, rho)`` may intersect the camera's view frustum."""
+        o = np.asarray(pose.origin, dtype=np.float64)
+        f = np.asarray(pose.target, dtype=np.float64) - o
+        f /= np.linalg.norm(f)
+        r = np.cross(f, np.asarray(pose.up, dtype=np.float64))
+        r /= np.linalg.norm(r)
+        u = np.cross(r, f)
+        d = np.asarray(c) - o
+        x, y, z = float(d @ r), float(d @ u), float(d @ f)
+        ty = math.tan(math.radians(pose.fov) / 2.0)
+        tx = ty * self.spec.render.width / self.spec.render.height
+        pad = 1.1 * rho
+        if z + pad <= 0.0:  # behind the camera
+            return False
+        # distance of the center outside each side plane, planes of slope tx / ty
+        out_x = (abs(x) - tx * z) / math.sqrt(1.0 + tx * tx)
+        out_y = (abs(y) - ty * z) / math.sqrt(1.0 + ty * ty)
+        return out_x < pad and out_y < pad
+
+    def _set_rig(self, pose: CameraPose) -> None:
+        """Turn the lights and the backdrop to face the camera ``pose``; keep every light
+        out of its picture."""
+        direction = np.asarray(pose.origin) - np.asarray(pose.target)
         rig = rig_frame(self.center, self._floor, direction, self._up)
-        if np.allclose(rig.h, self._rig.h, atol=1e-9):
-            return
+        turned = not np.allclose(rig.h, self._rig.h, atol=1e-9)
         self._rig = rig
         T = self.mi.ScalarTransform4f
-        for name, az, el, dist, rho in self._lights:
-            c = light_position(rig, self.center, azimuth=az, elevation=el, distance=dist)
-            self.params[f"{name}_light.to_world"] = (
-                T().translate([float(x) for x in c]).scale(float(rho))
-            )
-        if self._backdrop:
+        for i, (name, az, el, dist, rho) in enumerate(self._lights):
+            c = self._light_center(rig, az, el, dist, rho, pose)
+            if self._light_centers.get(i) is None or not np.allclose(self._light_centers[i], c):
+                self._light_centers[i] = c
+                self.params[f"{name}_light.to_world"] = (
+                    T().translate([float(x) for x in c]).scale(float(rho))
+                )
+        if turned and self._backdrop:
             Vb, Fb = self._backdrop_mesh()
             key = "backdrop.vertex_positions"
             self.params[key] = _buffer(self.params[key], Vb.astype(np.float32))
@@ -476,7 +524,7 @@ class MitsubaRenderer:
         for params in self._param_sets():
             params["sensor.to_world"] = to_world
             params["sensor.x_fov"] = x_fov
-        self._set_rig(np.asarray(pose.origin) - np.asarray(pose.target))
+        self._set_rig(pose)
 
     def render(self, *, frame: int = 0) -> NDArray[np.float32]:
         """Render with the current state: ``(H,W,4)`` float32 linear RGBA, as shown.
@@ -518,11 +566,36 @@ class MitsubaRenderer:
             )
             cover, painted = flat[..., 3:4], flat[..., 4:7]
             shown[..., :3] = shown[..., :3] * (1.0 - cover) + painted
+            # a thin dark outline just outside the silhouette, so values near the
+            # backdrop's gray still read as the subject
+            ring = np.clip(
+                _dilate(cover[..., 0], _outline_width(cover.shape[0])) - cover[..., 0], 0, 1
+            )
+            shown[..., :3] *= 1.0 - 0.85 * ring[..., None]
             shown[..., 3:4] = np.maximum(shown[..., 3:4], cover)
             timing.flat = time.perf_counter() - t4
         self.last = FrameBuffers(shown=shown, raw=raw, albedo=albedo, normal=normal)
         self.timings.append(timing)
         return shown
+
+
+def _outline_width(height: int) -> int:
+    """Outline width in pixels of painted views: 1 px up to 384 rows, then 1 per 384."""
+    return max(1, round(height / 384))
+
+
+def _dilate(mask: NDArray[np.float32], radius: int) -> NDArray[np.float32]:
+    """Grey dilation of ``mask`` ``(H,W)`` by a ``(2r+1)^2`` square (vectorized shifts)."""
+    out = mask.copy()
+    H, W = mask.shape
+    for dy in range(-radius, radius + 1):
+        for dx in range(-radius, radius + 1):
+            if dy == 0 and dx == 0:
+                continue
+            src = mask[max(0, -dy) : H - max(0, dy), max(0, -dx) : W - max(0, dx)]
+            dst = out[max(0, dy) : H - max(0, -dy), max(0, dx) : W - max(0, -dx)]
+            np.maximum(dst, src, out=dst)
+    return out
 
 
 def _x_fov(fov_y: float, width: int, height: int) -> float:

@@ -19,8 +19,8 @@ Example (every key optional; these are the studio defaults)::
     key_size = 0.15         # radius of the spherical light / its distance (soft shadows)
     fill_intensity = 0.1    # a large, dim light on the other side
     fill_azimuth = 70.0
-    fill_elevation = 5.0
-    fill_size = 0.8
+    fill_elevation = 20.0
+    fill_size = 0.3
     rim_intensity = 2.0     # behind the subject, for a bright silhouette edge
     rim_azimuth = 160.0
     rim_elevation = 35.0
@@ -97,8 +97,8 @@ class LightSpec:
     key_size: float = 0.15
     fill_intensity: float = 0.1
     fill_azimuth: float = 70.0
-    fill_elevation: float = 5.0
-    fill_size: float = 0.8
+    fill_elevation: float = 20.0
+    fill_size: float = 0.3
     rim_intensity: float = 2.0
     rim_azimuth: float = 160.0
     rim_elevation: float = 35.0

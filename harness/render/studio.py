@@ -81,22 +81,35 @@ def sweep_mesh(
 
     Returns
     -------
-    V : (2k,3) float64
-    F : (2(k-1),3) int64, normals facing the subject (toward +s and +up)
+    V : (k(c+1),3) float64
+        ``k`` profile points per column, ``c + 1`` columns across the width.
+    F : (2c(k-1),3) int64
+        Normals facing the subject (toward +s and +up).
     """
     if not (back > 0 and front > -back + curve and half_width > 0 and height > curve >= 0):
         raise ValueError(f"bad sweep: back={back}, curve={curve}, front={front}, height={height}")
+    # Quads no more than ~4:1 (long slivers are missed by ray-triangle tests along their
+    # shared diagonal, leaving holes in the backdrop): the flat floor and wall are cut in
+    # steps of about 4 arc segments, and the width in columns of that step.
+    step = max(curve * math.pi / 2.0 / segments * 4.0, (front + back + height) / 400.0)
     phi = np.linspace(0.0, math.pi / 2.0, segments + 1)
     s_arc = -back + curve - curve * np.sin(phi)
     y_arc = curve - curve * np.cos(phi)
-    s = np.concatenate([[front], s_arc, [-back]])
-    y = np.concatenate([[0.0], y_arc, [height]])
+    n_floor = max(1, math.ceil((front - s_arc[0]) / step))
+    n_wall = max(1, math.ceil((height - y_arc[-1]) / step))
+    s_floor = np.linspace(front, s_arc[0], n_floor + 1)[:-1]
+    y_wall = np.linspace(y_arc[-1], height, n_wall + 1)[1:]
+    s = np.concatenate([s_floor, s_arc, np.full(n_wall, -back)])
+    y = np.concatenate([np.zeros(n_floor), y_arc, y_wall])
     k = s.size
-    V = np.concatenate([to_world(rig, s, -half_width, y), to_world(rig, s, half_width, y)])
-    i = np.arange(k - 1)
-    # quad (i, i+1) on the left strip (0..k-1) and right strip (k..2k-1)
+    columns = int(min(max(math.ceil(2.0 * half_width / step), 1), 400))
+    lat = np.linspace(-half_width, half_width, columns + 1)
+    V = to_world(rig, s[None, :], lat[:, None], y[None, :]).reshape(-1, 3)
+    c, i = np.meshgrid(np.arange(columns), np.arange(k - 1), indexing="ij")
+    a = (c * k + i).ravel()  # vertex (column c, profile point i); a + k: the next column
+    b = a + k
     F = np.concatenate(
-        [np.stack([i, i + 1, k + i], axis=1), np.stack([i + 1, k + i + 1, k + i], axis=1)]
+        [np.stack([a, a + 1, b], axis=1), np.stack([a + 1, b + 1, b], axis=1)]
     ).astype(np.int64)
     # orient toward the subject: the first floor triangle's normal must point up
     n = np.cross(V[F[0, 1]] - V[F[0, 0]], V[F[0, 2]] - V[F[0, 0]])
