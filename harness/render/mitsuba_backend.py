@@ -234,6 +234,10 @@ class MitsubaRenderer:
             scene["environment"] = {
                 "type": "envmap",
                 "bitmap": mi.Bitmap(sky),
+                # irradiance of the sky on an upward surface, like the lights' weights
+                # (measured: 2.7 dB better than equal weights at 16 spp, denoised; 0.6 dB
+                # better than square-root weights)
+                "sampling_weight": math.pi * 0.78 * lt.env_intensity,
                 "to_world": T().rotate([1, 0, 0], 90) if spec.camera.up == "z" else T(),
             }
         self._rig = rig_frame(center, self._floor, self._rig_direction(), up)
@@ -257,7 +261,12 @@ class MitsubaRenderer:
                 "to_world": T().translate([float(x) for x in c]).scale(float(rho)),
                 # a null BSDF: the sphere emits but is never seen or reflected
                 "bsdf": {"type": "null"},
-                "emitter": {"type": "area", "radiance": {"type": "rgb", "value": radiance}},
+                "emitter": {
+                    "type": "area",
+                    "radiance": {"type": "rgb", "value": radiance},
+                    # emitters are sampled in proportion to what they give the subject
+                    "sampling_weight": intensity,
+                },
             }
             self._lights.append((name, az, el, dist, rho))
         self._backdrop = backdrop
@@ -361,7 +370,7 @@ class MitsubaRenderer:
         rig, R = self._rig, self.radius
         rel = self._pts - rig.origin
         s = rel @ rig.h
-        big = 25.0 * R
+        big = 12.0 * R
         if self.spec.ground.backdrop == "plane":
             return sweep_mesh(rig, back=big, curve=0.0, front=big, half_width=big, height=big)
         gap = 2.0 * R
@@ -540,7 +549,8 @@ class MitsubaRenderer:
             params.update()
         t1 = time.perf_counter()
         seed = int(r.seed) + (int(frame) if r.seed_policy == "frame" else 0)
-        raw = np.array(mi.render(self.scene, seed=seed), dtype=np.float32)
+        # spp every time: mi.render(spp=N) changes the sampler's count for later calls
+        raw = np.array(mi.render(self.scene, seed=seed, spp=self.spp), dtype=np.float32)
         t2 = time.perf_counter()
         timing.update, timing.render = t1 - t0, t2 - t1
         shown = raw.copy()
@@ -561,7 +571,9 @@ class MitsubaRenderer:
         if self._flat_scene is not None:
             t4 = time.perf_counter()
             flat = np.array(
-                mi.render(self._flat_scene, integrator=self._flat_integrator, seed=seed),
+                mi.render(
+                    self._flat_scene, integrator=self._flat_integrator, seed=seed, spp=self.spp
+                ),
                 dtype=np.float32,
             )
             cover, painted = flat[..., 3:4], flat[..., 4:7]

@@ -17,7 +17,7 @@ Example (every key optional; these are the studio defaults)::
     key_azimuth = -55.0     # degrees, relative to the camera azimuth (+ = camera right)
     key_elevation = 40.0
     key_size = 0.15         # radius of the spherical light / its distance (soft shadows)
-    fill_intensity = 0.1    # a large, dim light on the other side
+    fill_intensity = 0.5    # a dimmer light on the other side
     fill_azimuth = 70.0
     fill_elevation = 20.0
     fill_size = 0.3
@@ -25,7 +25,7 @@ Example (every key optional; these are the studio defaults)::
     rim_azimuth = 160.0
     rim_elevation = 35.0
     rim_size = 0.3
-    env_intensity = 0.02    # sky radiance at the zenith (upper hemisphere only)
+    env_intensity = 0.08    # sky radiance at the zenith (upper hemisphere only)
     environment = "sky"     # "sky" (zenith to horizon, black below) or "uniform"
 
     [ground]
@@ -51,7 +51,8 @@ Example (every key optional; these are the studio defaults)::
     seed_policy = "fixed"   # "fixed": the same seed every frame (no flicker on still
                             # parts); "frame": seed + frame index
     filter = "box"          # box is bit-stable; "gaussian" is Mitsuba's default
-    max_depth = 3           # 3 = direct light and one bounce of interreflection
+    max_depth = 2           # 2 = direct light (3 adds a bounce of interreflection, at
+                            # 1.6x the time per sample: measured on the Knight)
     background = "environment"   # or "transparent"
     denoise = true          # Intel Open Image Denoise on the beauty (raw kept in the EXR)
     aux_spp = 4             # samples of the albedo + normal pass the denoiser reads
@@ -95,7 +96,7 @@ class LightSpec:
     key_azimuth: float = -55.0
     key_elevation: float = 40.0
     key_size: float = 0.15
-    fill_intensity: float = 0.1
+    fill_intensity: float = 0.5
     fill_azimuth: float = 70.0
     fill_elevation: float = 20.0
     fill_size: float = 0.3
@@ -103,7 +104,7 @@ class LightSpec:
     rim_azimuth: float = 160.0
     rim_elevation: float = 35.0
     rim_size: float = 0.3
-    env_intensity: float = 0.02
+    env_intensity: float = 0.08
     environment: Literal["sky", "uniform"] = "sky"
 
 
@@ -133,7 +134,7 @@ class RenderSettings:
     sampler: Literal["multijitter", "stratified", "ldsampler", "orthogonal", "independent"] = (
         "multijitter"
     )
-    max_depth: int = 3
+    max_depth: int = 2
     background: Literal["environment", "transparent"] = "environment"
     denoise: bool = True
     aux_spp: int = 4

@@ -88,10 +88,10 @@ def sweep_mesh(
     """
     if not (back > 0 and front > -back + curve and half_width > 0 and height > curve >= 0):
         raise ValueError(f"bad sweep: back={back}, curve={curve}, front={front}, height={height}")
-    # Quads no more than ~4:1 (long slivers are missed by ray-triangle tests along their
+    # Quads no more than ~6:1 (long slivers are missed by ray-triangle tests along their
     # shared diagonal, leaving holes in the backdrop): the flat floor and wall are cut in
-    # steps of about 4 arc segments, and the width in columns of that step.
-    step = max(curve * math.pi / 2.0 / segments * 4.0, (front + back + height) / 400.0)
+    # steps of about 6 arc segments, and the width in columns of that step.
+    step = max(curve * math.pi / 2.0 / segments * 6.0, (front + back + height) / 100.0)
     phi = np.linspace(0.0, math.pi / 2.0, segments + 1)
     s_arc = -back + curve - curve * np.sin(phi)
     y_arc = curve - curve * np.cos(phi)
@@ -102,7 +102,7 @@ def sweep_mesh(
     s = np.concatenate([s_floor, s_arc, np.full(n_wall, -back)])
     y = np.concatenate([np.zeros(n_floor), y_arc, y_wall])
     k = s.size
-    columns = int(min(max(math.ceil(2.0 * half_width / step), 1), 400))
+    columns = int(min(max(math.ceil(2.0 * half_width / step), 1), 200))
     lat = np.linspace(-half_width, half_width, columns + 1)
     V = to_world(rig, s[None, :], lat[:, None], y[None, :]).reshape(-1, 3)
     c, i = np.meshgrid(np.arange(columns), np.arange(k - 1), indexing="ij")

@@ -279,11 +279,36 @@ class _Figure:
         QV, QF = secant_plane_quads(anim, f, bone_axis=spec.weights.bone_axis)
         return {"V": anim.X[f], "F": anim.F, "overlay": (QV, QF)}
 
+    def _parts(self, g: dict[str, Any], colored: bool) -> list[Any]:
+        """The render parts of a panel's geometry ``g``: the input's own materials when the
+        scene asks for them and the topology is the input's, else one clay part; plus the
+        see-through secant planes of an overlay."""
+        from harness.render.mitsuba_backend import RenderPart, single_part
+        from harness.render.pipeline import build_parts
+
+        V, F = np.asarray(g["V"]), np.asarray(g["F"])
+        if not colored and F.shape == self.anim.F.shape and V.shape == self.anim.X[0].shape:
+            parts = build_parts(F, V.shape[0], self.scene, anim=self.anim)
+        else:
+            parts = [single_part(F, V.shape[0], color=self.scene.material.color)]
+        if "overlay" in g and g["overlay"][0].size:
+            QV, QF = g["overlay"]
+            parts.append(
+                RenderPart(
+                    "planes",
+                    np.arange(V.shape[0], V.shape[0] + QV.shape[0]),
+                    QF,
+                    base_color=(0.15, 0.35, 0.95),
+                    opacity=0.45,
+                    own_color=True,
+                )
+            )
+        return parts
+
     def render(self, frames: list[int]) -> list[list[NDArray[np.float32]]]:
         """Images ``[frame][panel]`` with one camera framing every panel over ``frames``."""
         from harness.render.colors import weight_colors
-        from harness.render.mitsuba_backend import MitsubaRenderer, RenderPart, single_part
-        from harness.render.pipeline import build_parts
+        from harness.render.mitsuba_backend import MitsubaRenderer
         from harness.render.scene import camera_path
 
         geo = {
@@ -302,29 +327,22 @@ class _Figure:
             topo = first["F"].shape
             same_topology = all(geo[(i, f)]["F"].shape == topo for f in frames)
             renderer = None
+            last_key: tuple[bytes, bytes] | None = None
+            reuse = self.scene.render.seed_policy == "fixed"
             for k, f in enumerate(frames):
                 g = geo[(i, f)]
-                V, F = np.asarray(g["V"]), np.asarray(g["F"])
-                if not colored and F.shape == self.anim.F.shape and V.shape == self.anim.X[0].shape:
-                    # the input's topology: its own materials when the scene asks for them
-                    parts = build_parts(F, V.shape[0], self.scene, anim=self.anim)
-                else:
-                    parts = [single_part(F, V.shape[0], color=self.scene.material.color)]
+                V = np.asarray(g["V"])
+                # a held frame (stepped timing, still panels) renders to the same image
+                key = (V.tobytes(), np.asarray(g.get("weights", ())).tobytes())
+                if reuse and key == last_key and images[k - 1]:
+                    images[k].append(images[k - 1][-1])
+                    continue
+                last_key = key
                 allV = V
                 if "overlay" in g and g["overlay"][0].size:
-                    QV, QF = g["overlay"]
-                    parts.append(
-                        RenderPart(
-                            "planes",
-                            np.arange(V.shape[0], V.shape[0] + QV.shape[0]),
-                            QF,
-                            base_color=(0.15, 0.35, 0.95),
-                            opacity=0.45,
-                            own_color=True,
-                        )
-                    )
-                    allV = np.concatenate([V, QV])
+                    allV = np.concatenate([V, g["overlay"][0]])
                 if renderer is None or not same_topology or "overlay" in g:
+                    parts = self._parts(g, colored)
                     spec = (
                         self.scene.replace(material={"mode": "weights"}) if colored else self.scene
                     )
