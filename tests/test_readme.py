@@ -75,6 +75,7 @@ def test_group_options_are_documented():
         "frames/frame_0000.exr",
         "sequence.mp4",
         "turntable.mp4",
+        "turntable/view_0000.exr",
         "manifest.json",
         "smear.npz",
         "contact_sheet.png",

@@ -5,7 +5,7 @@ Output folder::
     OUT/frames/frame_0000.exr/.png   one per frame (sequence): linear EXR (RGBA as shown,
                                      denoised; layers raw.*, albedo.*, normal.*) + sRGB PNG
     OUT/sequence.mp4, sequence.gif   when several frames are rendered
-    OUT/turntable/view_000.exr/.png  with --turntable N, and turntable.mp4/.gif
+    OUT/turntable/view_0000.exr/.png  with --turntable N, and turntable.mp4/.gif
     OUT/manifest.json                scene description, variant and why, timings, source
 """
 

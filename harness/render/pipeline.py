@@ -5,7 +5,7 @@ decides what to draw (parts, materials, colors, cameras) and writes the outputs:
 
 * ``frames/frame_0000.exr`` (linear float RGBA) and ``.png`` (sRGB) per frame,
 * ``sequence.mp4`` (H.264, yuv420p) and ``sequence.gif`` for sequences of several frames,
-* ``turntable/view_000.*`` and ``turntable.mp4`` for turntables,
+* ``turntable/view_0000.*`` and ``turntable.mp4`` for turntables,
 * ``manifest.json``: scene description, variant and why, timings of set-up and frames.
 """
 

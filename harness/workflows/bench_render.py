@@ -3,10 +3,10 @@
 The Knight's ``2H_Melee_Attack_Spin`` clip is smeared with the paper's defaults, then, in a
 fresh subprocess (so that its peak memory is the render's own):
 
-* one frame at 512x512, 64 spp, box filter, clay studio scene: set-up seconds and the first
-  frame's seconds (kernel compilation included);
+* one frame at 512x512 with the default preset (16 spp, denoised), clay studio scene:
+  set-up seconds and the first frame's seconds (kernel compilation included);
 * a 24-frame sequence with the same scene built once: seconds of every frame, of its pure
-  ``mi.render`` call, the ratio of later frames to the pure render time (set-up amortized
+  render + aux + denoise work, the ratio of later frames to that pure time (set-up amortized
   when close to 1) and the whole sequence against 24 single-frame renders;
 * the process's peak resident memory (``ru_maxrss``).
 """
@@ -48,7 +48,13 @@ def _measure(width: int, height: int, spp: int, frames: int, variant: str | None
     seq = render_frames(res.positions[idx], anim.F, spec=spec, variant=variant)
     seq_wall = time.perf_counter() - t0
     frames_s = seq.timings["frames"]
-    pure = seq.timings["render_only"]
+    # the renderer's own work per frame: beauty + denoiser's guides + denoising
+    pure = [
+        a + b + c
+        for a, b, c in zip(
+            seq.timings["render_only"], seq.timings["aux"], seq.timings["denoise"], strict=True
+        )
+    ]
     later = frames_s[1:]
     pure_later = pure[1:]
     single_frame = single.timings["frames"][0]
@@ -74,7 +80,7 @@ def _measure(width: int, height: int, spp: int, frames: int, variant: str | None
 
 def run_render_bench(*, quick: bool = False, variant: str | None = None) -> dict[str, Any]:
     """Run the measurement in a subprocess and return its numbers."""
-    args = ["64", "64", "4", "3"] if quick else ["512", "512", "64", "24"]
+    args = ["64", "64", "4", "3"] if quick else ["512", "512", "16", "24"]
     cmd = [sys.executable, "-m", "harness.workflows.bench_render", *args, variant or "auto"]
     out = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if out.returncode != 0:
@@ -87,12 +93,12 @@ def format_render_report(r: dict[str, Any]) -> str:
     w, h = r["resolution"]
     lines = [
         f"render benchmark: {r['case']}, {r['vertices']} vertices, {w}x{h}, {r['spp']} spp, "
-        f"box filter, {r['variant']}",
+        f"denoised, box filter, {r['variant']}",
         f"  one frame:     set-up {r['single_setup_s']:.2f} s + frame {r['single_frame_s']:.2f} s "
         f"(total {r['single_total_s']:.2f} s)",
         f"  {r['sequence_frames']}-frame sequence: {r['sequence_total_s']:.2f} s "
         f"({r['sequence_over_singles']:.2f}x {r['sequence_frames']} single-frame renders); "
-        f"frames after the first cost {r['later_over_pure']:.3f}x their pure render time",
+        f"frames after the first cost {r['later_over_pure']:.3f}x their pure render + denoise time",
         f"  peak memory:   {r['peak_rss_mb']:.0f} MB (resident)",
         "targets: one frame <= 1.5 s, later frames <= 1.1x pure render, sequence <= 24x single, "
         "peak <= 500 MB",

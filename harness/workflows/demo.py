@@ -82,7 +82,7 @@ def _render_demo(
     from harness.render.quality import apply_quality
     from harness.render.scene import SceneSpec
 
-    size = 64 if quick else 400
+    size = 64 if quick else 352
     spec = apply_quality(SceneSpec(), "draft" if quick else quality, figure=True)
     spec = spec.replace(
         render={"width": size, "height": size, "denoise": denoise}, camera={"azimuth": 20.0}
@@ -122,7 +122,7 @@ def _render_demo(
     count += len(tt.images)
     bend = results[("capsule_bend", "ours")]
     seq_spec = spec.replace(
-        render={"width": min(spec.render.width, 320), "height": min(spec.render.height, 320)}
+        render={"width": min(spec.render.width, 256), "height": min(spec.render.height, 256)}
     )
     seq = render_frames(bend.positions, anims["capsule_bend"].F, spec=seq_spec)
     write_videos(

@@ -379,6 +379,7 @@ def make_figure(
     """Render one figure: ``<name>.png`` (labelled grid, with a colorbar under figures that
     paint weights), ``<name>.mp4`` with ``video``, and ``<name>.json`` (what the paper's
     figure shows, the resolved config, timings)."""
+    from harness.render.denoise import denoiser_status
     from harness.render.images import grid, stack_below, weight_colorbar, write_png
     from harness.render.video import write_mp4
 
@@ -419,6 +420,8 @@ def make_figure(
             "frame": fig.f,
             "config": spec.source,
             "quality": "quick" if quick else quality,
+            "denoised": bool(fig.scene.render.denoise and denoiser_status()[0]),
+            "denoiser": denoiser_status()[1] if fig.scene.render.denoise else "off",
             "scene": fig.scene.to_dict(),
             "panels": [dataclasses.asdict(p) for p in spec.panels],
             "seconds": seconds,
