@@ -551,6 +551,28 @@ def test_seed_policy(capsule):
     assert np.array_equal(a.raw, b.raw) and np.array_equal(a.shown, b.shown)
 
 
+def test_every_frame_renders_at_the_configured_spp(capsule):
+    """The aux pass (aux_spp samples) must not change the beauty's sample count for later
+    frames (``mi.render(spp=N)`` sets the sampler's count): with a fixed seed, frames 0..2 of
+    a still scene are bit-identical, and the sampler still takes ``render.spp``."""
+    spec = SceneSpec().replace(render={"width": 32, "height": 32, "spp": 16, "aux_spp": 1})
+    r = _capsule_renderer(capsule, spec)
+    raws = []
+    for k in range(3):
+        r.render(frame=k)
+        assert r.last is not None
+        raws.append(r.last.raw)
+    assert np.array_equal(raws[0], raws[1]) and np.array_equal(raws[1], raws[2])
+    assert r.scene.sensors()[0].sampler().sample_count() == r.spp == 16
+
+
+def test_stimuli_default_to_720p():
+    from harness.workflows.stimuli import VideoSpec
+
+    v = VideoSpec()
+    assert v.width >= 1280 and v.height >= 720
+
+
 # ----------------------------------------------------------------------------- 11. EXR layers
 
 

@@ -563,6 +563,8 @@ class MitsubaRenderer:
                 ),
                 dtype=np.float32,
             )
+            # mi.render(spp=N) leaves the sampler at N: give it back its own count
+            self.scene.sensors()[0].sampler().set_sample_count(self.spp)
             t3 = time.perf_counter()
             albedo, normal = aux[..., 0:3], aux[..., 3:6]
             rgb = denoise(raw, albedo=albedo, normal=normal, prefilter=r.aux_prefilter)
