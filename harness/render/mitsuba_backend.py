@@ -220,27 +220,69 @@ class MitsubaRenderer:
             "hide_emitters": bool(r.background == "transparent" or backdrop),
         }
         filt = {"box": "box", "gaussian": "gaussian", "tent": "tent"}[r.filter]
-        sensor = self._sensor_dict(filt)
-        scene["sensor"] = sensor
-        lt = spec.light
-        T = mi.ScalarTransform4f
-        sky = sky_image(lt.env_intensity, 0.55 * lt.env_intensity)
-        if lt.env_intensity > 0 and lt.environment == "uniform":
+        scene["sensor"] = self._sensor_dict(filt)
+        self._add_environment(scene)
+        self._rig = rig_frame(center, self._floor, self._rig_direction(), up)
+        self._add_lights(scene)
+        self._backdrop = backdrop
+        if backdrop:
+            scene["backdrop"] = self._backdrop_shape()
+        self._keys: list[str] = []
+        for i, part in enumerate(self.parts):
+            key = f"part{i}"
+            scene[key] = self._make_mesh(key, part)
+            self._keys.append(key)
+        self.scene = mi.load_dict(scene)
+        self.params = mi.traverse(self.scene)
+        self.spp = int(self.scene.sensors()[0].sampler().sample_count())
+        if self.spp != r.spp:
+            log.info("%s sampler: %d spp rounded to %d", r.sampler, r.spp, self.spp)
+        self._flat_scene = self._build_flat_scene(filt) if self._flat else None
+        self.denoised = False
+        self.denoise_note = "off (render.denoise = false)"
+        if r.denoise:
+            ok, why = denoiser_status()
+            self.denoised = ok
+            self.denoise_note = why if ok else f"not denoised: {why}"
+            if not ok and why not in _warned:
+                _warned.add(why)
+                log.warning("rendering without denoising: %s", why)
+        if self.denoised:
+            self._aux_integrator = mi.load_dict(
+                {"type": "aov", "aovs": "albedo:albedo,normal:sh_normal"}
+            )
+        self.last: FrameBuffers | None = None
+        self.setup_seconds = time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ building
+
+    def _add_environment(self, scene: dict[str, Any]) -> None:
+        """The sky (zenith to horizon, black below: no sample is spent under the floor) or
+        a uniform environment."""
+        mi, lt = self.mi, self.spec.light
+        if lt.env_intensity <= 0:
+            return
+        if lt.environment == "uniform":
             scene["environment"] = {
                 "type": "constant",
                 "radiance": {"type": "rgb", "value": float(lt.env_intensity)},
             }
-        elif lt.env_intensity > 0:
-            scene["environment"] = {
-                "type": "envmap",
-                "bitmap": mi.Bitmap(sky),
-                # irradiance of the sky on an upward surface, like the lights' weights
-                # (measured: 2.7 dB better than equal weights at 16 spp, denoised; 0.6 dB
-                # better than square-root weights)
-                "sampling_weight": math.pi * 0.78 * lt.env_intensity,
-                "to_world": T().rotate([1, 0, 0], 90) if spec.camera.up == "z" else T(),
-            }
-        self._rig = rig_frame(center, self._floor, self._rig_direction(), up)
+            return
+        T = mi.ScalarTransform4f
+        scene["environment"] = {
+            "type": "envmap",
+            "bitmap": mi.Bitmap(sky_image(lt.env_intensity, 0.55 * lt.env_intensity)),
+            # irradiance of the sky on an upward surface, like the lights' weights
+            # (measured: 2.7 dB better than equal weights at 16 spp, denoised; 0.6 dB
+            # better than square-root weights)
+            "sampling_weight": math.pi * 0.78 * lt.env_intensity,
+            "to_world": T().rotate([1, 0, 0], 90) if self.spec.camera.up == "z" else T(),
+        }
+
+    def _add_lights(self, scene: dict[str, Any]) -> None:
+        """Key, fill and rim: spheres of the rig whose irradiance at the subject's center is
+        their ``*_intensity``."""
+        T, lt = self.mi.ScalarTransform4f, self.spec.light
         self._lights: list[tuple[str, float, float, float, float]] = []
         self._light_centers: dict[int, FloatArray] = {}
         for name in ("key", "fill", "rim"):
@@ -250,7 +292,7 @@ class MitsubaRenderer:
             az = float(getattr(lt, f"{name}_azimuth"))
             el = float(getattr(lt, f"{name}_elevation"))
             size = max(float(getattr(lt, f"{name}_size")), 1e-3)
-            dist = _LIGHT_DISTANCE[name] * radius
+            dist = _LIGHT_DISTANCE[name] * self.radius
             rho = size * dist
             sin_a = min(rho / dist, 0.99)
             radiance = intensity / (math.pi * sin_a**2)
@@ -269,75 +311,41 @@ class MitsubaRenderer:
                 },
             }
             self._lights.append((name, az, el, dist, rho))
-        self._backdrop = backdrop
-        if backdrop:
-            Vb, Fb = self._backdrop_mesh()
-            mesh = mi.Mesh(
-                "backdrop",
-                vertex_count=Vb.shape[0],
-                face_count=Fb.shape[0],
-                has_vertex_normals=True,
-            )
-            bp = mi.traverse(mesh)
-            bp["vertex_positions"] = _buffer(bp["vertex_positions"], Vb.astype(np.float32))
-            bp["faces"] = _buffer(bp["faces"], Fb.astype(np.uint32))
-            bp["vertex_normals"] = _buffer(
-                bp["vertex_normals"], vertex_normals(Vb, Fb).astype(np.float32)
-            )
-            bp.update()
-            color = [float(c) for c in spec.ground.color]
-            mesh.set_bsdf(
-                mi.load_dict(
-                    {
-                        "type": "twosided",
-                        "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": color}},
-                    }
-                )
-            )
-            scene["backdrop"] = mesh
-        self._keys: list[str] = []
-        for i, part in enumerate(self.parts):
-            key = f"part{i}"
-            scene[key] = self._make_mesh(key, part)
-            self._keys.append(key)
-        self.scene = mi.load_dict(scene)
-        self.params = mi.traverse(self.scene)
-        self.spp = int(self.scene.sensors()[0].sampler().sample_count())
-        if self.spp != r.spp:
-            log.info("%s sampler: %d spp rounded to %d", r.sampler, r.spp, self.spp)
-        # the flat scene: painted parts only, read through their albedo (exact values)
-        self._flat_scene = None
-        if self._flat:
-            flat: dict[str, Any] = {"type": "scene", "sensor": self._sensor_dict(filt)}
-            for key, part in zip(self._keys, self.parts, strict=True):
-                if not part.own_color:
-                    flat[key] = self._make_mesh(key, part)
-            self._flat_scene = mi.load_dict(flat)
-            self._flat_params = mi.traverse(self._flat_scene)
-            self._flat_integrator = mi.load_dict(
-                {
-                    "type": "aov",
-                    "aovs": "albedo:albedo",
-                    "integrator": {"type": "path", "max_depth": 1},
-                }
-            )
-        self.denoised = False
-        self.denoise_note = "off (render.denoise = false)"
-        if r.denoise:
-            ok, why = denoiser_status()
-            self.denoised = ok
-            self.denoise_note = why if ok else f"not denoised: {why}"
-            if not ok and why not in _warned:
-                _warned.add(why)
-                log.warning("rendering without denoising: %s", why)
-        if self.denoised:
-            self._aux_integrator = mi.load_dict(
-                {"type": "aov", "aovs": "albedo:albedo,normal:sh_normal"}
-            )
-        self.last: FrameBuffers | None = None
-        self.setup_seconds = time.perf_counter() - t0
 
-    # ------------------------------------------------------------------ building
+    def _backdrop_shape(self) -> Any:
+        """The backdrop as a Mitsuba mesh (vertex normals from numpy)."""
+        mi = self.mi
+        Vb, Fb = self._backdrop_mesh()
+        mesh = mi.Mesh(
+            "backdrop", vertex_count=Vb.shape[0], face_count=Fb.shape[0], has_vertex_normals=True
+        )
+        bp = mi.traverse(mesh)
+        bp["vertex_positions"] = _buffer(bp["vertex_positions"], Vb.astype(np.float32))
+        bp["faces"] = _buffer(bp["faces"], Fb.astype(np.uint32))
+        bp["vertex_normals"] = _buffer(
+            bp["vertex_normals"], vertex_normals(Vb, Fb).astype(np.float32)
+        )
+        bp.update()
+        color = {"type": "rgb", "value": [float(c) for c in self.spec.ground.color]}
+        mesh.set_bsdf(
+            mi.load_dict({"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": color}})
+        )
+        return mesh
+
+    def _build_flat_scene(self, filt: str) -> Any:
+        """The painted parts alone, read through their albedo with coverage as alpha: the
+        exact painted values of unlit weight views."""
+        mi = self.mi
+        flat: dict[str, Any] = {"type": "scene", "sensor": self._sensor_dict(filt)}
+        for key, part in zip(self._keys, self.parts, strict=True):
+            if not part.own_color:
+                flat[key] = self._make_mesh(key, part)
+        scene = mi.load_dict(flat)
+        self._flat_params = mi.traverse(scene)
+        self._flat_integrator = mi.load_dict(
+            {"type": "aov", "aovs": "albedo:albedo", "integrator": {"type": "path", "max_depth": 1}}
+        )
+        return scene
 
     def _sensor_dict(self, filt: str) -> dict[str, Any]:
         mi, spec, r = self.mi, self.spec, self.spec.render
