@@ -91,7 +91,7 @@ def _check_optics(fov: float, aspect: float, fill: float) -> tuple[float, float]
     return ty * aspect * fill, ty * fill
 
 
-def _basis(direction: ArrayLike, up: ArrayLike) -> FloatArray:
+def camera_basis(direction: ArrayLike, up: ArrayLike) -> FloatArray:
     """Rows ``(r, u, f)``: right, true up and forward of a camera looking along
     ``-direction``, shape ``(3, 3)``."""
     d = np.asarray(direction, dtype=np.float64).reshape(-1)
@@ -224,7 +224,7 @@ def fit_camera(
     """
     P = _as_points(points)
     tx, ty = _check_optics(fov, aspect, fill)
-    B = _basis(direction, up)
+    B = camera_basis(direction, up)
     Q = P @ B.T
     cx, cy, cz = _solve(Q, tx, ty, _near(P))
     distance = max(float(Q[:, 2].mean() - cz), _near(P))
@@ -254,7 +254,7 @@ def projected_fill(points: ArrayLike, pose: CameraPose, *, aspect: float) -> tup
     _, ty = _check_optics(pose.fov, aspect, 1.0)
     tx = ty * aspect
     o = np.asarray(pose.origin, dtype=np.float64)
-    B = _basis(o - np.asarray(pose.target, dtype=np.float64), pose.up)
+    B = camera_basis(o - np.asarray(pose.target, dtype=np.float64), pose.up)
     Q = (P - o) @ B.T
     z = Q[:, 2]
     if not (z > 0.0).all():
@@ -321,7 +321,7 @@ def follow_cameras(frames: ArrayLike, spec: CameraSpec, *, aspect: float) -> lis
     X = _as_frames(frames)
     fill = _fill_of(spec)
     tx, ty = _check_optics(spec.fov, aspect, fill)
-    B = _basis(view_direction(spec.azimuth, spec.elevation, spec.up), up_vector(spec.up))
+    B = camera_basis(view_direction(spec.azimuth, spec.elevation, spec.up), up_vector(spec.up))
     Q = X @ B.T  # (T, n, 3)
     cx, cy, cz = _solve(Q, tx, ty, _near(X.reshape(-1, 3)))
     depth = Q[..., 2].mean(axis=1)  # centroid · f, (T,)
@@ -375,7 +375,7 @@ def orbit_cameras(
     solved: list[tuple[float, float, float]] = []
     for k in range(int(n_views)):
         az = spec.azimuth + 360.0 * k / n_views
-        B = _basis(view_direction(az, spec.elevation, spec.up), up_vector(spec.up))
+        B = camera_basis(view_direction(az, spec.elevation, spec.up), up_vector(spec.up))
         cx, cy, cz = _solve(P @ B.T, tx, ty, near)
         bases.append(B)
         solved.append((float(cx), float(cy), float(cz)))

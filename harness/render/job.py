@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from harness.errors import InputError
 from harness.io.load import load_animation
 from harness.io.manifest import base_manifest, write_json
-from harness.render.pipeline import exr_writer, render_frames, write_images, write_videos
+from harness.render.pipeline import ExrWriter, render_frames, write_images, write_videos
 from harness.render.scene import SceneSpec
 from smear import AnimatedMesh, compute_weights
 
@@ -142,9 +142,9 @@ def run_render(
             variant=variant,
             progress=progress,
             turntable=turntable,
-            on_frame=exr_writer(out / "turntable", stem="view"),
+            on_frame=(exrs := ExrWriter(out / "turntable", stem="view")),
         )
-        files += write_images(res, out / "turntable", stem="view")
+        files += exrs.files + write_images(res, out / "turntable", stem="view", exr=False)
         if video and turntable > 1:
             files += write_videos(res.images, out / "turntable", fps=min(src.fps, 24.0))
         what = {"turntable_views": turntable, "turntable_frame": f}
@@ -157,9 +157,9 @@ def run_render(
             weights=None if values is None else values[idx],
             variant=variant,
             progress=progress,
-            on_frame=exr_writer(out / "frames", stem="frame"),
+            on_frame=(exrs := ExrWriter(out / "frames", stem="frame")),
         )
-        files += write_images(res, out / "frames", stem="frame")
+        files += exrs.files + write_images(res, out / "frames", stem="frame", exr=False)
         if video and idx.size > 1:
             files += write_videos(res.images, out / "sequence", fps=src.fps)
         what = {"frames": [int(i) for i in idx]}

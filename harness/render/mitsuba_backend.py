@@ -408,14 +408,10 @@ class MitsubaRenderer:
 
     def _sphere_in_view(self, c: FloatArray, rho: float, pose: CameraPose) -> bool:
         """Whether the sphere ``(c, rho)`` may intersect the camera's view frustum."""
+        from harness.render.framing import camera_basis
+
         o = np.asarray(pose.origin, dtype=np.float64)
-        f = np.asarray(pose.target, dtype=np.float64) - o
-        f /= np.linalg.norm(f)
-        r = np.cross(f, np.asarray(pose.up, dtype=np.float64))
-        r /= np.linalg.norm(r)
-        u = np.cross(r, f)
-        d = np.asarray(c) - o
-        x, y, z = float(d @ r), float(d @ u), float(d @ f)
+        x, y, z = (float(v) for v in camera_basis(o - np.asarray(pose.target), pose.up) @ (c - o))
         ty = math.tan(math.radians(pose.fov) / 2.0)
         tx = ty * self.spec.render.width / self.spec.render.height
         pad = 1.1 * rho

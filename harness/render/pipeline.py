@@ -206,18 +206,23 @@ def render_frames(
     return result
 
 
-def exr_writer(out_dir: Path, *, stem: str = "frame") -> Callable[[int, FrameBuffers], None]:
-    """An ``on_frame`` callback of :func:`render_frames` writing ``stem_0000.exr``: the
-    shown image as the main RGBA, the raw beauty as layer ``raw`` and the denoiser's
-    albedo and normal as layers ``albedo`` and ``normal``."""
-    from harness.render.images import write_exr
+class ExrWriter:
+    """An ``on_frame`` callback of :func:`render_frames` writing ``stem_0000.exr`` as each
+    frame is rendered: the shown image as the main RGBA, the raw beauty as layer ``raw`` and
+    the denoiser's albedo and normal as layers ``albedo`` and ``normal``. ``files`` lists
+    what it wrote."""
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+    def __init__(self, out_dir: Path, *, stem: str = "frame") -> None:
+        self.out_dir, self.stem = out_dir, stem
+        self.files: list[str] = []
+        out_dir.mkdir(parents=True, exist_ok=True)
 
-    def write(k: int, buffers: FrameBuffers) -> None:
-        write_exr(out_dir / f"{stem}_{k:04d}.exr", buffers.shown, layers=buffers.layers())
+    def __call__(self, k: int, buffers: FrameBuffers) -> None:
+        from harness.render.images import write_exr
 
-    return write
+        path = self.out_dir / f"{self.stem}_{k:04d}.exr"
+        write_exr(path, buffers.shown, layers=buffers.layers())
+        self.files.append(str(path))
 
 
 def write_images(
@@ -228,8 +233,7 @@ def write_images(
     exr: bool = True,
     png: bool = True,
 ) -> list[str]:
-    """Write each image as ``stem_0000.exr`` / ``.png`` into ``out_dir`` (an EXR already
-    written by :func:`exr_writer` is kept and listed)."""
+    """Write each image as ``stem_0000.exr`` / ``.png`` into ``out_dir``."""
     from harness.render.images import write_exr, write_png
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -237,8 +241,7 @@ def write_images(
     for i, img in enumerate(result.images):
         base = out_dir / f"{stem}_{i:04d}"
         if exr:
-            if not base.with_suffix(".exr").is_file():
-                write_exr(base.with_suffix(".exr"), img)
+            write_exr(base.with_suffix(".exr"), img)
             files.append(str(base.with_suffix(".exr")))
         if png:
             write_png(base.with_suffix(".png"), img, background=None)

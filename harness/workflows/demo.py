@@ -83,12 +83,9 @@ def _render_demo(
     from harness.render.scene import SceneSpec
 
     size = 64 if quick else 352
-    spec = apply_quality(SceneSpec(), "draft" if quick else quality, figure=True)
-    spec = spec.replace(
-        render={"width": size, "height": size, "denoise": denoise}, camera={"azimuth": 20.0}
-    )
-    if not quick:
-        spec = apply_quality(spec, quality, figure=True)
+    spec = SceneSpec().replace(render={"width": size, "height": size}, camera={"azimuth": 20.0})
+    spec = apply_quality(spec, "draft" if quick else quality, figure=not quick)
+    spec = spec.replace(render={"denoise": denoise})
     count = 0
     for name, anim in tqdm(anims.items(), desc="render", unit="scene", disable=not progress):
         others = [v for (n, v) in results if n == name and v != "ours"]
