@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import re
 import sys
 import time
 from pathlib import Path
@@ -12,6 +13,7 @@ from typing import Any
 import click
 
 from harness.errors import InputError
+from harness.io.atomic import check_output_dir
 from harness.io.load import load_animation, parse_frame_range
 from harness.styles import StyleSpec, default_style_spec, load_style
 from smear import AnimationError, StyleError
@@ -28,18 +30,91 @@ class _Group(click.Group):
         except (InputError, AnimationError, StyleError) as err:
             click.echo(f"error: {err}", err=True)
             sys.exit(2)
+        except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
+            raise  # click's own usage errors and exits, as click prints them
+        except OSError as err:  # the last resort: a file or the system refused
+            _log_traceback(ctx)
+            if err.filename is not None:
+                click.echo(f"error: {err.filename}: {err.strerror or err}", err=True)
+            else:
+                click.echo(f"error: {err.strerror or err}", err=True)
+            sys.exit(2)
+        except Exception as err:  # the last resort: a bug, said in one line
+            _log_traceback(ctx)
+            lines = str(err).strip().splitlines()
+            what = f"{type(err).__name__}: {lines[0]}" if lines else type(err).__name__
+            click.echo(f"error: internal error ({what}); run with -vv for the traceback", err=True)
+            sys.exit(1)
+
+
+def _log_traceback(ctx: click.Context) -> None:
+    """Print the current exception's traceback to stderr with ``-vv`` (else nothing)."""
+    if (ctx.params.get("verbose") or 0) >= 2:
+        import traceback
+
+        traceback.print_exc(file=sys.stderr)
 
 
 @click.group(cls=_Group)
 @click.option("-v", "--verbose", count=True, help="More log output (-vv for debug).")
 @click.option("-q", "--quiet", is_flag=True, help="Only warnings and errors.")
+@click.option(
+    "--max-memory",
+    metavar="SIZE",
+    help="Refuse inputs whose bake would need more memory than SIZE (e.g. 4G, 512M; "
+    "default: half the available memory, or SMEAR_MAX_MEMORY).",
+)
 @click.version_option(package_name="smear-frames")
-def main(verbose: int, quiet: bool) -> None:
+def main(verbose: int, quiet: bool, max_memory: str | None) -> None:
     """Smear frames for animated meshes (Basset, Bénard, Barla 2023)."""
+    if max_memory is not None:
+        from harness.budget import parse_size, set_memory_limit
+
+        try:
+            set_memory_limit(parse_size(max_memory))
+        except ValueError as err:
+            raise click.BadParameter(str(err), param_hint="'--max-memory'") from None
     level = logging.WARNING if quiet else (logging.DEBUG if verbose > 1 else logging.INFO)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", force=True)
     for handler in logging.getLogger().handlers:  # run logs may lower logger levels later
         handler.setLevel(level)
+
+
+def _number_option(**rng: float) -> Any:
+    """A click callback: the option's number must be finite and in range (``nan``, ``inf``
+    and out-of-range values are usage errors), read by :func:`harness.validate.as_float`
+    like the numbers of every config file."""
+
+    def check(ctx: click.Context, param: click.Parameter, value: float | None) -> Any:
+        from harness.validate import as_float
+
+        if value is None:
+            return None
+        try:
+            return as_float(value, "", "it", **rng)
+        except InputError as err:
+            raise click.BadParameter(err.problem.removeprefix("it ")) from None
+
+    return check
+
+
+#: ``--fps``: frames per second, finite, > 0 and at most 1000.
+_fps_option = _number_option(gt=0.0, le=1000.0)
+
+_SCHEDULER = re.compile(r"(?:tcp://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):([0-9]{1,5})/?")
+
+
+def _scheduler_option(ctx: click.Context, param: click.Parameter, value: str | None) -> Any:
+    """``--scheduler``: ``HOST:PORT`` or ``tcp://HOST:PORT`` (port 1 to 65535)."""
+    if value is None:
+        return None
+    m = _SCHEDULER.fullmatch(value.strip())
+    if m is None or not 1 <= int(m.group(2)) <= 65535:
+        raise click.BadParameter(
+            f"must be HOST:PORT or tcp://HOST:PORT with a port in [1, 65535] "
+            f"(e.g. tcp://127.0.0.1:8786), got {value!r}"
+        )
+    return value.strip()
 
 
 def _frames_option(value: str | None) -> tuple[int | None, int | None] | None:
@@ -60,7 +135,7 @@ def _clip_option(value: str | None) -> str | int | None:
 @main.command()
 @click.argument("input_path", metavar="INPUT")
 @click.option("--clip", help="glTF clip by name or index (default: the first).")
-@click.option("--fps", type=float, help="Sampling rate (default 24).")
+@click.option("--fps", type=float, callback=_fps_option, help="Sampling rate (default 24).")
 def info(input_path: str, clip: str | None, fps: float | None) -> None:
     """Frames, fps, vertices, faces, bones and clips of INPUT."""
     anim = load_animation(input_path, clip=_clip_option(clip), fps=fps)
@@ -134,11 +209,9 @@ def _style_from_options(
 
 @main.command()
 @click.argument("input_path", metavar="INPUT")
-@click.option(
-    "--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Output folder."
-)
+@click.option("--out", "out_dir", required=True, type=click.Path(), help="Output folder.")
 @click.option("--clip", help="glTF clip by name or index (default: the first).")
-@click.option("--fps", type=float, help="Sampling rate (default 24).")
+@click.option("--fps", type=float, callback=_fps_option, help="Sampling rate (default 24).")
 @click.option("--frames", "frame_range", help="Keep frames A:B (Python slice).")
 @click.option("--style", "style_file", type=click.Path(dir_okay=False), help="Style TOML file.")
 @click.option("--smoothing", type=click.IntRange(min=0), help="Eq. (4) half window k (default 2).")
@@ -170,6 +243,7 @@ def bake(
     """Smear INPUT and write per-frame PLY meshes, smear.npz and manifest.json."""
     from harness.workflows.bake import bake as run_bake
 
+    check_output_dir(out_dir)
     spec = _style_from_options(
         style_file,
         smoothing=smoothing,
@@ -217,9 +291,12 @@ def _resolution(value: str | None) -> tuple[int, int] | None:
         return None
     w, sep, h = value.lower().partition("x")
     try:
-        return (int(w), int(h) if sep else int(w))
+        size = (int(w), int(h) if sep else int(w))
     except ValueError:
         raise click.BadParameter(f"resolution must be N or WxH, got {value!r}") from None
+    if not all(1 <= n <= 16384 for n in size):
+        raise click.BadParameter(f"resolution must be in [1, 16384] pixels, got {value!r}")
+    return size
 
 
 def _look_options(command: Any) -> Any:
@@ -249,9 +326,7 @@ def _apply_look(
 
 @main.command()
 @click.argument("source", metavar="BAKE_DIR_OR_INPUT")
-@click.option(
-    "--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Output folder."
-)
+@click.option("--out", "out_dir", required=True, type=click.Path(), help="Output folder.")
 @click.option("--scene", "scene_file", type=click.Path(dir_okay=False), help="Scene TOML file.")
 @click.option("--frames", "frame_range", help="Render frames A:B (Python slice).")
 @click.option("--turntable", type=click.IntRange(min=1), help="N views orbiting one frame.")
@@ -300,6 +375,7 @@ def render(
 
     if weights and beta:
         raise click.BadParameter("choose --weights or --beta, not both")
+    check_output_dir(out_dir)
     scene = _apply_look(load_scene(scene_file), quality, no_denoise)
     render_changes: dict[str, Any] = {}
     if spp is not None:
@@ -351,7 +427,7 @@ def render(
     "--out",
     "out_file",
     required=True,
-    type=click.Path(dir_okay=False),
+    type=click.Path(),
     help="Image file (.png or .exr).",
 )
 @click.option("--frame", type=int, help="Frame to compare (default: the middle one).")
@@ -380,11 +456,11 @@ def compare(
     no_denoise: bool,
 ) -> None:
     """Render several bakes or inputs at one frame side by side, labelled, as one image."""
-    from harness.render.compare import Panel, comparison_grid
-    from harness.render.images import write_exr, write_png
+    from harness.render.compare import Panel, check_grid_path, comparison_grid, write_grid
     from harness.render.job import open_source
     from harness.render.scene import load_scene
 
+    check_grid_path(out_file)
     names = labels.split(",") if labels else [Path(s).name or s for s in sources]
     if len(names) != len(sources):
         raise click.BadParameter(f"{len(names)} labels for {len(sources)} sources")
@@ -406,18 +482,24 @@ def compare(
         w = src.delta[f] if (weights and src.delta is not None) else None
         panels.append(Panel(name, src.positions[f], src.faces, weights=w, anim=src.anim))
     img = comparison_grid(panels, spec=scene, columns=columns, variant=variant)
-    Path(out_file).parent.mkdir(parents=True, exist_ok=True)
-    if out_file.lower().endswith(".exr"):
-        write_exr(out_file, img)
-    else:
-        write_png(out_file, img)
+    write_grid(out_file, img)
     click.echo(f"compared {len(panels)} panels into {out_file} ({img.shape[1]}x{img.shape[0]})")
 
 
 def _worker_options(command: Any) -> Any:
     """``--workers`` and ``--scheduler``, shared by the commands that run batches of jobs."""
     command = click.option(
-        "--scheduler", help="Dask distributed scheduler address (tcp://host:8786)."
+        "--scheduler-timeout",
+        type=float,
+        callback=_number_option(gt=0.0, le=86400.0),
+        default=60.0,
+        show_default=True,
+        help="Seconds to wait for the Dask scheduler and a first worker.",
+    )(command)
+    command = click.option(
+        "--scheduler",
+        callback=_scheduler_option,
+        help="Dask distributed scheduler address (tcp://host:8786).",
     )(command)
     return click.option(
         "--workers",
@@ -430,9 +512,7 @@ def _worker_options(command: Any) -> Any:
 
 @main.command("run")
 @click.argument("config_file", metavar="CONFIG.toml", type=click.Path(dir_okay=False))
-@click.option(
-    "--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Run folder."
-)
+@click.option("--out", "out_dir", required=True, type=click.Path(), help="Run folder.")
 @click.option("--input", "inputs", multiple=True, help="Replace the config's inputs (repeatable).")
 @_worker_options
 @click.option("--force", is_flag=True, help="Redo finished jobs.")
@@ -442,12 +522,14 @@ def run_cmd(
     inputs: tuple[str, ...],
     workers: int,
     scheduler: str | None,
+    scheduler_timeout: float,
     force: bool,
 ) -> None:
     """Run a batch of jobs (inputs x styles x baselines) with metrics; resumable."""
     from harness.workflows.batch import format_summary, run_batch
     from harness.workflows.runconfig import load_run_config
 
+    check_output_dir(out_dir)
     config = load_run_config(config_file, inputs=list(inputs) or None)
     t0 = time.perf_counter()
     outcomes = run_batch(
@@ -455,6 +537,7 @@ def run_cmd(
         out_dir,
         workers=workers,
         scheduler=scheduler,
+        scheduler_timeout=scheduler_timeout,
         force=force,
         progress=sys.stderr.isatty(),
     )
@@ -474,7 +557,7 @@ def run_cmd(
     "out_dir",
     default="renders/figures",
     show_default=True,
-    type=click.Path(file_okay=False),
+    type=click.Path(),
 )
 @click.option("--quick", is_flag=True, help="Low resolution and few samples (for CI).")
 @click.option("--only", multiple=True, help="Only this figure (repeatable), e.g. fig3.")
@@ -485,6 +568,7 @@ def figures(
     """The paper's figures from experiments/figures/*.toml, plus a contact sheet."""
     from harness.workflows.figures import make_figures
 
+    check_output_dir(out_dir)
     t0 = time.perf_counter()
     results = make_figures(
         out_dir,
@@ -504,9 +588,7 @@ def figures(
 
 @main.command("stimuli")
 @click.argument("design_file", metavar="DESIGN.toml", type=click.Path(dir_okay=False))
-@click.option(
-    "--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Study folder."
-)
+@click.option("--out", "out_dir", required=True, type=click.Path(), help="Study folder.")
 @_worker_options
 @click.option("--force", is_flag=True, help="Render every stimulus again.")
 @_look_options
@@ -515,6 +597,7 @@ def stimuli_cmd(
     out_dir: str,
     workers: int,
     scheduler: str | None,
+    scheduler_timeout: float,
     force: bool,
     quality: str | None,
     no_denoise: bool,
@@ -522,11 +605,13 @@ def stimuli_cmd(
     """Blinded user-study stimuli and participant orders from DESIGN.toml; resumable."""
     from harness.workflows.stimuli import generate_stimuli
 
+    check_output_dir(out_dir)
     result = generate_stimuli(
         design_file,
         out_dir,
         workers=workers,
         scheduler=scheduler,
+        scheduler_timeout=scheduler_timeout,
         force=force,
         progress=sys.stderr.isatty(),
         quality=quality,
@@ -541,9 +626,7 @@ def stimuli_cmd(
 
 @main.command()
 @click.argument("suite", metavar="[SUITE]", required=False, type=click.Path(dir_okay=False))
-@click.option(
-    "--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Report folder."
-)
+@click.option("--out", "out_dir", required=True, type=click.Path(), help="Report folder.")
 @click.option(
     "--update-golden", is_flag=True, help="Rewrite the goldens instead of comparing (review!)."
 )
@@ -557,6 +640,9 @@ def regress(suite: str | None, out_dir: str, update_golden: bool, golden_dir: st
     goldens; writes OUT/report.html and OUT/summary.json; exit status 1 on any regression."""
     from harness.workflows.regress import DEFAULT_SUITE, run_regression
 
+    check_output_dir(out_dir)
+    if golden_dir is not None and update_golden:
+        check_output_dir(golden_dir)
     report = run_regression(
         Path(suite) if suite else DEFAULT_SUITE,
         out_dir,
@@ -569,15 +655,14 @@ def regress(suite: str | None, out_dir: str, update_golden: bool, golden_dir: st
 
 
 @main.command()
-@click.option(
-    "--out", "out_dir", default="renders/demo", show_default=True, type=click.Path(file_okay=False)
-)
+@click.option("--out", "out_dir", default="renders/demo", show_default=True, type=click.Path())
 @click.option("--quick", is_flag=True, help="Fewer frames (for smoke tests).")
 @_look_options
 def demo(out_dir: str, quick: bool, quality: str | None, no_denoise: bool) -> None:
     """The main job on the built-in procedural animations."""
     from harness.workflows.demo import run_demo
 
+    check_output_dir(out_dir)
     summary = run_demo(
         Path(out_dir),
         quick=quick,

@@ -7,9 +7,9 @@ Geometry (pure functions over arrays, ``V`` (n,3) float64, ``F`` (m,3) int64):
   float64 separating-axis reference for small meshes. Both leave out every pair of
   triangles that share a vertex, where "share" means the same position: vertices with
   bit-identical coordinates (the split seam vertices of glTF meshes) are welded first.
-* :func:`volume`, :func:`area`, :func:`euler_characteristic`, :func:`edge_stretch`,
-  :func:`displacement`, :func:`temporal_jitter`, :func:`hausdorff_one_sided`,
-  :func:`hausdorff`.
+* :func:`volume`, :func:`area`, :func:`is_closed`, :func:`euler_characteristic`,
+  :func:`edge_stretch`, :func:`displacement`, :func:`temporal_jitter`,
+  :func:`hausdorff_one_sided`, :func:`hausdorff`.
 * :func:`frame_metrics` (input frame vs. smeared frame) and :func:`baseline_metrics`
   (a swept-volume baseline vs. the smeared frame) gather them into ``{name: float}``.
 
@@ -44,6 +44,8 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
+from harness.native import captured_native_output
+
 __all__ = [
     "IDENTITY_COLUMNS",
     "area",
@@ -54,6 +56,7 @@ __all__ = [
     "frame_metrics",
     "hausdorff",
     "hausdorff_one_sided",
+    "is_closed",
     "long_table",
     "plot_metrics",
     "read_table",
@@ -146,6 +149,54 @@ def _ratio(num: float, den: float) -> float:
     return float(num / den) if den != 0 else float("nan")
 
 
+#: ``volume_ratio`` is NaN when ``|volume_input| <= FLAT_VOLUME_RTOL * d^3`` (a flat frame),
+#: ``d`` the diagonal of the input frame's bounding box.
+FLAT_VOLUME_RTOL = 1e-9
+#: ``area_ratio`` is NaN when ``area_input <= ZERO_AREA_RTOL * d^2`` (every triangle
+#: degenerate).
+ZERO_AREA_RTOL = 1e-12
+
+
+def is_closed(V: ArrayLike, F: ArrayLike) -> bool:
+    """Whether a triangle mesh is closed and consistently oriented.
+
+    After welding vertices with identical coordinates (glTF seams), every directed edge
+    ``i -> j`` of the triangles must be matched by as many ``j -> i``: no boundary, and
+    neighbouring triangles agree on their orientation, so the divergence-theorem volume is
+    the enclosed volume. Edges of degenerate triangles joining a vertex to itself are
+    ignored; a mesh without faces is not closed.
+
+    Parameters
+    ----------
+    V : (n,3) float64 array
+    F : (m,3) int64 array
+
+    Returns
+    -------
+    bool
+    """
+    V, F = _check_mesh(V, F)
+    if len(F) == 0:
+        return False
+    W = _welded_faces(V, F)
+    E = W[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    E = E[E[:, 0] != E[:, 1]]
+    if len(E) == 0:
+        return False
+    base = np.int64(E.max()) + 1
+    forward = np.sort(E[:, 0] * base + E[:, 1])
+    backward = np.sort(E[:, 1] * base + E[:, 0])
+    return bool(np.array_equal(forward, backward))
+
+
+def _diagonal(V: FloatArray, F: IntArray) -> float:
+    """Bounding-box diagonal of the vertices referenced by ``F`` (0 without faces)."""
+    if len(F) == 0:
+        return 0.0
+    P = V[np.unique(F)]
+    return float(np.linalg.norm(P.max(axis=0) - P.min(axis=0)))
+
+
 # --------------------------------------------------------------------------------------
 # Self-intersections
 # --------------------------------------------------------------------------------------
@@ -187,7 +238,12 @@ def self_intersecting_pairs(V: ArrayLike, F: ArrayLike) -> IntArray:
     if len(F) < 2:
         return np.zeros((0, 2), dtype=np.int64)
     t0 = time.perf_counter()
-    IF = igl.copyleft.cgal.remesh_self_intersections(V, F, detect_only=True)[2]
+    with captured_native_output("libigl remesh_self_intersections") as printed:
+        try:
+            IF = igl.copyleft.cgal.remesh_self_intersections(V, F, detect_only=True)[2]
+        except RuntimeError as err:
+            said = f"; it printed: {printed.summary()}" if printed.text else ""
+            raise ValueError(f"libigl/CGAL self-intersection test failed ({err}{said})") from None
     t1 = time.perf_counter()
     IF = np.asarray(IF, dtype=np.int64).reshape(-1, 2)
     pairs = _finish_pairs(IF, _welded_faces(V, F))
@@ -607,7 +663,8 @@ def hausdorff_one_sided(VA: ArrayLike, FA: ArrayLike, VB: ArrayLike, FB: ArrayLi
     if len(FB) == 0:
         raise ValueError("mesh B has no faces")
     P = np.ascontiguousarray(VA[np.unique(FA)])
-    sqrD = igl.point_mesh_squared_distance(P, VB, FB)[0]
+    with captured_native_output("libigl point_mesh_squared_distance"):
+        sqrD = igl.point_mesh_squared_distance(P, VB, FB)[0]
     return float(np.sqrt(np.max(sqrD)))
 
 
@@ -663,12 +720,31 @@ def frame_metrics(
     dict
         ``self_intersections_input``, ``self_intersections_output``,
         ``self_intersections_added`` (output minus input, may be negative),
-        ``volume_input``, ``volume_output``, ``volume_ratio``, ``area_input``,
-        ``area_output``, ``area_ratio`` (ratios output over input, NaN for a zero input),
+        ``volume_input``, ``volume_output`` (:func:`volume`: the enclosed volume of a closed
+        mesh, the cone volume from the centroid for an open one), ``volume_ratio``,
+        ``input_closed``, ``area_input``, ``area_output``, ``area_ratio``,
         ``edge_stretch_max``, ``edge_stretch_mean``, ``edge_stretch_p95``,
         ``displacement_max``, ``displacement_mean``, ``euler_input``, ``euler_output``
         (equal by construction: the faces are shared), ``euler_preserved`` (1.0 / 0.0),
         ``jitter`` (``mean |beta - beta_prev|``; 0 when either is None). All floats.
+
+    Notes
+    -----
+    Degenerate meshes. The ratios are defined only where their denominator is:
+
+    * ``input_closed`` is 1.0 when the input frame is closed and consistently oriented
+      (:func:`is_closed`, after welding identical positions), else 0.0.
+    * ``volume_ratio = volume_output / volume_input`` when ``input_closed`` is 1 and the
+      input is not flat (``|volume_input| > FLAT_VOLUME_RTOL * d^3``, ``d`` its
+      bounding-box diagonal); otherwise NaN, "not defined": an open mesh encloses no
+      volume (its cone volume is close to 0 for a sheet and the ratio meaningless, such
+      as 1e13), and a flat frame has zero volume. The reason is in the same record:
+      ``input_closed == 0`` (open) or ``volume_input`` about 0 (flat).
+    * ``area_ratio = area_output / area_input``, NaN when every input triangle is
+      degenerate (``area_input <= ZERO_AREA_RTOL * d^2``).
+
+    NaN is written as an empty cell in CSV, as null in Parquet and JSON, and is skipped by
+    :func:`summary_table`.
     """
     V_in, F = _check_mesh(V_in, F)
     V_out = _check_vertices(V_out, "V_out")
@@ -685,13 +761,18 @@ def frame_metrics(
             out[f"self_intersections_{key}"] = float("nan")
     vol_in, vol_out = volume(V_in, F), volume(V_out, F)
     area_in, area_out = area(V_in, F), area(V_out, F)
+    closed = is_closed(V_in, F)
+    d = _diagonal(V_in, F)
+    nan = float("nan")
+    solid = closed and abs(vol_in) > FLAT_VOLUME_RTOL * d**3
     out |= {
         "volume_input": vol_in,
         "volume_output": vol_out,
-        "volume_ratio": _ratio(vol_out, vol_in),
+        "volume_ratio": _ratio(vol_out, vol_in) if solid else nan,
+        "input_closed": 1.0 if closed else 0.0,
         "area_input": area_in,
         "area_output": area_out,
-        "area_ratio": _ratio(area_out, area_in),
+        "area_ratio": _ratio(area_out, area_in) if area_in > ZERO_AREA_RTOL * d**2 else nan,
     }
     out |= edge_stretch(V_in, V_out, F)
     out |= displacement(V_in, V_out)

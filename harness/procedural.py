@@ -504,6 +504,9 @@ def load_builtin(name: str, *, fps: float = 24.0, n_frames: int | None = None) -
     ------
     ValueError
         For an unknown name; the message lists the valid ones.
+    InputError
+        When ``n_frames`` frames would not fit the memory budget of :mod:`harness.budget`
+        (checked on a 2-frame build, before the frames are allocated).
     """
     try:
         builder = BUILTINS[name]
@@ -512,4 +515,9 @@ def load_builtin(name: str, *, fps: float = 24.0, n_frames: int | None = None) -
         raise ValueError(f"unknown builtin animation {name!r}; valid names: {valid}") from None
     if n_frames is None:
         return builder(fps=fps)
+    if isinstance(n_frames, int) and not isinstance(n_frames, bool) and n_frames > 2:
+        from harness.budget import check_frames
+
+        n = builder(fps=fps, n_frames=2).n_vertices
+        check_frames(f"builtin:{name}", f"{n_frames} frames", n_frames, n)
     return builder(fps=fps, n_frames=n_frames)

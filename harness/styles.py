@@ -41,13 +41,27 @@ custom        ``function`` = ``"module:function"`` or ``"path/to/file.py:functio
               (relative to the style file), ``params`` = table of keyword arguments
 ============  ==========================================================================
 
-Unknown keys and unknown operations are errors naming the key and the file.
+Every value is read with the shared readers of :mod:`harness.validate` (types, ranges,
+finiteness; booleans only as ``true`` / ``false``). Unknown keys, unknown operations and
+bad values are errors naming the file, the key and the value given.
+
+Plug-ins
+--------
+``path/to/file.py:function`` loads only from the style file's folder (or below, after
+resolving symlinks and ``..``) or from the folders listed in ``SMEAR_PLUGIN_PATH``
+(``os.pathsep``-separated; a relative path is looked up there too); an importable
+``module:function`` is allowed; anything else is refused with the reason. ``params`` are
+checked against the function's signature before anything runs, and a function that raises,
+calls ``sys.exit`` or returns anything but a finite ``(T,n)`` array ends in one
+:class:`~smear.StyleError` naming the function and the style file.
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.util
+import inspect
 import os
 import sys
 from collections.abc import Callable, Mapping
@@ -58,6 +72,7 @@ from typing import Any
 import numpy as np
 
 from harness.errors import InputError, read_toml
+from harness.validate import Where, as_str, check_keys, show
 from smear import (
     AnimatedMesh,
     Clamp,
@@ -73,6 +88,8 @@ from smear import (
     StyleError,
     WeightOptions,
 )
+from smear.pipeline import WEIGHT_METHODS
+from smear.velocity import VELOCITY_METHODS
 
 _WEIGHT_KEYS = {
     "smoothing",
@@ -126,50 +143,123 @@ def default_style_spec(weights: WeightOptions | None = None) -> StyleSpec:
 
 
 def _check_keys(where: str, table: Mapping[str, Any], allowed: set[str], what: str) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        known = ", ".join(sorted(allowed)) or "none"
-        raise InputError(where, f"unknown key {unknown[0]!r} in {what} (allowed: {known})")
+    check_keys(table, allowed, where, what)
+
+
+def _weight_options(where: Where, table: Mapping[str, Any]) -> WeightOptions:
+    """The ``[weights]`` table read with the shared readers (:mod:`harness.validate`)."""
+    d = WeightOptions()
+    return WeightOptions(
+        smoothing=where.get_int(table, "smoothing", d.smoothing, ge=0),
+        velocity=where.get_choice(table, "velocity", VELOCITY_METHODS, d.velocity),
+        bone_axis=where.get_bool(table, "bone_axis", d.bone_axis),
+        collinearity=where.get_bool(table, "collinearity", d.collinearity),
+        use_skeleton=where.get_bool(table, "use_skeleton", d.use_skeleton),
+        per_part=where.get_bool(table, "per_part", d.per_part),
+        method=where.get_choice(table, "method", WEIGHT_METHODS, d.method),
+    )
+
+
+def _op_args(source: str, i: int, op: Any) -> dict[str, Any]:
+    """The keys of ``ops[i]`` read and checked, defaults filled in.
+
+    Raises
+    ------
+    InputError
+        ``"<source>: ops[i] (<op>): <key> must be ..., got ..."``.
+    """
+    if not isinstance(op, Mapping):
+        raise InputError(source, f"ops[{i}] must be a table, got {show(op)}")
+    kind = op.get("op")
+    if not isinstance(kind, str) or kind not in _OP_KEYS:
+        known = ", ".join(sorted(_OP_KEYS))
+        if "op" not in op:
+            raise InputError(source, f"ops[{i}] needs op = one of {known}")
+        given = repr(kind) if isinstance(kind, str) else show(kind)
+        raise InputError(source, f"ops[{i}]: unknown op {given} (known: {known})")
+    w = Where(source, f"ops[{i}] ({kind}): ")
+    check_keys(op, _OP_KEYS[kind] | {"op"}, source, f"ops[{i}] ({kind})")
+    if kind == "identity":
+        return {}
+    if kind == "scale":
+        return {"length": w.get_float(op, "length", 1.0)}
+    if kind == "lengths":
+        return {"past": w.get_float(op, "past", 1.0), "future": w.get_float(op, "future", 1.0)}
+    if kind == "clamp":
+        return {"keep": w.get_choice(op, "keep", ("past", "future"), "past")}
+    if kind == "speed":
+        return {
+            "alpha": w.get_float(op, "alpha", 1.0),
+            "normalize": w.get_bool(op, "normalize", False),
+        }
+    if kind == "noise":
+        return {
+            "scale": w.get_float(op, "scale", 0.1, gt=0.0),
+            "weight": w.get_float(op, "weight", 1.0),
+            "seed": w.get_int(op, "seed", 0, ge=0),
+        }
+    if kind == "stepped":
+        every = w.get_int(op, "every", 2, ge=1)
+        return {"every": every, "offset": w.get_int(op, "offset", 0, ge=0, lt=every)}
+    if kind == "painted":
+        if ("file" in op) == ("attribute" in op):
+            raise w.error("give exactly one of file or attribute")
+        return {
+            "file": w.get_str(op, "file", None),
+            "attribute": w.get_str(op, "attribute", None),
+            "column": w.get_int(op, "column", None, ge=0),
+        }
+    # custom
+    if "function" not in op:
+        raise w.error("function = 'module:function' is required")
+    return {
+        "function": w.get_str(op, "function"),
+        "params": dict(w.get_table(op, "params", {})),
+    }
 
 
 def parse_style(data: Mapping[str, Any], *, source: str, base_dir: str = ".") -> StyleSpec:
     """Validate a style table (from TOML) into a :class:`StyleSpec`.
+
+    Every value is read with the shared readers of :mod:`harness.validate` (types, ranges,
+    finiteness); a custom plug-in file is resolved (not run) against the trust boundary of
+    :func:`plugin_file`.
 
     Raises
     ------
     InputError
         Naming ``source`` and the unknown key, operation or bad value.
     """
-    _check_keys(source, data, {"name", "weights", "ops"}, "the style")
+    data = Where(source).check_keys(data, {"name", "weights", "ops"}, "the style")
     weights_table = data.get("weights", {})
     if not isinstance(weights_table, Mapping):
-        raise InputError(source, "[weights] must be a table")
+        raise InputError(source, f"[weights] must be a table, got {show(weights_table)}")
     _check_keys(source, weights_table, _WEIGHT_KEYS, "[weights]")
-    try:
-        weights = WeightOptions(**weights_table)
-    except (TypeError, ValueError) as err:
-        raise InputError(source, f"[weights]: {err}") from None
+    weights = _weight_options(Where(source, "[weights] "), weights_table)
     ops = data.get("ops", [])
-    if not isinstance(ops, list) or not all(isinstance(o, Mapping) for o in ops):
-        raise InputError(source, "ops must be an array of tables ([[ops]])")
+    if not isinstance(ops, list):
+        raise InputError(source, f"ops must be an array of tables ([[ops]]), got {show(ops)}")
+    resolved_ops = []
     for i, op in enumerate(ops):
-        kind = op.get("op")
-        if kind not in _OP_KEYS:
-            raise InputError(
-                source, f"ops[{i}]: unknown op {kind!r} (known: {', '.join(sorted(_OP_KEYS))})"
-            )
-        _check_keys(source, op, _OP_KEYS[kind] | {"op"}, f"ops[{i}] ({kind})")
-        if kind == "painted" and ("file" in op) == ("attribute" in op):
-            raise InputError(source, f"ops[{i}] (painted): give exactly one of file or attribute")
-        if kind == "custom" and not isinstance(op.get("function"), str):
-            raise InputError(source, f"ops[{i}] (custom): function = 'module:function' is required")
+        args = _op_args(source, i, op)
+        resolved_ops.append({"op": op["op"]} | {k: args[k] for k in op if k != "op"})
+        if op["op"] == "painted" and args["file"] is not None:
+            painted = Path(base_dir) / args["file"]
+            if not painted.is_file():
+                raise InputError(painted, "painted weights file not found")
+        if op["op"] == "custom":
+            try:
+                module_name, _ = _split_function_ref(args["function"])
+                if module_name.endswith(".py"):
+                    plugin_file(module_name, base_dir)
+            except StyleError as err:
+                raise InputError(source, f"ops[{i}] (custom): {err}") from None
     name = data.get("name", Path(source).stem if source != "<default>" else "identity")
-    if not isinstance(name, str) or not name:
-        raise InputError(source, "name must be a non-empty string")
+    name = as_str(name, source, "name")
     spec = StyleSpec(
         name=name,
         weights=weights,
-        ops=tuple(dict(o) for o in ops),
+        ops=tuple(resolved_ops),
         base_dir=base_dir,
         source=source,
         raw=dict(data),
@@ -204,58 +294,58 @@ def build_style(spec: StyleSpec, anim: AnimatedMesh | None = None) -> Style:
 
 def _make_op(spec: StyleSpec, i: int, op: Mapping[str, Any], anim: AnimatedMesh | None) -> Any:
     kind = op["op"]
-    args = {k: v for k, v in op.items() if k != "op"}
+    args = _op_args(spec.source, i, op)
     where = f"ops[{i}] ({kind})"
     try:
         if kind == "identity":
             return Identity()
         if kind == "scale":
-            return Scale(length=_num(args.get("length", 1.0), "length"))
+            return Scale(length=args["length"])
         if kind == "lengths":
-            return Lengths(
-                past=_num(args.get("past", 1.0), "past"),
-                future=_num(args.get("future", 1.0), "future"),
-            )
+            return Lengths(past=args["past"], future=args["future"])
         if kind == "clamp":
-            return Clamp(keep=args.get("keep", "past"))
+            return Clamp(keep=args["keep"])
         if kind == "speed":
-            return Speed(
-                alpha=_num(args.get("alpha", 1.0), "alpha"),
-                normalize=bool(args.get("normalize", False)),
-            )
+            return Speed(alpha=args["alpha"], normalize=args["normalize"])
         if kind == "noise":
-            seed = args.get("seed", 0)
-            if not isinstance(seed, int) or seed < 0:
-                raise StyleError(f"seed must be a non-negative integer, got {seed!r}")
-            return Noise(
-                scale=_num(args.get("scale", 0.1), "scale"),
-                weight=_num(args.get("weight", 1.0), "weight"),
-                seed=seed,
-            )
+            return Noise(scale=args["scale"], weight=args["weight"], seed=args["seed"])
         if kind == "stepped":
-            return Stepped(every=args.get("every", 2), offset=args.get("offset", 0))
+            return Stepped(every=args["every"], offset=args["offset"])
         if kind == "painted":
             return Painted(_painted_values(spec, args, anim))
         if kind == "custom":
-            func, label = _load_function(spec, args["function"])
-            params = args.get("params", {})
-            if not isinstance(params, Mapping):
-                raise StyleError("params must be a table")
-            return Custom(func=func, params=dict(params), name=label)
+            ref = args["function"]
+            func, label = _load_function(spec, ref)
+            params = args["params"]
+            _check_params(func, ref, params)
+            return Custom(func=func, params=params, name=f"{label!r} ({spec.source}, {where})")
     except StyleError as err:
         raise InputError(spec.source, f"{where}: {err}") from None
     raise InputError(spec.source, f"{where}: unknown op")  # pragma: no cover (validated)
 
 
-def _num(value: Any, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
-        raise StyleError(f"{key} must be a finite number, got {value!r}")
-    return float(value)
+def _check_params(func: Callable[..., Any], ref: str, params: Mapping[str, Any]) -> None:
+    """Refuse ``params`` that ``func(beta, ctx, **params)`` cannot take (unknown or missing
+    keyword arguments), before anything runs."""
+    try:
+        sig = inspect.signature(func)
+    except (TypeError, ValueError):  # builtins without a signature: checked at call time
+        return
+    try:
+        sig.bind(None, None, **params)
+    except TypeError as err:
+        given = ", ".join(sorted(params)) or "none"
+        raise StyleError(
+            f"function {ref!r} cannot be called as {ref.rpartition(':')[2]}(beta, ctx, "
+            f"**params) with params {{{given}}}: {err}"
+        ) from None
 
 
-def _painted_values(spec: StyleSpec, args: Mapping[str, Any], anim: AnimatedMesh | None):
+def _painted_values(
+    spec: StyleSpec, args: Mapping[str, Any], anim: AnimatedMesh | None
+) -> np.ndarray:
     column = args.get("column")
-    if "attribute" in args:
+    if args.get("attribute") is not None:
         if anim is None:
             raise StyleError("painted attribute needs an input mesh")
         name = args["attribute"]
@@ -309,26 +399,90 @@ def read_painted_file(path: Path) -> np.ndarray:
     return values
 
 
-def _load_function(spec: StyleSpec, ref: str) -> tuple[Callable[..., Any], str]:
+#: Environment variable: folders (``os.pathsep``-separated) plug-in files may load from.
+PLUGIN_PATH_ENV = "SMEAR_PLUGIN_PATH"
+
+
+def plugin_roots(base_dir: str | os.PathLike[str]) -> list[Path]:
+    """Folders a plug-in file may load from: ``base_dir`` (the style or config file's
+    folder) and those of :data:`PLUGIN_PATH_ENV`, symlinks and ``..`` resolved."""
+    roots = [Path(base_dir).resolve()]
+    for entry in os.environ.get(PLUGIN_PATH_ENV, "").split(os.pathsep):
+        if entry.strip():
+            roots.append(Path(entry).expanduser().resolve())
+    return roots
+
+
+def plugin_file(module_name: str, base_dir: str | os.PathLike[str]) -> Path:
+    """The plug-in file of ``function = "path/to/file.py:function"``, inside the trust
+    boundary.
+
+    A relative path is looked up in ``base_dir`` and then in each folder of
+    ``SMEAR_PLUGIN_PATH``; an absolute one is taken as is. The file found, with symlinks
+    and ``..`` resolved, must lie in ``base_dir`` or one of those folders (or below).
+
+    Raises
+    ------
+    StyleError
+        The file is missing, or lies outside every allowed folder (saying which they are).
+    """
+    roots = plugin_roots(base_dir)
+    rel = Path(module_name).expanduser()
+    candidates = [rel] if rel.is_absolute() else [root / rel for root in roots]
+    found = next((c for c in candidates if c.is_file()), None)
+    if found is None:
+        looked = ", ".join(str(r) for r in ([rel] if rel.is_absolute() else roots))
+        raise StyleError(f"custom style file {module_name} not found (looked in {looked})")
+    file = found.resolve()
+    if not any(file.is_relative_to(root) for root in roots):
+        extra = [str(r) for r in roots[1:]]
+        raise StyleError(
+            f"refusing to load plug-in {file}: it is outside the style file's folder "
+            f"{roots[0]}"
+            + (f" and the {PLUGIN_PATH_ENV} folders {', '.join(extra)}" if extra else "")
+            + f" (move it there, or add its folder to {PLUGIN_PATH_ENV})"
+        )
+    return file
+
+
+def _split_function_ref(ref: str) -> tuple[str, str]:
+    """``"module:function"`` or ``"path/to/file.py:function"`` split in two, checked."""
     module_name, sep, func_name = ref.rpartition(":")
-    if not sep or not module_name or not func_name:
-        raise StyleError(f"function must be 'module:function', got {ref!r}")
+    usage = (
+        "function must be 'module:function' (an importable module) or "
+        f"'path/to/file.py:function' (a plug-in file), got {ref!r}"
+    )
+    if not sep or not module_name or not func_name.isidentifier():
+        raise StyleError(usage)
+    if not module_name.endswith(".py") and not all(
+        part.isidentifier() for part in module_name.split(".")
+    ):
+        raise StyleError(usage)
+    return module_name, func_name
+
+
+def _load_function(spec: StyleSpec, ref: str) -> tuple[Callable[..., Any], str]:
+    module_name, func_name = _split_function_ref(ref)
     try:
         if module_name.endswith(".py"):
-            file = (Path(spec.base_dir) / module_name).resolve()
-            if not file.is_file():
-                raise StyleError(f"custom style file {file} not found")
-            mod_id = f"smear_custom_{abs(hash(str(file)))}"
+            file = plugin_file(module_name, spec.base_dir)
+            mod_id = f"smear_custom_{hashlib.sha256(str(file).encode()).hexdigest()[:16]}"
             mspec = importlib.util.spec_from_file_location(mod_id, file)
             if mspec is None or mspec.loader is None:
                 raise StyleError(f"cannot import {file}")
             module = importlib.util.module_from_spec(mspec)
             sys.modules[mod_id] = module
-            mspec.loader.exec_module(module)
+            try:
+                mspec.loader.exec_module(module)
+            except BaseException:
+                sys.modules.pop(mod_id, None)
+                raise
         else:
             module = importlib.import_module(module_name)
     except StyleError:
         raise
+    except SystemExit as err:  # a plug-in must not end the program while it is imported
+        raise StyleError(f"importing {module_name!r} called sys.exit({err.code!r})") from None
     except Exception as err:  # a user's module may raise anything on import
         raise StyleError(f"cannot import {module_name!r}: {type(err).__name__}: {err}") from None
     func = getattr(module, func_name, None)

@@ -149,7 +149,8 @@ class AnimatedMesh:
     part_ids : (n,) int64 array
         Which mesh part (glTF primitive instance, file, ...) each vertex comes from.
     part_names : tuple of str
-        One name per part id.
+        One name per part id; when empty, ``part0, part1, ...`` up to the largest id,
+        which must then be below the vertex count.
     attributes : mapping str -> (n,...) array
         Extra per-vertex data (``TEXCOORD_0``, ``COLOR_0``, custom ``_NAME`` attributes).
     source : str
@@ -229,6 +230,13 @@ class AnimatedMesh:
         )
         if part_ids.shape != (n,):
             raise AnimationError(f"{where}: part ids have shape {part_ids.shape}, expected ({n},)")
+        if not self.part_names and (part_ids.min() < 0 or part_ids.max() >= n):
+            # Default names part0..partP: bounded by the vertex count (a stray id of 1e9
+            # must not build 1e9 names).
+            raise AnimationError(
+                f"{where}: part ids in [{part_ids.min()}, {part_ids.max()}] without part names; "
+                f"ids must lie in [0, {n}) (the vertex count) unless the parts are named"
+            )
         part_names = self.part_names or tuple(f"part{p}" for p in range(int(part_ids.max()) + 1))
         if part_ids.min() < 0 or part_ids.max() >= len(part_names):
             raise AnimationError(f"{where}: part ids outside the {len(part_names)} part names")

@@ -265,12 +265,44 @@ class Custom:
     name: str = "custom"
 
     def apply(self, beta: FloatArray, ctx: StyleContext) -> FloatArray:
-        result = self.func(beta.copy(), ctx, **dict(self.params))
-        out = np.asarray(result, dtype=np.float64)
+        """Call the function; anything that goes wrong is one :class:`StyleError` naming it.
+
+        Raises
+        ------
+        StyleError
+            When the function raises (any exception, ``TypeError`` for parameters it does
+            not take included), calls ``sys.exit``, or returns something that is not a
+            finite float array of ``beta``'s shape (a string, ``None``, another shape,
+            NaN or infinite values).
+        """
+        try:
+            result = self.func(beta.copy(), ctx, **dict(self.params))
+        except StyleError:
+            raise
+        except SystemExit as err:  # a plug-in must not end the program
+            raise StyleError(f"custom style {self.name} called sys.exit({err.code!r})") from None
+        except Exception as err:  # a user's function may raise anything
+            raise StyleError(
+                f"custom style {self.name} raised {type(err).__name__}: {err}"
+            ) from err
+        if isinstance(result, str | bytes) or result is None:
+            raise StyleError(
+                f"custom style {self.name} returned {type(result).__name__}, "
+                f"expected a {beta.shape} float array"
+            )
+        try:
+            out = np.asarray(result, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise StyleError(
+                f"custom style {self.name} returned {type(result).__name__}, not a float "
+                f"array ({err})"
+            ) from None
         if out.shape != beta.shape:
             raise StyleError(
                 f"custom style {self.name} returned shape {out.shape}, expected {beta.shape}"
             )
+        if not np.isfinite(out).all():
+            raise StyleError(f"custom style {self.name} returned NaN or infinite values")
         return out
 
 

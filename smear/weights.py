@@ -299,6 +299,11 @@ def temporal_smoothing(delta_hat: FloatArray, *, k: int = 2) -> FloatArray:
     ``w_j = (1 - (j/(k+1))^2)^2``. Frames outside the animation are clamped to the first
     or last frame (the end frames are repeated), so a constant stays constant.
 
+    A window wider than the clip (``k >= T``) is exact too, at the cost of ``k = T - 1``:
+    every offset then reaches past an end, the weights of the offsets clamped onto the first
+    and last frames are summed in closed form, and the result is one ``(T,T)`` weight matrix
+    applied in row blocks, so ``k = 10**8`` neither hangs nor allocates the kernel.
+
     Parameters
     ----------
     delta_hat : (T,n) float64 array
@@ -310,8 +315,12 @@ def temporal_smoothing(delta_hat: FloatArray, *, k: int = 2) -> FloatArray:
     delta_bar : (T,n) float64 array
     """
     D = np.asarray(delta_hat, dtype=np.float64)
-    w = smoothing_kernel(k)
     T = D.shape[0]
+    if k < 0:
+        raise ValueError(f"smoothing window k must be >= 0, got {k}")
+    if 0 < T <= k:
+        return _wide_smoothing(D, int(k))
+    w = smoothing_kernel(k)
     out = np.empty_like(D)
     tmp = np.empty(D.shape[1:])
     # One output frame at a time: no temporaries the size of the whole animation.
@@ -321,6 +330,45 @@ def temporal_smoothing(delta_hat: FloatArray, *, k: int = 2) -> FloatArray:
         for j in range(1, k + 1):
             row += np.multiply(D[min(f + j, T - 1)], w[k + j], out=tmp)
             row += np.multiply(D[max(f - j, 0)], w[k - j], out=tmp)
+    return out
+
+
+_WIDE_BLOCK = 1 << 22  # weight-matrix entries per row block of _wide_smoothing
+
+
+def _wide_smoothing(D: FloatArray, k: int) -> FloatArray:
+    """Eq. (4) for a half window ``k >= T``: exact, in ``O(T^2 n)``.
+
+    With ``u(j) = (1 - (j/(k+1))^2)^2`` and ``R(a) = sum_{j=a..k} u(j)`` (closed form for
+    ``a = 0`` from the power sums of ``j^2`` and ``j^4``), output frame ``f`` weighs an
+    inner frame ``g`` by ``u(g - f)``, the first frame by ``R(f)`` (every offset clamped
+    onto it) and the last by ``R(T-1-f)``, all over ``S = 2 R(0) - 1``.
+    """
+    T = D.shape[0]
+    if T == 1:
+        return D.copy()
+    kf = float(k)
+    c = kf + 1.0
+    # sum_{j=0..k} (1 - 2 j^2/c^2 + j^4/c^4), with c = k + 1
+    r0 = (
+        c
+        - kf * (2 * kf + 1) / (3 * c)
+        + kf * (2 * kf + 1) * (3 * kf * kf + 3 * kf - 1) / (30 * c**3)
+    )
+    j = np.arange(T, dtype=np.float64)
+    u = (1.0 - (j / c) ** 2) ** 2  # u(0..T-1), all inside the window
+    R = r0 - np.concatenate([[0.0], np.cumsum(u[:-1])])  # R(0..T-1)
+    S = 2.0 * r0 - 1.0
+    out = np.empty_like(D)
+    rows = max(1, _WIDE_BLOCK // T)
+    g = np.arange(T)
+    for f0 in range(0, T, rows):
+        f = np.arange(f0, min(f0 + rows, T))
+        M = u[np.abs(g[None, :] - f[:, None])]
+        M[:, 0] = R[f]
+        M[:, -1] = R[T - 1 - f]
+        M /= S
+        out[f0 : f0 + len(f)] = M @ D
     return out
 
 

@@ -96,14 +96,17 @@ def test_baselines_add_styles_and_swept_jobs(tmp_path):
         ),
         (
             "[[inputs]]\nsource = 'builtin:thrown'\n[metrics]\nevery = 0",
-            "every must be a positive integer",
+            "[metrics] every must be an integer >= 1, got 0",
         ),
         (
             "[[inputs]]\nsource = 'builtin:thrown'\n[baselines]\nswept = { grid = 3 }",
             "unknown key 'grid'",
         ),
         ("[[inputs]]\nsource = 'builtin:thrown'\nclip = 'x'", "built-in inputs have no clips"),
-        ("seed = -1\n[[inputs]]\nsource = 'builtin:thrown'", "seed must be a non-negative integer"),
+        (
+            "seed = -1\n[[inputs]]\nsource = 'builtin:thrown'",
+            "seed must be an integer >= 0, got -1",
+        ),
     ],
 )
 def test_config_errors_name_key_and_file(tmp_path, text, message):

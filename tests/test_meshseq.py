@@ -279,9 +279,11 @@ def test_bad_obj_frame_named(tmp_path: Path, content: str, problem: str) -> None
 def test_nan_in_ply_named(tmp_path: Path) -> None:
     paths = write_sequence(tmp_path, 3, fmt="ply")
     V, F = icosahedron()
-    V[4, 1] = np.nan
-    V[9, 0] = np.inf
-    write_ply(paths[2], V, F)
+    V[4, 1] = 12345.5  # write_ply refuses non-finite values: patched into the text below
+    V[9, 0] = 54321.5
+    write_ply(paths[2], V, F, binary=False)
+    text = paths[2].read_text().replace("12345.5", "nan").replace("54321.5", "inf")
+    paths[2].write_text(text)
     with pytest.raises(InputError) as err:
         load_mesh_sequence(tmp_path)
     _check(err, paths[2], "2 vertices have NaN or infinite coordinates (first: 4)")

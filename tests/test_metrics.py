@@ -334,6 +334,7 @@ FRAME_KEYS = {
     "volume_input",
     "volume_output",
     "volume_ratio",
+    "input_closed",
     "area_input",
     "area_output",
     "area_ratio",

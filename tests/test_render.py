@@ -117,10 +117,13 @@ def test_scene_file_parsing(tmp_path):
     for text, msg in [
         ("[renderer]\nspp = 1", "unknown section [renderer]"),
         ("[render]\nsamples = 4", "unknown key 'samples' in [render]"),
-        ("[render]\nspp = 0", "spp must be a positive integer"),
+        ("[render]\nspp = 0", "[render] spp must be an integer in [1, 1048576], got 0"),
         ("[render]\nfilter = 'lanczos'", "filter must be one of"),
-        ("[camera]\nfov = 200", "fov must be in (0, 180)"),
-        ("[ground]\ncolor = [2, 0, 0]", "color must be 3 numbers in [0, 1]"),
+        ("[camera]\nfov = 200", "fov must be a finite number in (0, 180), got 200"),
+        (
+            "[ground]\ncolor = [2, 0, 0]",
+            "[ground] color[0] must be a finite number in [0, 1], got 2",
+        ),
     ]:
         p.write_text(text)
         with pytest.raises(InputError) as err:

@@ -266,7 +266,10 @@ def test_frame_indices():
         (("[animations.bend]", "[animations.bend]\nclips = 1"), "unknown key 'clips'"),
         (('"speedy"]', '"fancy"]'), "'fancy' is not a [styles.NAME] table"),
         (("alpha = 1.5", "alpha = 1.5, sped = 1"), "unknown key 'sped'"),
-        (("levels = [0.5, 1.5]", "levels = [0.5, -1.0]"), "intensity must be a number >= 0"),
+        (
+            ("levels = [0.5, 1.5]", "levels = [0.5, -1.0]"),
+            "intensity must be a finite number >= 0, got -1.0",
+        ),
         (("[presentation]", "[video]\nwidth = 33\n[presentation]"), "even integer"),
     ],
 )

@@ -10,7 +10,7 @@ import pytest
 from harness.errors import InputError
 from harness.procedural import capsule_translate
 from harness.styles import build_style, load_style, parse_style
-from smear import Clamp, Noise, Painted, Speed, Stepped, StyleContext, stylize
+from smear import Clamp, Noise, Painted, Speed, Stepped, StyleContext, StyleError, stylize
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -73,11 +73,11 @@ every = 3
         ("[weights]\nsmoth = 2", "unknown key 'smoth' in [weights]"),
         ("[[ops]]\nop = 'blur'", "unknown op 'blur'"),
         ("[[ops]]\nop = 'scale'\nlenght = 2", "unknown key 'lenght' in ops[0] (scale)"),
-        ("[[ops]]\nop = 'noise'\nscale = -1", "noise scale must be positive"),
-        ("[[ops]]\nop = 'noise'\nseed = -3", "seed must be a non-negative integer"),
+        ("[[ops]]\nop = 'noise'\nscale = -1", "scale must be a finite number > 0, got -1"),
+        ("[[ops]]\nop = 'noise'\nseed = -3", "seed must be an integer >= 0, got -3"),
         ("[[ops]]\nop = 'scale'\nlength = 'big'", "length must be a finite number"),
-        ("[[ops]]\nop = 'clamp'\nkeep = 'up'", "clamp keeps 'past' or 'future'"),
-        ("[[ops]]\nop = 'stepped'\nevery = 0", "'every' must be an integer >= 1"),
+        ("[[ops]]\nop = 'clamp'\nkeep = 'up'", 'keep must be one of "past", "future", got "up"'),
+        ("[[ops]]\nop = 'stepped'\nevery = 0", "ops[0] (stepped): every must be an integer >= 1"),
         ("[weights]\nvelocity = 'sideways'", "velocity must be one of"),
         ("[weights]\nsmoothing = -1", "smoothing must be an integer >= 0"),
         ("[[ops]]\nop = 'painted'", "exactly one of file or attribute"),
@@ -151,9 +151,9 @@ def test_custom_function_from_file_and_module(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(pkg))
     p = _write(tmp_path, "[[ops]]\nop = 'custom'\nfunction = 'smear_user_styles:half'\n")
     np.testing.assert_allclose(stylize(build_style(load_style(p)), ctx).beta, 0.125)
-    # A function that raises: the style run fails with its error.
+    # A function that raises: one StyleError naming the function and the style file.
     p = _write(tmp_path, "[[ops]]\nop = 'custom'\nfunction = 'mystyle.py:broken'\n")
-    with pytest.raises(RuntimeError, match="boom"):
+    with pytest.raises(StyleError, match=r"mystyle\.py:broken.*raised RuntimeError: boom"):
         stylize(build_style(load_style(p)), ctx)
     p = _write(tmp_path, "[[ops]]\nop = 'custom'\nfunction = 'mystyle.py:absent'\n")
     with pytest.raises(InputError, match="has no function 'absent'"):

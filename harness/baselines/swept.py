@@ -60,6 +60,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from harness.native import captured_native_output
 from smear.animation import AnimatedMesh
 from smear.trajectory import stretch
 
@@ -470,14 +471,15 @@ def _swept_rigid(
     steps = default_steps(X, frame, cell=cell) if steps is None else int(steps)
     transforms = subframe_rigid_transforms(X, frame, steps=steps)
     log.debug("rigid sweep of frame %d: %d poses at grid %d", frame, len(transforms), grid_res)
-    SV, SF = igl.swept_volume(
-        np.ascontiguousarray(X[frame]),
-        F,
-        transforms,
-        sign_type=_FWN,
-        grid_res=int(grid_res),
-        isolevel=0.0,
-    )
+    with captured_native_output("libigl swept_volume"):
+        SV, SF = igl.swept_volume(
+            np.ascontiguousarray(X[frame]),
+            F,
+            transforms,
+            sign_type=_FWN,
+            grid_res=int(grid_res),
+            isolevel=0.0,
+        )
     SV, SF = np.asarray(SV, dtype=np.float64), np.asarray(SF, dtype=np.int64)
     if fill:
         SV, SF = _fill_cavities(SV, SF)
@@ -951,7 +953,8 @@ def _swept_deforming(
     ax = [grid.origin[a] + cell * np.arange(grid.shape[a]) for a in range(3)]
     GV = np.ascontiguousarray(_outer([ax[2], ax[1], ax[0]])[:, ::-1])  # x fastest
     S = grid.dense(B, x_fastest=True).astype(np.float64).reshape(-1)
-    SV, SF, _ = igl.marching_cubes(S, GV, nx, ny, nz, 0.0)
+    with captured_native_output("libigl marching_cubes"):
+        SV, SF, _ = igl.marching_cubes(S, GV, nx, ny, nz, 0.0)
     SV, SF = np.asarray(SV, dtype=np.float64), np.asarray(SF, dtype=np.int64)
     if fill:
         SV, SF = _fill_cavities(SV, SF)

@@ -15,6 +15,16 @@ loads truncated GLB files silently and models primitive attributes as a fixed se
 fields, whereas this loader must report truncation and read ``JOINTS_1``, ``WEIGHTS_1``
 and custom ``_NAME`` attributes. The document is kept as the plain JSON dictionary.
 
+External files (trust boundary): a buffer or image ``uri`` is either a ``data:`` URI or a
+relative, percent-encoded path that must resolve (after ``..`` and symbolic links) inside
+the folder of the glTF file; an absolute path, a path climbing out of that folder, or any
+other URL scheme (``file:``, ``http:``) is refused with an :class:`InputError` naming the
+file and the uri (:meth:`_Document.external_file`).
+
+Memory: before sampling, ``frames x vertices`` is checked against the memory budget of
+:mod:`harness.budget` (a clip lasting 1e7 s, or ``fps = 1e7``, is refused with the estimate
+and the limit instead of exhausting the machine).
+
 Scene and merge order
 ---------------------
 The default scene is ``scene``, else ``scenes[0]``, else every root node. Its nodes are
@@ -87,6 +97,7 @@ import json
 import logging
 import math
 import os
+import re
 import struct
 import urllib.parse
 from collections.abc import Iterator
@@ -98,6 +109,7 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
+from harness.budget import check_frames
 from harness.errors import InputError
 from smear.animation import AnimatedMesh, AnimationError, Skeleton, SkinWeights
 
@@ -138,6 +150,8 @@ _INTERPOLATIONS = ("LINEAR", "STEP", "CUBICSPLINE")
 _NEUTRAL_EXTENSION_PREFIXES = ("KHR_materials_", "KHR_texture_", "EXT_texture_", "KHR_lights_")
 _HANDLED_EXTENSIONS = frozenset({"KHR_mesh_quantization"})
 _MAX_CHUNK_ELEMENTS = 2_000_000  # frames x vertices blended at once while skinning
+# A URI scheme (RFC 3986: a letter, then letters, digits, "+", "-", "."; then ":").
+_URL_SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]*:")
 
 
 def decode_data_uri(uri: str) -> tuple[bytes, str]:
@@ -224,6 +238,40 @@ class _Document:
             )
         return items[index]
 
+    def external_file(self, uri: str, what: str) -> Path:
+        """The file an external (not ``data:``) ``uri`` of ``what`` refers to.
+
+        The trust boundary: a relative reference (percent-decoded) resolves inside the
+        folder of the glTF file, after resolving ``..`` and symbolic links; an absolute
+        path, a reference that climbs out of that folder, or any URL scheme (``file:``,
+        ``http:``, ...) is refused, so a file from elsewhere never feeds the loader.
+
+        Raises
+        ------
+        InputError
+            Naming the glTF file, ``what`` and the uri.
+        """
+        refused = f"{what} has uri {uri!r}, which is refused: "
+        only = "only data: URIs and relative paths inside the glTF file's folder are read"
+        if _URL_SCHEME.match(uri):
+            raise self.fail(refused + f"it has a URL scheme; {only}")
+        rel = urllib.parse.unquote(uri)
+        if "\x00" in rel:
+            raise self.fail(refused + f"it holds a NUL character; {only}")
+        if os.path.isabs(rel) or rel.startswith("\\"):
+            raise self.fail(refused + f"it is an absolute path; {only}")
+        try:
+            folder = self.path.parent.resolve()
+            target = (folder / rel).resolve()
+        except (OSError, RuntimeError) as exc:  # a symbolic-link loop, a name too long
+            raise self.fail(refused + f"it cannot be resolved ({exc}); {only}") from None
+        if not target.is_relative_to(folder):
+            raise self.fail(
+                refused + f"it resolves to {target}, outside the glTF file's folder {folder}; "
+                f"{only}"
+            )
+        return target
+
     def buffer(self, index: Any, what: str) -> bytes:
         buf = self.item("buffers", index, what)
         if index in self._buffers:
@@ -246,7 +294,7 @@ class _Document:
                 raise self.fail(f"buffers[{index}] has a malformed data URI ({exc})") from exc
             where = "its data URI"
         else:
-            file = self.path.parent / urllib.parse.unquote(uri)
+            file = self.external_file(uri, f"buffers[{index}]")
             if not file.is_file():
                 raise self.fail(
                     f"external buffer file {uri!r} (buffers[{index}]) not found; "
@@ -1439,13 +1487,18 @@ def _load(doc: _Document, clip: str | int | None, fps: float) -> AnimatedMesh:
         raise doc.fail(f"clip {clip_name!r} has no channel that animates a node")
     start = min(float(c.key_times[0]) for c in channels)
     end = max(float(c.key_times[-1]) for c in channels)
-    T = math.floor((end - start) * fps + 1e-9) + 1
+    span = (end - start) * fps
+    if not math.isfinite(span):
+        raise doc.fail(
+            f"clip {clip_name!r} lasts {end - start:.6g} s; at {fps:g} fps that is not a "
+            "finite number of frames"
+        )
+    T = math.floor(span + 1e-9) + 1
     if T < 2:
         raise doc.fail(
             f"clip {clip_name!r} lasts {end - start:.6g} s, shorter than one frame at "
             f"{fps:g} fps; the smear pipeline needs at least 2 frames"
         )
-    times = start + np.arange(T) / fps
 
     nodes = _read_nodes(doc)
     scene = _scene_order(doc, nodes)
@@ -1453,6 +1506,17 @@ def _load(doc: _Document, clip: str | int | None, fps: float) -> AnimatedMesh:
     parts = _read_parts(doc, nodes, scene, skins)
     if not parts:
         raise doc.fail("the default scene has no triangle mesh")
+    # Before sampling: the per-frame arrays (positions and what a bake adds, plus the
+    # local and world matrices of every node) must fit the memory budget.
+    check_frames(
+        doc.source,
+        f"clip {clip_name!r} ({end - start:.6g} s at {fps:g} fps)",
+        T,
+        sum(len(p.V) for p in parts),
+        extra_per_frame=2 * 128 * len(nodes.names),
+        extra_what=f"the matrices of {len(nodes.names)} nodes",
+    )
+    times = start + np.arange(T) / fps
     n_renormalized = sum(p.n_renormalized for p in parts)
     if n_renormalized:
         logger.warning(

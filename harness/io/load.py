@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.budget import check_frames
 from harness.errors import InputError
 from smear import AnimatedMesh, AnimationError, Skeleton
 
@@ -43,7 +44,9 @@ def load_animation(
     Raises
     ------
     InputError
-        Unknown format, missing file, or a loader's error (always naming the source).
+        Unknown format, missing file, or a loader's error (always naming the source); an
+        animation whose bake would exceed the memory budget (:mod:`harness.budget`; the
+        loaders check it before allocating the frames).
     """
     src = os.fspath(source)
     if fps is not None and not (np.isfinite(fps) and fps > 0):
@@ -52,6 +55,9 @@ def load_animation(
         anim = _dispatch(src, clip=clip, fps=fps)
     except AnimationError as err:
         raise InputError(src, str(err).removeprefix(f"{src}: ")) from None
+    # The loaders check the budget before allocating; this also covers what they could not
+    # (a built-in at its default size), so every command refuses the same animations.
+    check_frames(src, "a bake of this animation", anim.n_frames, anim.n_vertices)
     if frames is not None:
         anim = select_frames(anim, *frames)
     return anim

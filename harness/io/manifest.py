@@ -63,25 +63,39 @@ def git_commit() -> str | None:
     return head + ("+dirty" if dirty else "")
 
 
-def jsonable(value: Any, *, strict: bool = False) -> Any:
+def jsonable(value: Any, *, strict: bool = False, finite: bool = False) -> Any:
     """``value`` with numpy scalars/arrays, paths and tuples turned into JSON types.
 
-    With ``strict``, non-finite floats become the strings ``"nan"``, ``"inf"``, ``"-inf"``
-    (JSON has no literal for them).
+    JSON has no literal for NaN or the infinities (``json.dumps`` would write the invalid
+    tokens ``NaN``/``Infinity``). With ``strict``, non-finite floats become the strings
+    ``"nan"``, ``"inf"``, ``"-inf"``; with ``finite``, they become ``None`` (``null``), the
+    rule of every JSON file the harness writes (:func:`dumps_json`): a ``null`` number
+    means "not defined" (e.g. a ratio over a zero volume).
     """
     if isinstance(value, Mapping):
-        return {str(k): jsonable(v, strict=strict) for k, v in value.items()}
+        return {str(k): jsonable(v, strict=strict, finite=finite) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [jsonable(v, strict=strict) for v in value]
+        return [jsonable(v, strict=strict, finite=finite) for v in value]
     if isinstance(value, np.ndarray):
-        return jsonable(value.tolist(), strict=strict)
+        return jsonable(value.tolist(), strict=strict, finite=finite)
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, Path):
         return str(value)
-    if strict and isinstance(value, float) and not math.isfinite(value):
-        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, float) and not math.isfinite(value):
+        if strict:
+            return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+        if finite:
+            return None
     return value
+
+
+def dumps_json(data: Any, **kwargs: Any) -> str:
+    """``json.dumps`` of ``jsonable(data, finite=True)`` with ``allow_nan=False``: valid JSON
+    always, NaN and infinities written as ``null`` (see :func:`jsonable`). ``kwargs`` go to
+    ``json.dumps`` (``indent``, ``sort_keys``, ``default``, ...)."""
+    kwargs.setdefault("allow_nan", False)
+    return json.dumps(jsonable(data, finite=True), **kwargs)
 
 
 def base_manifest(command: str) -> dict[str, Any]:
@@ -97,8 +111,9 @@ def base_manifest(command: str) -> dict[str, Any]:
 
 
 def write_json(path: str | os.PathLike[str], data: dict[str, Any]) -> None:
-    """Write JSON atomically (temporary file, then rename)."""
+    """Write JSON atomically (temporary file, then rename); NaN and infinities are written as
+    ``null`` (:func:`dumps_json`), never as the invalid ``NaN``/``Infinity``."""
     p = Path(path)
     tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(json.dumps(jsonable(data), indent=2, sort_keys=False) + "\n")
+    tmp.write_text(dumps_json(data, indent=2, sort_keys=False) + "\n")
     os.replace(tmp, p)

@@ -7,6 +7,19 @@ polygons ``(v0,v1,v2), (v0,v2,v3), ...`` and keeps vertex order. PLY files are r
 installed libigl returns PLY polygons untriangulated and aborts the interpreter on PLY files
 mixing triangles and quads. Vertices are never merged, so OBJ and PLY frames of one mesh can
 be mixed in a sequence.
+
+Before libigl reads an OBJ file, its face lines are checked here (vectorised over the bytes
+of the file): every vertex reference must be an integer naming an existing vertex, ``1..n``
+or a relative ``-1..-k`` (``k`` vertices defined above the line); a zero, a reference past
+the vertex count, a negative one reaching above the first vertex, or an overflowing number
+such as ``99999999999999999999`` (which libigl would silently wrap onto a real vertex) is an
+error naming the file and the line. What libigl prints itself is captured
+(:func:`harness.native.captured_native_output`) and becomes part of the error. OBJ
+``mtllib`` and other references to further files are never followed (the geometry needs
+none), so no file outside the listed frames is read.
+
+Memory: once frame 0 is read, ``frames x vertices`` is checked against the budget of
+:mod:`harness.budget` before the positions array is allocated.
 """
 
 from __future__ import annotations
@@ -22,8 +35,10 @@ import igl
 import numpy as np
 from numpy.typing import NDArray
 
+from harness.budget import check_frames
 from harness.errors import InputError
 from harness.io.ply import read_ply
+from harness.native import captured_native_output
 from smear.animation import AnimatedMesh, AnimationError
 
 __all__ = ["MESH_SUFFIXES", "find_mesh_files", "load_mesh_sequence", "read_mesh"]
@@ -82,6 +97,7 @@ def load_mesh_sequence(source: Source, *, fps: float = 24.0) -> AnimatedMesh:
 
     V0, F0 = read_mesh(files[0])
     n = V0.shape[0]
+    check_frames(label, f"a sequence of {len(files)} mesh files", len(files), n)
     X = np.empty((len(files), n, 3), dtype=np.float64)
     X[0] = V0
     for t, f in enumerate(files[1:], start=1):
@@ -202,9 +218,19 @@ def read_mesh(path: str | os.PathLike[str]) -> tuple[NDArray[np.float64], NDArra
         V, F, _ = read_ply(fname)
     elif suffix == ".obj":
         try:
-            V, F = igl.read_triangle_mesh(fname)
-        except (RuntimeError, ValueError) as e:
-            raise InputError(fname, _why_obj_failed(fname, e)) from None
+            with open(fname, "rb") as fh:
+                data = fh.read()
+        except OSError as e:
+            raise InputError(fname, f"cannot read file ({e.strerror or e})") from None
+        _check_obj_faces(fname, data)
+        with captured_native_output("libigl readOBJ") as printed:
+            try:
+                V, F = igl.read_triangle_mesh(fname)
+                failure: Exception | None = None
+            except (RuntimeError, ValueError) as e:
+                failure = e
+        if failure is not None:
+            raise InputError(fname, _why_obj_failed(data, failure, printed.summary())) from None
     else:
         raise InputError(fname, "unsupported mesh format (expected .obj or .ply)")
     V = np.ascontiguousarray(V, dtype=np.float64)
@@ -229,17 +255,105 @@ def read_mesh(path: str | os.PathLike[str]) -> tuple[NDArray[np.float64], NDArra
     return V, F
 
 
-def _why_obj_failed(fname: str, err: Exception) -> str:
-    try:
-        with open(fname, "rb") as fh:
-            data = fh.read()
-    except OSError as e:
-        return f"cannot read file ({e.strerror})"
+def _why_obj_failed(data: bytes, err: Exception, printed: str) -> str:
     m = _OBJ_NONFINITE.search(data)
     if m is not None:
         line = data.count(b"\n", 0, m.start()) + 1
         return f"NaN or infinite vertex coordinate (line {line})"
-    return f"libigl could not parse it as an OBJ mesh ({err})"
+    said = f"; it printed: {printed}" if printed else ""
+    return f"libigl could not parse it as an OBJ mesh ({err}{said})"
+
+
+_WS = np.zeros(256, dtype=bool)
+_WS[[ord(c) for c in " \t\r\v\f\n"]] = True
+_DIGIT = np.zeros(256, dtype=bool)
+_DIGIT[ord("0") : ord("9") + 1] = True
+_POW10 = 10.0 ** np.arange(21)
+
+
+def _check_obj_faces(fname: str, data: bytes) -> None:
+    """Refuse OBJ face lines whose vertex references are not existing vertices.
+
+    Vectorised over the file (no loop over lines): lines are classified by their first
+    word (``v`` or ``f``), the first component (``v`` of ``v/vt/vn``) of every further word
+    of a face line is parsed as an integer, and positive references are checked against
+    the number of ``v`` lines of the file, negative (relative) ones against the number of
+    ``v`` lines above their line, as libigl resolves them.
+
+    Raises
+    ------
+    InputError
+        Naming the file, the line and the reference.
+    """
+    a = np.frombuffer(data, dtype=np.uint8)
+    if a.size == 0:
+        return
+    ws = _WS[a]
+    starts = np.concatenate([[0], np.flatnonzero(a == ord("\n")) + 1])
+    starts = starts[starts < a.size]
+    # First word of each line: its first non-blank byte (usually the line's first byte).
+    first = starts.copy()
+    blank = ws[first]
+    if blank.any():
+        solid = np.flatnonzero(~ws)
+        k = np.searchsorted(solid, first[blank])
+        first[blank] = np.where(k < solid.size, solid[np.minimum(k, solid.size - 1)], a.size)
+    ends = np.append(starts[1:], a.size)
+    has = first < ends
+    first_c = np.minimum(first, a.size - 1)
+    nxt = np.minimum(first + 1, a.size - 1)
+    alone = has & ((first + 1 >= a.size) | ws[nxt])
+    is_v = alone & (a[first_c] == ord("v"))
+    is_f = alone & (a[first_c] == ord("f"))
+    if not is_f.any():
+        return
+    n_total = int(is_v.sum())
+    v_above = np.cumsum(is_v) - is_v  # vertices defined above each line
+    # Words of face lines after the "f": non-blank bytes that follow a blank one.
+    tok = np.flatnonzero(~ws[1:] & ws[:-1]) + 1
+    tok_line = np.searchsorted(starts, tok, side="right") - 1
+    keep = is_f[tok_line] & (tok != first[tok_line])
+    tok, tok_line = tok[keep], tok_line[keep]
+    if tok.size == 0:
+        return
+    stops = np.flatnonzero(ws | (a == ord("/")))
+    end = np.append(stops, a.size)[np.searchsorted(stops, tok)]
+    negative = a[tok] == ord("-")
+    digits0 = tok + (negative | (a[tok] == ord("+")))
+    n_digits = end - digits0
+    # Parse up to 20 digits per word (>= 1e20 is out of range anyway) as float64.
+    width = int(min(max(int(n_digits.max()), 1), 20))
+    j = np.arange(width)
+    used = j[None, :] < n_digits[:, None]
+    chars = a[np.minimum(digits0[:, None] + j[None, :], a.size - 1)]
+    bad_word = (n_digits <= 0) | (used & ~_DIGIT[chars]).any(axis=1)
+    place = np.maximum(np.minimum(n_digits, width)[:, None] - 1 - j[None, :], 0)
+    digit = np.where(used, chars - np.uint8(ord("0")), np.uint8(0))
+    value = (digit * _POW10[place]).sum(axis=1)
+    value[n_digits > width] = np.inf
+    valid = np.where(negative, value <= v_above[tok_line], value <= n_total) & (value >= 1)
+    wrong = bad_word | ~valid
+    if not wrong.any():
+        return
+    i = int(np.flatnonzero(wrong)[0])
+    text = data[tok[i] : end[i]].decode("ascii", errors="replace")
+    where = f"line {int(tok_line[i]) + 1}"
+    if bad_word[i]:
+        problem = f"face vertex reference {text!r} is not an integer"
+    elif value[i] == 0:
+        problem = "face vertex reference 0 (OBJ vertices count from 1)"
+    elif negative[i]:
+        problem = (
+            f"face indices outside [0, {n_total}): the relative reference {text} reaches "
+            f"above the first vertex (only {int(v_above[tok_line[i]])} vertices are defined "
+            "above this line)"
+        )
+    else:
+        problem = (
+            f"face indices outside [0, {n_total}): the reference {text} is past the "
+            f"{n_total} vertices of the file (OBJ counts from 1)"
+        )
+    raise InputError(fname, f"{where}: {problem}")
 
 
 def _faces_differ(F: NDArray[np.int64], F0: NDArray[np.int64], file0: str) -> str:

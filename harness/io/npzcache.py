@@ -37,7 +37,10 @@ dtypes are accepted on load and converted (float kinds to float64, integer kinds
 
 Loading checks shapes, dtypes, index ranges and finiteness and raises
 :class:`~harness.errors.InputError` naming the file and the problem; it also rejects a
-one-frame animation and a corrupt or truncated archive. Unknown keys are ignored with a
+one-frame animation, a corrupt or truncated archive, a zip whose members are not ``.npy``
+arrays, and arrays whose headers declare more than the memory budget of
+:mod:`harness.budget` allows (checked before anything is inflated; ``positions`` (T,n,3)
+also by what a bake of ``T`` frames of ``n`` vertices needs). Unknown keys are ignored with a
 logged warning. Skin-weight rows with a positive sum that is not 1 (to 1e-6) are
 renormalised with a logged warning.
 """
@@ -54,10 +57,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from harness.budget import check_allocation, check_frames
 from harness.errors import InputError
 from smear.animation import AnimatedMesh, AnimationError, Skeleton, SkinWeights
 
-__all__ = ["DEFAULT_FPS", "load_npz", "save_npz"]
+__all__ = ["DEFAULT_FPS", "load_npz", "read_npz_arrays", "save_npz"]
 
 log = logging.getLogger(__name__)
 
@@ -258,6 +262,78 @@ def load_npz(path: str | os.PathLike[str]) -> AnimatedMesh:
     return anim
 
 
+def read_npz_arrays(path: str | os.PathLike[str]) -> dict[str, NDArray[Any]]:
+    """Every array of an ``.npz`` archive, read eagerly and safely.
+
+    Before anything is read, every member's ``.npy`` header is checked: a member that is
+    not a ``.npy`` array (a zip that is not an NPZ) is refused, and the sizes the headers
+    declare are checked against the memory budget of :mod:`harness.budget` (a small,
+    highly compressed archive declaring giant arrays is refused before it is inflated).
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    dict str -> ndarray
+        Keyed by member name without ``.npy``.
+
+    Raises
+    ------
+    InputError
+        Missing file, not a zip / NPZ archive, a member that is not a ``.npy`` array, pickled
+        objects, corrupt or truncated data, or arrays past the memory budget.
+    """
+    return _read_arrays(os.fspath(path))
+
+
+def _member_headers(
+    fname: str, zf: zipfile.ZipFile
+) -> dict[str, tuple[tuple[int, ...], np.dtype[Any]]]:
+    """Shape and dtype of every member, from its ``.npy`` header (nothing else is read)."""
+    out: dict[str, tuple[tuple[int, ...], np.dtype[Any]]] = {}
+    names = zf.namelist()
+    if not names:
+        raise InputError(fname, "the zip archive is empty: not an .npz archive of arrays")
+    for member in names:
+        key = member.removesuffix(".npy")
+        try:
+            with zf.open(member) as fp:
+                if fp.read(6) != b"\x93NUMPY":
+                    raise InputError(
+                        fname,
+                        f"member {member!r} is not a .npy array: this zip is not an .npz "
+                        f"archive of numpy arrays (members: {', '.join(names[:5])}"
+                        f"{', ...' if len(names) > 5 else ''})",
+                    )
+                major, _minor = fp.read(2)
+                if major == 1:
+                    shape, _fortran, dtype = np.lib.format.read_array_header_1_0(fp)
+                elif major == 2:
+                    shape, _fortran, dtype = np.lib.format.read_array_header_2_0(fp)
+                else:  # version 3 (utf-8 field names) has no public reader; np.load checks it
+                    continue
+        except InputError:
+            raise
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+            raise InputError(fname, f"corrupt or truncated archive (key {key!r}: {e})") from None
+        out[key] = (tuple(int(d) for d in shape), dtype)
+    return out
+
+
+def _check_budget(fname: str, headers: dict[str, tuple[tuple[int, ...], np.dtype[Any]]]) -> None:
+    total = 0.0
+    for shape, dtype in headers.values():
+        total += float(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+    check_allocation(
+        fname,
+        f"its {len(headers)} arrays",
+        total,
+        detail="the sizes their .npy headers declare",
+    )
+
+
 def _read_arrays(fname: str) -> dict[str, NDArray[Any]]:
     """Every array of the archive, read eagerly so that corruption surfaces here."""
     if not os.path.isfile(fname):
@@ -272,6 +348,13 @@ def _read_arrays(fname: str) -> dict[str, NDArray[Any]]:
         if not isinstance(npz, np.lib.npyio.NpzFile):
             raise InputError(fname, "holds a single .npy array, not an .npz archive")
         with npz:
+            if npz.zip is None:  # pragma: no cover - np.load just opened it
+                raise InputError(fname, "not a readable .npz archive")
+            headers = _member_headers(fname, npz.zip)
+            _check_budget(fname, headers)
+            if "positions" in headers and len(headers["positions"][0]) == 3:
+                T, n, _ = headers["positions"][0]
+                check_frames(fname, "'positions'", T, n)
             for key in npz.files:
                 try:
                     arrays[key] = npz[key]
@@ -285,6 +368,8 @@ def _read_arrays(fname: str) -> dict[str, NDArray[Any]]:
                     raise InputError(
                         fname, f"corrupt or truncated archive (key {key!r}: {e})"
                     ) from None
+                if not isinstance(arrays[key], np.ndarray):  # pragma: no cover - headers
+                    raise InputError(fname, f"member {key!r} is not a .npy array")
     return arrays
 
 

@@ -96,6 +96,10 @@ def write_ply(
     ------
     ValueError
         On wrong shapes, out-of-range face indices or bad property names.
+    InputError
+        (A ``ValueError`` too.) On NaN or infinite positions, or an extra property with
+        NaN, infinite or values beyond the float32 range (about 3.4e38), naming the file
+        and the property: an output never holds non-finite values.
 
     Examples
     --------
@@ -117,6 +121,14 @@ def write_ply(
     if n >= 2**31:
         raise ValueError(f"{n} vertices do not fit PLY int32 face indices")
 
+    finite = np.isfinite(V).all(axis=1)
+    if not finite.all():
+        first = int(np.flatnonzero(~finite)[0])
+        raise InputError(
+            path,
+            f"cannot write positions: {int((~finite).sum())} vertices have NaN or infinite "
+            f"coordinates (first: vertex {first}, {V[first].tolist()})",
+        )
     props: dict[str, NDArray[np.float32]] = {}
     for name, values in (vertex_properties or {}).items():
         if not _NAME_RE.match(name) or name in ("x", "y", "z"):
@@ -124,7 +136,7 @@ def write_ply(
         a = np.asarray(values)
         if a.shape != (n,):
             raise ValueError(f"vertex property {name!r} has shape {a.shape}, expected ({n},)")
-        props[name] = a.astype(np.float32)
+        props[name] = _as_float32(path, name, a)
 
     vdtype = np.dtype([("x", "<f8"), ("y", "<f8"), ("z", "<f8")] + [(k, "<f4") for k in props])
     vert = np.empty(n, dtype=vdtype)
@@ -152,6 +164,33 @@ def write_ply(
         face["count"] = 3
         face["vertex_indices"] = F
         fh.write(face.tobytes())
+
+
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def _as_float32(path: str | os.PathLike[str], name: str, a: NDArray[Any]) -> NDArray[np.float32]:
+    """``a`` as float32; non-finite values or values past the float32 range (which the
+    cast would turn into infinities) are an :class:`InputError` naming the file and the
+    property, never written silently."""
+    f = np.asarray(a, dtype=np.float64)
+    bad = ~np.isfinite(f)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise InputError(
+            path,
+            f"cannot write vertex property {name!r}: {int(bad.sum())} values are NaN or "
+            f"infinite (first: vertex {k}, {f[k]})",
+        )
+    big = np.abs(f) > _FLOAT32_MAX
+    if big.any():
+        k = int(np.flatnonzero(big)[0])
+        raise InputError(
+            path,
+            f"cannot write vertex property {name!r} as float32: {int(big.sum())} values "
+            f"are beyond its range +-{_FLOAT32_MAX:.4g} (first: vertex {k}, {f[k]:.6g})",
+        )
+    return f.astype(np.float32)
 
 
 def _write_ascii_body(
@@ -192,6 +231,7 @@ def read_ply(path: str | os.PathLike[str]) -> PlyMesh:
     fname = os.fspath(path)
     if not os.path.isfile(fname):
         raise InputError(fname, "no such file")
+    _check_declared_counts(fname)
     try:
         # Memory-map fixed-size triangle lists (fast); plyfile checks every list length and
         # raises if a face is not a triangle, in which case read row by row.
@@ -199,7 +239,9 @@ def read_ply(path: str | os.PathLike[str]) -> PlyMesh:
             ply = PlyData.read(fname, known_list_len={"face": dict.fromkeys(_FACE_LISTS, 3)})
         except PlyParseError:
             ply = PlyData.read(fname)
-    except (PlyParseError, ValueError, OSError, UnicodeDecodeError) as e:
+    except PlyParseError as e:
+        raise InputError(fname, f"not a readable PLY file ({e}{_ascii_line(fname, e)})") from None
+    except (ValueError, OSError, UnicodeDecodeError, OverflowError, MemoryError) as e:
         raise InputError(fname, f"not a readable PLY file ({e})") from None
 
     names = [el.name for el in ply.elements]
@@ -230,15 +272,129 @@ def read_ply(path: str | os.PathLike[str]) -> PlyMesh:
             if (lengths < 3).any():
                 k = int(np.flatnonzero(lengths < 3)[0])
                 raise InputError(fname, f"face {k} has {lengths[k]} vertices (need at least 3)")
-            F = fan_triangulate(np.concatenate(col), lengths)
+            flat = np.concatenate(col)
+            if flat.dtype.kind not in "iu":
+                raise InputError(fname, f"PLY '{key}' holds {flat.dtype} values, not integers")
+            _check_face_indices(fname, ply, flat, np.repeat(np.arange(lengths.size), lengths), n)
+            F = fan_triangulate(flat, lengths)
         elif not col.dtype.hasobject:
-            F = np.array(col, dtype=np.int64).reshape(len(fdata), -1)
-            if F.shape[1] != 3:
+            if col.dtype.kind not in "iu":
+                raise InputError(fname, f"PLY '{key}' holds {col.dtype} values, not integers")
+            raw = np.asarray(col).reshape(len(fdata), -1)
+            if raw.shape[1] != 3:
                 raise InputError(fname, f"PLY '{key}' is not a list of vertex indices")
-        if F.size and (F.min() < 0 or F.max() >= n):
-            raise InputError(fname, f"face indices outside [0, {n})")
+            _check_face_indices(fname, ply, raw.reshape(-1), np.repeat(np.arange(len(raw)), 3), n)
+            F = raw.astype(np.int64)
     del ply
     return PlyMesh(np.ascontiguousarray(V), np.ascontiguousarray(F), properties)
+
+
+_SCALAR_BYTES = {
+    **dict.fromkeys(("char", "uchar", "int8", "uint8"), 1),
+    **dict.fromkeys(("short", "ushort", "int16", "uint16"), 2),
+    **dict.fromkeys(("int", "uint", "float", "int32", "uint32", "float32"), 4),
+    **dict.fromkeys(("double", "float64"), 8),
+}
+
+
+def _check_declared_counts(fname: str) -> None:
+    """Refuse a header whose element counts cannot fit the file (before anything is
+    allocated for them): each row takes at least its scalar sizes (binary) or two bytes per
+    property (ASCII: a digit and a separator); a list at least its count."""
+    try:
+        size = os.path.getsize(fname)
+        with open(fname, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError:
+        return  # reported by the reader
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        return
+    ascii_body = b"format ascii" in head[:end]
+    elements: list[list[Any]] = []  # [name, count, minimal bytes per row]
+    for raw in head[:end].splitlines():
+        words = raw.decode("ascii", "replace").split()
+        if len(words) >= 3 and words[0] == "element":
+            elements.append([words[1], int(words[2]) if words[2].isdigit() else 0, 0])
+        elif len(words) >= 3 and words[0] == "property" and elements:
+            if ascii_body:
+                elements[-1][2] += 2
+            elif words[1] == "list" and len(words) >= 5:
+                elements[-1][2] += _SCALAR_BYTES.get(words[2], 1)
+            else:
+                elements[-1][2] += _SCALAR_BYTES.get(words[1], 1)
+    need = sum(count * per_row for _, count, per_row in elements)
+    body = size - end
+    if elements and need > body:
+        name, count, _ = max(elements, key=lambda e: e[1] * e[2])
+        raise InputError(
+            fname,
+            f"truncated or inconsistent PLY file: its header declares {count} {name!r} rows "
+            f"(at least {need} bytes in all) but the file holds only {max(body, 0)} bytes "
+            "after the header",
+        )
+
+
+def _check_face_indices(
+    fname: str, ply: PlyData, flat: NDArray[Any], face_of: NDArray[np.int64], n: int
+) -> None:
+    """Refuse vertex indices outside ``[0, n)``, naming the first bad face (and its line in
+    an ASCII file). ``flat`` holds every face's indices in file order, ``face_of`` the face
+    each belongs to."""
+    if flat.size == 0:
+        return
+    wide = flat.astype(np.int64) if flat.dtype != np.uint64 else flat
+    bad = (wide < 0) | (wide >= n)
+    if not bad.any():
+        return
+    i = int(np.flatnonzero(bad)[0])
+    k = int(face_of[i])
+    where = f"face {k}"
+    line = _ascii_row_line(ply, "face", k)
+    if line is not None:
+        where += f" (line {line})"
+    count = int(bad.sum())
+    raise InputError(
+        fname,
+        f"face indices outside [0, {n}): {where} refers to vertex {int(flat[i])} (the file "
+        f"has {n} vertices; {count} bad {'index' if count == 1 else 'indices'} in all)",
+    )
+
+
+def _ascii_row_line(ply: PlyData, element: str, row: int) -> int | None:
+    """1-based line of row ``row`` of ``element`` in an ASCII PLY file (one row per line
+    after the header), or None for a binary file."""
+    if not ply.text:
+        return None
+    line = len(ply.header.splitlines()) + 1
+    for el in ply.elements:
+        if el.name == element:
+            return line + row
+        line += el.count
+    return None
+
+
+def _ascii_line(fname: str, err: PlyParseError) -> str:
+    """``", line L"`` for a parse error of an ASCII file that names its element and row."""
+    element, row = getattr(err, "element", None), getattr(err, "row", None)
+    if element is None or row is None:
+        return ""
+    try:
+        with open(fname, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError:
+        return ""
+    end = head.find(b"end_header")
+    if end < 0 or b"format ascii" not in head[:end]:
+        return ""
+    header = head[: head.find(b"\n", end) + 1 if head.find(b"\n", end) >= 0 else len(head)]
+    line = header.count(b"\n") + 1
+    name = getattr(element, "name", element)
+    for m in re.finditer(rb"^element\s+(\S+)\s+(\d+)", header, re.MULTILINE):
+        if m.group(1).decode("ascii", "replace") == name:
+            return f", line {line + int(row)}"
+        line += int(m.group(2))
+    return ""
 
 
 def fan_triangulate(flat: ArrayLike, lengths: ArrayLike) -> NDArray[np.int64]:

@@ -6,12 +6,20 @@ lights, so differences come from the geometry and colors alone.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
+from harness.io.atomic import (
+    atomic_path,
+    check_output_file,
+    cleanup_file_leftovers,
+    output_error,
+)
 from harness.render.colors import weight_colors
 from harness.render.images import grid
 from harness.render.mitsuba_backend import MitsubaRenderer
@@ -37,6 +45,10 @@ def render_panels(
     """Render each panel with one shared camera; panels with weights are painted with them."""
     if not panels:
         raise ValueError("a comparison needs at least one panel")
+    from harness.render.checks import check_render_geometry
+
+    for p in panels:
+        check_render_geometry(p.label, p.V, p.F)
     everything = np.concatenate([np.asarray(p.V, dtype=np.float64) for p in panels])
     cam = camera_path(everything[None], spec.camera, aspect=spec.render.width / spec.render.height)[
         0
@@ -72,3 +84,39 @@ def comparison_grid(
     return np.asarray(
         grid(images, labels=[p.label for p in panels], columns=columns), dtype=np.float32
     )
+
+
+#: Image formats a comparison grid can be written as.
+GRID_SUFFIXES = (".png", ".exr")
+
+
+def check_grid_path(path: str | os.PathLike[str]) -> Path:
+    """Refuse, before rendering, a grid file that cannot be written: an extension other than
+    ``.png`` / ``.exr``, a folder, a parent that is a file, ``/proc``... (an
+    :class:`~harness.errors.InputError` naming the file)."""
+    return check_output_file(path, suffixes=GRID_SUFFIXES)
+
+
+def write_grid(path: str | os.PathLike[str], image: NDArray[np.float32]) -> Path:
+    """Write a comparison grid as PNG (sRGB) or EXR (linear), by extension, atomically.
+
+    Raises
+    ------
+    InputError
+        A bad path (see :func:`check_grid_path`) or a failed write (a full disk...), naming
+        the file; a file already there is left as it was then.
+    """
+    from harness.render.images import write_exr, write_png
+
+    p = check_grid_path(path)
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        cleanup_file_leftovers(p)  # of killed runs
+        with atomic_path(p) as tmp:
+            if p.suffix.lower() == ".exr":
+                write_exr(tmp, image)
+            else:
+                write_png(tmp, image)
+    except OSError as err:
+        raise output_error(p, err) from None
+    return p

@@ -7,6 +7,9 @@ Output folder::
     OUT/sequence.mp4, sequence.gif   when several frames are rendered
     OUT/turntable/view_0000.exr/.png  with --turntable N, and turntable.mp4/.gif
     OUT/manifest.json                scene description, variant and why, timings, source
+
+The folder is written atomically (:func:`harness.io.atomic.staged_output`): a failed render
+leaves the previous render of the folder untouched and no partial new one.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.errors import InputError
+from harness.io.atomic import staged_output
 from harness.io.load import load_animation
 from harness.io.manifest import base_manifest, write_json
 from harness.render.pipeline import ExrWriter, render_frames, write_images, write_videos
@@ -50,6 +54,10 @@ def open_source(
     p = Path(source)
     npz = p / "smear.npz"
     if p.is_dir() and npz.is_file():
+        if not (p / "manifest.json").is_file():
+            raise InputError(
+                p, "incomplete bake folder: smear.npz without manifest.json (bake it again)"
+            )
         manifest = _read_manifest(p)
         inp = manifest.get("input", {})
         anim = None
@@ -64,14 +72,7 @@ def open_source(
                 fps=inp.get("fps"),
                 frames=parse_frame_range(frames) if frames else None,
             )
-        try:
-            with np.load(npz, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files}
-        except (OSError, ValueError) as err:
-            raise InputError(npz, f"cannot read bake: {err}") from None
-        for key in ("positions", "faces"):
-            if key not in arrays:
-                raise InputError(npz, f"missing key {key!r}")
+        arrays = _read_bake(npz)
         if original:
             if anim is None:
                 raise InputError(p, f"the bake's input {src!r} is not available to render")
@@ -87,6 +88,35 @@ def open_source(
         )
     anim = load_animation(source, clip=clip)
     return RenderSource(anim.X, anim.F, anim.fps, anim.source, anim=anim)
+
+
+def _read_bake(npz: Path) -> dict[str, NDArray[Any]]:
+    """The arrays of a bake's ``smear.npz``, checked: ``positions`` (T,n,3) finite,
+    ``faces`` (m,3) integers in ``[0, n)``, ``weights``/``beta`` (T,n) finite, ``fps`` one
+    positive number (:func:`harness.render.checks.check_render_geometry`)."""
+    from harness.io.npzcache import read_npz_arrays
+    from harness.render.checks import check_render_geometry
+
+    arrays = read_npz_arrays(npz)
+    for key in ("positions", "faces"):
+        if key not in arrays:
+            raise InputError(npz, f"missing key {key!r}")
+    P = arrays["positions"]
+    if P.ndim != 3 or P.shape[2] != 3 or P.dtype.kind not in "fiu" or P.shape[0] == 0:
+        raise InputError(npz, f"'positions' has shape {P.shape} ({P.dtype}), expected (T,n,3)")
+    check_render_geometry(npz, P, arrays["faces"])
+    for key in ("weights", "beta"):
+        a = arrays.get(key)
+        if a is None:
+            continue
+        if a.shape != P.shape[:2] or a.dtype.kind not in "fiu":
+            raise InputError(npz, f"{key!r} has shape {a.shape}, expected {P.shape[:2]}")
+        if not np.isfinite(a).all():
+            raise InputError(npz, f"{key!r} holds NaN or infinite values")
+    fps = np.asarray(arrays.get("fps", 24.0))
+    if fps.size != 1 or fps.dtype.kind not in "fiu" or not (np.isfinite(fps).all() and fps > 0):
+        raise InputError(npz, f"'fps' must be one positive number, got {fps.ravel()[:3]}")
+    return arrays
 
 
 def _read_manifest(folder: Path) -> dict[str, Any]:
@@ -112,9 +142,11 @@ def run_render(
     video: bool = True,
     progress: bool = False,
 ) -> dict[str, Any]:
-    """Render a sequence (or a turntable) of ``src`` into ``out_dir``; return the manifest."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    """Render a sequence (or a turntable) of ``src`` into ``out_dir``; return the manifest.
+
+    The folder is published only when every image, video and the manifest are written (see
+    :func:`harness.io.atomic.staged_output`); its earlier render is replaced then.
+    """
     S = src.positions.shape[0]
     idx = np.arange(S)[slice(*frames)] if frames else np.arange(S)
     if idx.size == 0:
@@ -127,12 +159,55 @@ def run_render(
             if mode == "beta" or src.anim is None:
                 raise InputError(src.label, f"no {mode} to paint: render a bake folder")
             values = compute_weights(src.anim).delta_bar
+    f = int(idx[len(idx) // 2] if turntable_frame is None else turntable_frame)
+    if turntable and not 0 <= f < S:
+        raise InputError(src.label, f"turntable frame {f} outside [0, {S})")
+    with staged_output(out_dir, owned=RENDER_OUTPUTS, command="render") as out:
+        return _render_into(
+            src,
+            out,
+            scene=scene,
+            idx=idx,
+            values=values,
+            turntable=turntable,
+            turntable_frame=f,
+            variant=variant,
+            video=video,
+            progress=progress,
+        )
+
+
+#: The entries of a render folder (replaced by a re-render; anything else there is kept).
+RENDER_OUTPUTS = (
+    "frames",
+    "sequence.mp4",
+    "sequence.gif",
+    "turntable",
+    "turntable.mp4",
+    "turntable.gif",
+    "manifest.json",
+)
+
+
+def _render_into(
+    src: RenderSource,
+    out: Path,
+    *,
+    scene: SceneSpec,
+    idx: NDArray[np.int64],
+    values: NDArray[np.float64] | None,
+    turntable: int | None,
+    turntable_frame: int,
+    variant: str | None,
+    video: bool,
+    progress: bool,
+) -> dict[str, Any]:
+    """The work of :func:`run_render`, written into the (staging) folder ``out``."""
     t0 = time.perf_counter()
     files: list[str] = []
+    what: dict[str, Any]
     if turntable:
-        f = int(idx[len(idx) // 2] if turntable_frame is None else turntable_frame)
-        if not 0 <= f < S:
-            raise InputError(src.label, f"turntable frame {f} outside [0, {S})")
+        f = turntable_frame
         res = render_frames(
             src.positions[f : f + 1],
             src.faces,

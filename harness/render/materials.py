@@ -52,7 +52,6 @@ import logging
 import math
 import os
 import tempfile
-import urllib.parse
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -450,7 +449,7 @@ def _decode_image(reader: _Reader, index: int) -> Texture:
             media = media or mime
             pixels = _decode_bytes(doc, data, media, f"{what} (data URI)")
         else:
-            file = doc.path.parent / urllib.parse.unquote(uri)
+            file = doc.external_file(uri, what)
             if not file.is_file():
                 raise doc.fail(
                     f"external image file {uri!r} ({what}) not found; expected it at {file}"

@@ -7,6 +7,10 @@ decides what to draw (parts, materials, colors, cameras) and writes the outputs:
 * ``sequence.mp4`` (H.264, yuv420p) and ``sequence.gif`` for sequences of several frames,
 * ``turntable/view_0000.*`` and ``turntable.mp4`` for turntables,
 * ``manifest.json``: scene description, variant and why, timings of set-up and frames.
+
+Every image is written under a temporary name and renamed when complete
+(:func:`harness.io.atomic.atomic_path`), so no half-written frame is ever visible under its
+final name; :func:`harness.render.job.run_render` also publishes its whole folder at once.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from harness.io.atomic import atomic_path
 from harness.render.colors import weight_colors
 from harness.render.mitsuba_backend import (
     FrameBuffers,
@@ -143,6 +148,9 @@ def render_frames(
         Called as ``on_frame(k, buffers)`` after each image (e.g. to write an EXR with the
         raw beauty and the denoiser's guides as layers, without keeping them all).
     """
+    from harness.render.checks import check_render_geometry
+
+    check_render_geometry(anim.source if anim is not None else "render input", positions, F)
     P = np.asarray(positions, dtype=np.float64)
     S, n, _ = P.shape
     mode = spec.material.mode
@@ -221,7 +229,8 @@ class ExrWriter:
         from harness.render.images import write_exr
 
         path = self.out_dir / f"{self.stem}_{k:04d}.exr"
-        write_exr(path, buffers.shown, layers=buffers.layers())
+        with atomic_path(path) as tmp:
+            write_exr(tmp, buffers.shown, layers=buffers.layers())
         self.files.append(str(path))
 
 
@@ -233,7 +242,8 @@ def write_images(
     exr: bool = True,
     png: bool = True,
 ) -> list[str]:
-    """Write each image as ``stem_0000.exr`` / ``.png`` into ``out_dir``."""
+    """Write each image as ``stem_0000.exr`` / ``.png`` into ``out_dir`` (each file under a
+    temporary name, renamed when complete)."""
     from harness.render.images import write_exr, write_png
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -241,10 +251,12 @@ def write_images(
     for i, img in enumerate(result.images):
         base = out_dir / f"{stem}_{i:04d}"
         if exr:
-            write_exr(base.with_suffix(".exr"), img)
+            with atomic_path(base.with_suffix(".exr")) as tmp:
+                write_exr(tmp, img)
             files.append(str(base.with_suffix(".exr")))
         if png:
-            write_png(base.with_suffix(".png"), img, background=None)
+            with atomic_path(base.with_suffix(".png")) as tmp:
+                write_png(tmp, img, background=None)
             files.append(str(base.with_suffix(".png")))
     return files
 

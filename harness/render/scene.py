@@ -68,6 +68,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -76,6 +77,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.errors import InputError, read_toml
+from harness.validate import (
+    Where,
+    as_bool,
+    as_choice,
+    as_float,
+    as_int,
+    as_list,
+    check_keys,
+    float_item,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -162,9 +173,7 @@ class SceneSpec:
         changes = {}
         for name, values in sections.items():
             changes[name] = dataclasses.replace(getattr(self, name), **values)
-        out = dataclasses.replace(self, **changes)
-        _validate(out, "<arguments>")
-        return out
+        return _validate(dataclasses.replace(self, **changes), "<arguments>")
 
 
 _SECTIONS = {
@@ -189,76 +198,82 @@ _CHOICES = {
 }
 
 
+#: Ranges of the numeric keys (keyword arguments of :func:`harness.validate.as_int` /
+#: :func:`~harness.validate.as_float`); numbers not listed only need to be finite.
+VALUE_RANGES: dict[tuple[str, str], dict[str, Any]] = {
+    ("camera", "elevation"): {"gt": -90.0, "lt": 90.0},
+    ("camera", "fov"): {"gt": 0.0, "lt": 180.0},
+    ("camera", "margin"): {"ge": 0.1, "le": 100.0},
+    ("render", "width"): {"ge": 1, "le": 16384},
+    ("render", "height"): {"ge": 1, "le": 16384},
+    ("render", "spp"): {"ge": 1, "le": 1 << 20},
+    ("render", "aux_spp"): {"ge": 1, "le": 1 << 16},
+    ("render", "max_depth"): {"ge": 1, "le": 64},
+    ("render", "seed"): {"ge": 0, "le": (1 << 32) - 1},
+    ("render", "exposure"): {"ge": -20.0, "le": 20.0},
+}
+
+
 def parse_scene(data: dict[str, Any], *, source: str = "<scene>") -> SceneSpec:
     """Validate a scene table (from TOML) into a :class:`SceneSpec`.
+
+    Every value is read with the shared readers of :mod:`harness.validate`: choices,
+    booleans (``true`` / ``false`` only), integers (no booleans, integral floats accepted),
+    finite numbers in their ranges, colors of 3 numbers in [0, 1].
 
     Raises
     ------
     InputError
         Naming ``source`` and the unknown section, key or bad value.
     """
+    if not isinstance(data, Mapping):
+        raise InputError(source, "the scene must be a table")
     sections: dict[str, Any] = {}
     for name, table in data.items():
         if name not in _SECTIONS:
             raise InputError(source, f"unknown section [{name}] (known: {', '.join(_SECTIONS)})")
-        if not isinstance(table, dict):
+        if not isinstance(table, Mapping):
             raise InputError(source, f"[{name}] must be a table")
         cls = _SECTIONS[name]
         keys = {f.name for f in dataclasses.fields(cls)}
-        for key in table:
-            if key not in keys:
-                raise InputError(
-                    source, f"unknown key {key!r} in [{name}] (allowed: {', '.join(sorted(keys))})"
-                )
-        values = {k: (tuple(v) if isinstance(v, list) else v) for k, v in table.items()}
-        sections[name] = cls(**values)
-    spec = SceneSpec(**sections)
-    _validate(spec, source)
-    return spec
+        check_keys(table, keys, source, f"[{name}]")
+        sections[name] = _read_section(name, cls(), table, source)
+    return SceneSpec(**sections)
 
 
-def _validate(spec: SceneSpec, source: str) -> None:
-    for (section, key), allowed in _CHOICES.items():
-        value = getattr(getattr(spec, section), key)
-        if value not in allowed:
-            raise InputError(source, f"[{section}] {key} must be one of {allowed}, got {value!r}")
-    r = spec.render
-    for key in ("denoise", "aux_prefilter"):
-        if not isinstance(getattr(r, key), bool):
-            raise InputError(source, f"[render] {key} must be true or false")
-    if isinstance(r.exposure, bool) or not isinstance(r.exposure, int | float):
-        raise InputError(source, f"[render] exposure must be a number, got {r.exposure!r}")
-    if not -20.0 <= float(r.exposure) <= 20.0:
-        raise InputError(source, f"[render] exposure must be in [-20, 20] stops, got {r.exposure}")
-    for key in ("width", "height", "spp", "max_depth", "aux_spp"):
-        v = getattr(r, key)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise InputError(source, f"[render] {key} must be a positive integer, got {v!r}")
-    if isinstance(r.seed, bool) or not isinstance(r.seed, int) or r.seed < 0:
-        raise InputError(source, f"[render] seed must be a non-negative integer, got {r.seed!r}")
-    c = spec.camera
-    if not (0.0 < c.fov < 180.0):
-        raise InputError(source, f"[camera] fov must be in (0, 180) degrees, got {c.fov}")
-    if not c.margin > 0:
-        raise InputError(source, f"[camera] margin must be positive, got {c.margin}")
-    for section, key in (("ground", "color"), ("material", "color")):
-        col = getattr(getattr(spec, section), key)
-        if len(col) != 3 or not all(isinstance(x, int | float) and 0 <= x <= 1 for x in col):
-            raise InputError(source, f"[{section}] {key} must be 3 numbers in [0, 1], got {col!r}")
-    lt = spec.light
-    for f in dataclasses.fields(lt):
-        if f.name == "environment":
-            continue
-        v = getattr(lt, f.name)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise InputError(source, f"[light] {f.name} must be a finite number, got {v!r}")
-        if f.name.endswith(("_intensity", "_size")) and v < 0:
-            raise InputError(source, f"[light] {f.name} must be >= 0, got {v}")
-    for key in ("width", "height"):
-        if getattr(r, key) > 16384:
-            raise InputError(source, f"[render] {key} must be <= 16384, got {getattr(r, key)}")
-    if r.spp > 1 << 20 or r.aux_spp > 1 << 16 or r.max_depth > 64:
-        raise InputError(source, "[render] spp, aux_spp or max_depth is unreasonably large")
+def _read_section(name: str, base: Any, values: Mapping[str, Any], source: str) -> Any:
+    """``base`` (a section dataclass) with ``values`` read and checked over it."""
+    where = Where(source, f"[{name}] ")
+    out: dict[str, Any] = {}
+    for key, v in values.items():
+        default = getattr(base, key)
+        k = where.key(key)
+        rng = VALUE_RANGES.get((name, key), {})
+        if (name, key) in _CHOICES:
+            out[key] = as_choice(v, _CHOICES[(name, key)], source, k)
+        elif isinstance(default, bool):
+            out[key] = as_bool(v, source, k)
+        elif isinstance(default, int):
+            out[key] = as_int(v, source, k, **rng)
+        elif isinstance(default, float):
+            lo = 0.0 if name == "light" and key.endswith(("_intensity", "_size")) else None
+            out[key] = as_float(v, source, k, **({"ge": lo} if lo is not None else rng))
+        elif isinstance(default, tuple):  # colors
+            out[key] = tuple(as_list(v, source, k, float_item(source, ge=0.0, le=1.0), length=3))
+        else:  # pragma: no cover (every field has a rule)
+            out[key] = v
+    return dataclasses.replace(base, **out)
+
+
+def _validate(spec: SceneSpec, source: str) -> SceneSpec:
+    """``spec`` with every value read again by :func:`parse_scene`'s rules (normalized:
+    integral floats become integers, numbers floats, colors tuples)."""
+    sections = {}
+    for name, cls in _SECTIONS.items():
+        section = getattr(spec, name)
+        values = {f.name: getattr(section, f.name) for f in dataclasses.fields(cls)}
+        sections[name] = _read_section(name, cls(), values, source)
+    return SceneSpec(**sections)
 
 
 def load_scene(path: str | os.PathLike[str] | None) -> SceneSpec:

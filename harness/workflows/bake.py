@@ -10,6 +10,12 @@ Output folder layout::
                                   source frame of each output frame, times (T,), fps
       manifest.json               resolved options and style, input checksum, versions,
                                   git commit, timings
+
+The folder is written atomically (:func:`harness.io.atomic.staged_output`): everything goes
+into a hidden staging folder, published only when the bake is complete (``manifest.json``
+last), so a failed re-bake leaves the previous bake untouched and no partial new one; a lock
+stops a second bake into the same folder. Other entries of the folder (e.g. a ``render/``
+folder of ``smear render``) are kept.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from harness.io.atomic import staged_output
 from harness.io.load import source_checksum
 from harness.io.manifest import base_manifest, write_json
 from harness.io.ply import write_ply
@@ -57,7 +64,9 @@ def bake(
     ----------
     anim : AnimatedMesh
     out_dir : path
-        Created if needed; existing files of a previous bake are overwritten.
+        Created if needed. A previous bake there is replaced only when this one is complete
+        (its ``frames/``, ``smear.npz`` and ``manifest.json``; other entries are kept); a
+        failure leaves it as it was.
     style : StyleSpec, optional
         Weight options and stylization chain (default: paper defaults, identity style).
     write_frames : bool
@@ -74,10 +83,44 @@ def bake(
     Returns
     -------
     BakeResult
+
+    Raises
+    ------
+    InputError
+        The folder cannot be written (a file in the way, a full disk...), is in use by
+        another run, or holds the output of another command.
     """
-    spec = style or default_style_spec()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    with staged_output(out, owned=BAKE_OUTPUTS, command="bake") as stage:
+        res, timings, files = _bake_into(
+            anim,
+            stage,
+            spec=style or default_style_spec(),
+            write_frames=write_frames,
+            binary=binary,
+            progress=progress,
+            load_seconds=load_seconds,
+            extra=extra,
+        )
+    return BakeResult(out_dir=out, result=res, timings=timings, files=(*files, "manifest.json"))
+
+
+#: The entries of a bake folder (replaced by a re-bake; anything else there is kept).
+BAKE_OUTPUTS = ("frames", "smear.npz", "manifest.json")
+
+
+def _bake_into(
+    anim: AnimatedMesh,
+    out: Path,
+    *,
+    spec: StyleSpec,
+    write_frames: bool,
+    binary: bool,
+    progress: bool,
+    load_seconds: float | None,
+    extra: dict[str, Any] | None,
+) -> tuple[SmearResult, dict[str, float], list[str]]:
+    """The work of :func:`bake`, written into the (staging) folder ``out``."""
     timings: dict[str, float] = {}
     if load_seconds is not None:
         timings["load"] = load_seconds
@@ -97,8 +140,6 @@ def bake(
     if write_frames:
         frame_dir = out / "frames"
         frame_dir.mkdir(exist_ok=True)
-        for old in frame_dir.glob("frame_*.ply"):
-            old.unlink()
         for f in tqdm(
             range(anim.n_frames),
             desc="writing frames",
@@ -115,8 +156,7 @@ def bake(
                 binary=binary,
             )
             files.append(f"frames/{name}")
-    npz_tmp = out / "smear.npz.tmp"
-    with open(npz_tmp, "wb") as fh:
+    with open(out / "smear.npz", "wb") as fh:
         np.savez(
             fh,
             positions=res.positions,
@@ -128,7 +168,6 @@ def bake(
             times=anim.times,
             fps=np.float64(anim.fps),
         )
-    os.replace(npz_tmp, out / "smear.npz")
     files.append("smear.npz")
     timings["write"] = time.perf_counter() - t0
 
@@ -161,4 +200,4 @@ def bake(
     if extra:
         manifest["options"] = extra
     write_json(out / "manifest.json", manifest)
-    return BakeResult(out_dir=out, result=res, timings=timings, files=(*files, "manifest.json"))
+    return res, timings, files

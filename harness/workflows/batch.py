@@ -16,27 +16,49 @@ Run folder::
     OUT/plots/*.png              each metric over frames, one line per style
 
 A job is done when ``jobs/<job_id>/manifest.json`` exists. Job folders are written under a
-temporary name and renamed when complete, so a killed run leaves nothing that counts as
-done; a re-run skips finished jobs (``force`` redoes them). The same function runs every
-job whether it executes in a local worker process or on a Dask worker, so both write the
-same results.
+temporary name (``jobs/.<job_id>.tmp-<pid>``) and renamed when complete, so a killed run
+leaves nothing that counts as done; a re-run skips finished jobs (``force`` redoes them) and
+removes the temporary folders of killed runs. The same function runs every job whether it
+executes in a local worker process or on a Dask worker, so both write the same results.
+
+Isolation. Every local worker is a process of its own, running one job at a time; a job
+that kills its worker (a segfaulting plug-in, the OOM killer, ``kill -9``) is recorded as
+failed with the signal (``worker killed by SIGSEGV``) in ``jobs.csv`` and ``failed/``, a new
+worker takes its place and the run goes on. Ctrl-C or SIGTERM of the main process stops the
+workers (and they die with it on SIGKILL). A lock (``.<OUT>.smear.lock`` beside the run
+folder, :func:`harness.io.atomic.output_lock`) stops a second run on the same folder. With
+a Dask scheduler, the run waits at most ``scheduler_timeout`` seconds for the scheduler and
+a first worker, then ends with an error saying so.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import shutil
+import signal
+import sys
+import threading
 import time
 import traceback
-from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from harness.errors import InputError
+from harness.io.atomic import (
+    check_output_dir,
+    cleanup_leftovers,
+    holds_lock,
+    output_lock,
+    replace_dir,
+    write_text,
+)
 from harness.io.manifest import base_manifest, write_json
 from harness.workflows.runconfig import Job, RunConfig, params_hash
 
@@ -45,6 +67,9 @@ log = logging.getLogger(__name__)
 #: Thread pools of the libraries a job uses; each worker process gets one thread, so that
 #: the number of workers is the parallelism (and N workers run N jobs at once).
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "IGL_NUM_THREADS")
+
+#: Seconds a run waits for a Dask scheduler to answer and for a first worker to join.
+DASK_TIMEOUT_S = 60.0
 
 
 @dataclass
@@ -86,9 +111,7 @@ def execute_job(job_dict: dict[str, Any], run_dir: str) -> dict[str, Any]:
         getattr(importlib.import_module(module), name)(job_dict, tmp)
         if not (tmp / "manifest.json").is_file():
             raise RuntimeError(f"job runner {job_dict.get('runner')} wrote no manifest.json")
-        if final.exists():  # --force: replace the old result
-            shutil.rmtree(final)
-        os.replace(tmp, final)
+        replace_dir(tmp, final)  # --force: the old result goes only now
         (out / "failed" / f"{job_id}.json").unlink(missing_ok=True)
         return {
             "job_id": job_id,
@@ -97,22 +120,39 @@ def execute_job(job_dict: dict[str, Any], run_dir: str) -> dict[str, Any]:
             "seconds": time.perf_counter() - t0,
             "error": "",
         }
-    except Exception as err:  # a job may fail in any way; record it and go on
+    except BaseException as err:  # a job may fail in any way; record it, go on
         shutil.rmtree(tmp, ignore_errors=True)
-        tb = traceback.format_exc()
+        if not isinstance(err, Exception | SystemExit):  # Ctrl-C: stop the run
+            raise
+        return _failed(
+            out,
+            job_dict,
+            f"{type(err).__name__}: {err}",
+            seconds=time.perf_counter() - t0,
+            tb=traceback.format_exc(),
+        )
+
+
+def _failed(
+    out: Path, job_dict: dict[str, Any], error: str, *, seconds: float, tb: str = ""
+) -> dict[str, Any]:
+    """Record a failed job in ``failed/<job_id>.json``; the outcome dict of the failure."""
+    job_id = job_dict["job_id"]
+    try:
         (out / "failed").mkdir(exist_ok=True)
         write_json(
-            out / "failed" / f"{job_id}.json",
-            {"job": job_dict, "error": f"{type(err).__name__}: {err}", "traceback": tb},
+            out / "failed" / f"{job_id}.json", {"job": job_dict, "error": error, "traceback": tb}
         )
-        return {
-            "job_id": job_id,
-            "label": label,
-            "status": "failed",
-            "seconds": time.perf_counter() - t0,
-            "error": f"{type(err).__name__}: {err}",
-            "traceback": tb,
-        }
+    except OSError as err:  # e.g. a full disk: the outcome still says why
+        log.error("cannot record the failure of job %s: %s", job_id, err)
+    return {
+        "job_id": job_id,
+        "label": job_dict["label"],
+        "status": "failed",
+        "seconds": seconds,
+        "error": error,
+        "traceback": tb,
+    }
 
 
 def run_config_job(job_dict: dict[str, Any], folder: Path) -> None:
@@ -136,8 +176,8 @@ def _run_job(job: Job, folder: Path) -> None:
     frames = parse_frame_range(inp["frames"]) if inp.get("frames") else None
     anim = load_animation(inp["source"], clip=inp.get("clip"), fps=inp.get("fps"), frames=frames)
     timings["load"] = time.perf_counter() - t
-    identity = {
-        "input": inp["name"],
+    identity = {  # the full path: two inputs of one file name stay apart
+        "input": inp["source"],
         "clip": anim.clip or "",
         "style": job.style["name"] if job.style else "swept_volume",
         "params_hash": params_hash(job.style if job.style else job.swept),
@@ -271,6 +311,7 @@ def run_batch(
     *,
     workers: int = 1,
     scheduler: str | None = None,
+    scheduler_timeout: float = DASK_TIMEOUT_S,
     force: bool = False,
     progress: bool = False,
     on_outcome: Callable[[JobOutcome], None] | None = None,
@@ -285,10 +326,43 @@ def run_batch(
     scheduler : str, optional
         Address of a Dask distributed scheduler (``tcp://host:8786``), or a
         ``distributed.Client`` / ``LocalCluster`` object.
+    scheduler_timeout : float
+        Seconds to wait for the scheduler to answer and for a first worker to join.
     force : bool
         Redo finished jobs.
+
+    Raises
+    ------
+    InputError
+        The run folder cannot be written or is in use by another run (the lock), or the
+        Dask scheduler cannot be reached or has no worker within ``scheduler_timeout``.
     """
-    out = Path(out_dir)
+    out = check_output_dir(out_dir)
+    with output_lock(out, command="run"):
+        return _run_batch_locked(
+            config,
+            out,
+            workers=workers,
+            scheduler=scheduler,
+            scheduler_timeout=scheduler_timeout,
+            force=force,
+            progress=progress,
+            on_outcome=on_outcome,
+        )
+
+
+def _run_batch_locked(
+    config: RunConfig,
+    out: Path,
+    *,
+    workers: int,
+    scheduler: str | None,
+    scheduler_timeout: float,
+    force: bool,
+    progress: bool,
+    on_outcome: Callable[[JobOutcome], None] | None,
+) -> list[JobOutcome]:
+    cleanup_leftovers(out)
     (out / "jobs").mkdir(parents=True, exist_ok=True)
     _log_to_file(out / "run.log")
     run_info = base_manifest("run")
@@ -309,6 +383,7 @@ def run_batch(
         out,
         workers=workers,
         scheduler=scheduler,
+        scheduler_timeout=scheduler_timeout,
         force=force,
         progress=progress,
         on_outcome=on_outcome,
@@ -337,6 +412,7 @@ def run_payloads(
     *,
     workers: int = 1,
     scheduler: Any = None,
+    scheduler_timeout: float = DASK_TIMEOUT_S,
     force: bool = False,
     progress: bool = False,
     on_outcome: Callable[[JobOutcome], None] | None = None,
@@ -346,11 +422,42 @@ def run_payloads(
 
     The execution part of :func:`run_batch`, shared with other job sources (e.g. user-study
     stimuli): skip finished jobs, show a progress bar with done / failed / remaining and
-    ETA, log every outcome, run on worker processes or a Dask cluster.
+    ETA, log every outcome, run on worker processes or a Dask cluster. It holds the lock of
+    ``out_dir`` (re-entrant: callers may hold it already) and removes the temporary folders
+    of killed runs first.
     """
+    out = check_output_dir(out_dir)
+    fresh = not holds_lock(out)
+    with output_lock(out, command=name):
+        if fresh:
+            cleanup_leftovers(out)
+        return _run_payloads_locked(
+            payloads,
+            out,
+            workers=workers,
+            scheduler=scheduler,
+            scheduler_timeout=scheduler_timeout,
+            force=force,
+            progress=progress,
+            on_outcome=on_outcome,
+            name=name,
+        )
+
+
+def _run_payloads_locked(
+    payloads: list[dict[str, Any]],
+    out: Path,
+    *,
+    workers: int,
+    scheduler: Any,
+    scheduler_timeout: float,
+    force: bool,
+    progress: bool,
+    on_outcome: Callable[[JobOutcome], None] | None,
+    name: str,
+) -> list[JobOutcome]:
     from tqdm import tqdm
 
-    out = Path(out_dir)
     (out / "jobs").mkdir(parents=True, exist_ok=True)
     _log_to_file(out / "run.log")
     outcomes: list[JobOutcome] = []
@@ -360,6 +467,11 @@ def run_payloads(
             outcomes.append(JobOutcome(p["job_id"], p["label"], "skipped"))
         else:
             todo.append(p)
+    # connect first: a scheduler that does not answer or has no worker ends the run here,
+    # before anything is logged or run
+    client, own = (None, False)
+    if scheduler is not None and todo:
+        client, own = _connect_dask(scheduler, scheduler_timeout)
     total = len(payloads)
     log.info(
         "run %s: %d jobs, %d done already, %d to run", name, total, total - len(todo), len(todo)
@@ -394,8 +506,8 @@ def run_payloads(
             on_outcome(o)
 
     try:
-        if scheduler is not None:
-            _run_dask(todo, str(out), scheduler, record)
+        if client is not None:
+            _run_dask(todo, str(out), client, record)
         elif workers <= 0:
             for p in todo:
                 record(execute_job(p, str(out)))
@@ -403,25 +515,130 @@ def run_payloads(
             _run_local(todo, str(out), workers, record)
     finally:
         bar.close()
+        if own and client is not None:
+            client.close()
     return outcomes
 
 
-def _run_local(
-    payloads: list[dict[str, Any]], out: str, workers: int, record: Callable[[dict[str, Any]], None]
-) -> None:
-    import multiprocessing
+# ----------------------------------------------------------------------------- local workers
 
+
+def _exit_reason(exitcode: int | None) -> str:
+    """Why a worker process ended: ``worker killed by SIGSEGV``, ``worker exited with
+    status 3``."""
+    if exitcode is None:
+        return "worker lost"
+    if exitcode < 0:
+        try:
+            return f"worker killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"worker killed by signal {-exitcode}"
+    return f"worker exited with status {exitcode}"
+
+
+def _die_with_parent(parent: int) -> None:
+    """Ask Linux to SIGKILL this process when its parent dies (no orphans after a SIGKILL of
+    the main process); elsewhere the closed pipe ends idle workers."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):  # pragma: no cover
+            pass
+    if os.getppid() != parent:  # the parent died before the request
+        os._exit(1)
+
+
+def _worker_main(conn: Any, out: str, parent: int) -> None:
+    """Loop of a local worker process: receive a job dict, run it, send its outcome."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the main process handles Ctrl-C
+    _die_with_parent(parent)
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):  # the main process is gone
+            return
+        if job is None:
+            return
+        conn.send(execute_job(job, out))
+
+
+class _Worker:
+    """One local worker process, running the jobs sent over its pipe one at a time."""
+
+    def __init__(self, ctx: Any, out: str) -> None:
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(
+            target=_worker_main,
+            args=(child, out, os.getpid()),
+            daemon=True,
+            name="smear-job-worker",
+        )
+        self.proc.start()
+        child.close()
+        self.job: dict[str, Any] | None = None
+        self.t0 = 0.0
+
+    def send(self, job: dict[str, Any]) -> None:
+        self.job, self.t0 = job, time.perf_counter()
+        with contextlib.suppress(OSError):  # a dead worker shows up in the wait loop
+            self.conn.send(job)
+
+    def receive(self) -> dict[str, Any] | None:
+        """The outcome of the current job, or None when the worker died."""
+        try:
+            if self.conn.poll():
+                result: dict[str, Any] = self.conn.recv()
+                return result
+        except (EOFError, OSError):
+            pass
+        return None
+
+    def stop(self) -> None:
+        with contextlib.suppress(OSError):
+            self.conn.send(None)
+
+    def crashed(self, out: Path) -> dict[str, Any]:
+        """Record the current job of this dead worker as failed, with the signal."""
+        self.proc.join(5)
+        if self.proc.is_alive():  # pragma: no cover - its pipe broke but it lives on
+            self.proc.kill()
+            self.proc.join()
+        assert self.job is not None
+        reason = _exit_reason(self.proc.exitcode)
+        shutil.rmtree(
+            out / "jobs" / f".{self.job['job_id']}.tmp-{self.proc.pid}", ignore_errors=True
+        )
+        seconds = time.perf_counter() - self.t0
+        log.error("job %s: %s (pid %s)", self.job["label"], reason, self.proc.pid)
+        result = _failed(out, self.job, reason, seconds=seconds)
+        self.job = None
+        return result
+
+    def close(self, *, kill: bool = False, out: Path | None = None) -> None:
+        """End the process: politely when idle, with SIGTERM (then SIGKILL) when ``kill``."""
+        if kill and self.proc.is_alive():
+            self.proc.terminate()
+        self.proc.join(10 if not kill else 5)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join()
+        if kill and self.job is not None and out is not None:
+            shutil.rmtree(
+                out / "jobs" / f".{self.job['job_id']}.tmp-{self.proc.pid}", ignore_errors=True
+            )
+        self.conn.close()
+
+
+@contextlib.contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """One BLAS thread per worker: the workers are the parallelism."""
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    for k in _THREAD_VARS:  # one BLAS thread per worker: the workers are the parallelism
+    for k in _THREAD_VARS:
         os.environ[k] = "1"
     try:
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            pending = {pool.submit(execute_job, p, out) for p in payloads}
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    record(fut.result())
+        yield
     finally:
         for k, v in saved.items():
             if v is None:
@@ -430,22 +647,141 @@ def _run_local(
                 os.environ[k] = v
 
 
+@contextlib.contextmanager
+def _sigterm_as_exit() -> Iterator[None]:
+    """SIGTERM of the main process raises ``SystemExit(143)``, so that the workers are
+    stopped on the way out (only in the main thread, where handlers can be set)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise SystemExit(128 + signum)
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _run_local(
+    payloads: list[dict[str, Any]], out: str, workers: int, record: Callable[[dict[str, Any]], None]
+) -> None:
+    """Run the jobs on ``workers`` processes; a dead worker's job is recorded as failed and
+    a new worker takes its place."""
+    import multiprocessing
+    from multiprocessing.connection import wait
+
+    ctx = multiprocessing.get_context("spawn")
+    run_dir = Path(out)
+    queue = deque(payloads)
+    pool: list[_Worker] = []
+    clean = False
+    with _single_threaded_children(), _sigterm_as_exit():
+        try:
+            for _ in range(min(workers, len(queue))):
+                w = _Worker(ctx, out)
+                pool.append(w)
+                w.send(queue.popleft())
+            while any(w.job is not None for w in pool):
+                busy = [w for w in pool if w.job is not None]
+                ready = set(wait([w.conn for w in busy] + [w.proc.sentinel for w in busy]))
+                for w in busy:
+                    if w.conn not in ready and w.proc.sentinel not in ready:
+                        continue
+                    result = w.receive()
+                    if result is not None:
+                        w.job = None
+                        record(result)
+                        if queue:
+                            w.send(queue.popleft())
+                        else:
+                            w.stop()
+                        continue
+                    record(w.crashed(run_dir))
+                    w.close()
+                    pool.remove(w)
+                    if queue:  # a new worker in place of the dead one
+                        fresh = _Worker(ctx, out)
+                        pool.append(fresh)
+                        fresh.send(queue.popleft())
+            clean = True
+        finally:
+            for w in pool:
+                if clean:
+                    w.stop()
+                w.close(kill=not clean, out=run_dir)
+
+
+# ----------------------------------------------------------------------------- Dask
+
+
+def _connect_dask(scheduler: Any, timeout: float) -> tuple[Any, bool]:
+    """A client of ``scheduler`` (an address, a ``Client`` or a cluster) with at least one
+    worker, and whether it was opened here (to be closed by the caller).
+
+    Raises
+    ------
+    InputError
+        ``distributed`` is not installed, the scheduler does not answer within ``timeout``
+        seconds, or no worker joins it within ``timeout`` seconds.
+    """
+    where = scheduler if isinstance(scheduler, str) else f"Dask scheduler {scheduler!r}"
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InputError(
+            where, "a Dask scheduler needs the 'distributed' package (pip install distributed)"
+        ) from None
+    own = not isinstance(scheduler, Client)
+    if own:
+        try:
+            client = Client(scheduler, timeout=timeout, set_as_default=False)
+        except (OSError, ValueError, TypeError, TimeoutError) as err:
+            raise InputError(
+                where, f"cannot connect to the Dask scheduler within {timeout:g} s: {err}"
+            ) from None
+    else:
+        client = scheduler
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+    except (TimeoutError, OSError):
+        if own:
+            client.close()
+        raise InputError(
+            where,
+            f"no Dask worker joined the scheduler within {timeout:g} s (start one, e.g. "
+            "`dask worker ADDRESS`, or raise --scheduler-timeout)",
+        ) from None
+    return client, own
+
+
 def _run_dask(
     payloads: list[dict[str, Any]],
     out: str,
-    scheduler: Any,
+    client: Any,
     record: Callable[[dict[str, Any]], None],
 ) -> None:
-    from distributed import Client, as_completed
+    """Run the jobs on the cluster of a connected ``client`` (see :func:`_connect_dask`); a
+    job whose worker died (``KilledWorker``) or that failed in Dask itself is recorded as
+    failed and the others go on."""
+    from distributed import as_completed
 
-    client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
-    try:
-        futures = [client.submit(execute_job, p, out, pure=False) for p in payloads]
-        for fut in as_completed(futures):
-            record(fut.result())
-    finally:
-        if client is not scheduler:
-            client.close()
+    futures = {client.submit(execute_job, p, out, pure=False): p for p in payloads}
+    t0 = time.perf_counter()
+    for fut in as_completed(list(futures)):
+        try:
+            result = fut.result()
+        except Exception as err:  # KilledWorker, a lost connection...
+            job = futures[fut]
+            name = type(err).__name__
+            reason = "worker killed" if name == "KilledWorker" else "Dask error"
+            log.error("job %s: %s (%s: %s)", job["label"], reason, name, err)
+            result = _failed(
+                Path(out), job, f"{reason} ({name}: {err})", seconds=time.perf_counter() - t0
+            )
+        record(result)
 
 
 def combine_results(config: RunConfig, out: Path, outcomes: Iterable[JobOutcome]) -> None:
@@ -471,9 +807,7 @@ def combine_results(config: RunConfig, out: Path, outcomes: Iterable[JobOutcome]
                 "error": o.error if o else "",
             }
         )
-    jobs_tmp = out / "jobs.csv.tmp"
-    pd.DataFrame(rows).to_csv(jobs_tmp, index=False)
-    os.replace(jobs_tmp, out / "jobs.csv")
+    write_text(out / "jobs.csv", pd.DataFrame(rows).to_csv(index=False))
     tables = [
         read_table(out / "jobs" / j.job_id / "metrics.parquet")
         for j in config.jobs
@@ -485,9 +819,7 @@ def combine_results(config: RunConfig, out: Path, outcomes: Iterable[JobOutcome]
     save_table(df, out / "metrics")
     per_frame = df[df["frame"] >= 0]
     summary = summary_table(per_frame)
-    tmp = out / "summary.csv.tmp"
-    summary.to_csv(tmp, index=False)
-    os.replace(tmp, out / "summary.csv")
+    write_text(out / "summary.csv", summary.to_csv(index=False))
     plot_metrics(per_frame, out / "plots")
 
 

@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.io.assets import knight_path
+from harness.io.manifest import dumps_json
 
 #: Environment variable with the root of the caches (the references are in ``reference/``).
 CACHE_ENV = "SMEAR_CACHE"
@@ -267,7 +268,7 @@ def _reference(
     write_exr(tmp, img)
     os.replace(tmp, path)
     meta = {"key": key, "seconds": seconds, "spp_used": spp_used, "passes": passes}
-    side.write_text(json.dumps(meta, indent=2) + "\n")
+    side.write_text(dumps_json(meta, indent=2) + "\n")
     return img, info | {
         "cached": False,
         "load_s": 0.0,

@@ -5,6 +5,9 @@ with the paper's method and with the ablation or baseline each figure compares a
 then renders, for each scene, a labelled comparison still (original | ours | the other; the
 second row paints the displacement weights, white +1, black -1), a turntable of the thrown
 object and a short MP4 of the bending capsule.
+
+The output folder is published when everything is written (one folder per scene, see
+:func:`harness.io.atomic.staged_output`): a failed demo leaves an earlier one as it was.
 """
 
 from __future__ import annotations
@@ -44,7 +47,36 @@ def run_demo(
     quality: str = "default",
     denoise: bool = True,
 ) -> str:
-    """Bake (and render) every demo job under ``out``; return a one-line summary."""
+    """Bake (and render) every demo job under ``out``; return a one-line summary.
+
+    The scene folders under ``out`` are replaced only when the whole demo is complete.
+    """
+    from harness.io.atomic import staged_output
+
+    final = Path(out)
+    with staged_output(final, owned=tuple(SHOWCASE), last=()) as stage:
+        summary = _run_demo_into(
+            stage,
+            quick=quick,
+            progress=progress,
+            render=render,
+            quality=quality,
+            denoise=denoise,
+        )
+    return summary.replace("@OUT@", str(final))
+
+
+def _run_demo_into(
+    out: Path,
+    *,
+    quick: bool,
+    progress: bool,
+    render: bool,
+    quality: str,
+    denoise: bool,
+) -> str:
+    """The work of :func:`run_demo`, written into the (staging) folder ``out``; the
+    summary names the folder ``@OUT@``."""
     t0 = time.perf_counter()
     frames = (0, 12) if quick else None
     anims: dict[str, AnimatedMesh] = {}
@@ -63,7 +95,7 @@ def run_demo(
             out, anims, results, quick=quick, progress=progress, quality=quality, denoise=denoise
         )
         summary += f", {n_images} renders"
-    return f"{summary} written to {out} in {time.perf_counter() - t0:.1f} s"
+    return f"{summary} written to @OUT@ in {time.perf_counter() - t0:.1f} s"
 
 
 def _render_demo(

@@ -378,14 +378,31 @@ def make_figure(
 ) -> FigureResult:
     """Render one figure: ``<name>.png`` (labelled grid, with a colorbar under figures that
     paint weights), ``<name>.mp4`` with ``video``, and ``<name>.json`` (what the paper's
-    figure shows, the resolved config, timings)."""
+    figure shows, the resolved config, timings).
+
+    The three files are published together when all are written (``<name>.json`` last; see
+    :func:`harness.io.atomic.staged_output`): a failed figure leaves its earlier files as
+    they were, and the other figures of the folder are kept.
+    """
+    from harness.io.atomic import staged_output
+
+    final = Path(out_dir)
+    owned = (f"{spec.name}.png", f"{spec.name}.mp4", f"{spec.name}.json")
+    with staged_output(final, owned=owned, last=(f"{spec.name}.json",)) as stage:
+        r = _make_figure_into(spec, stage, quick=quick, quality=quality, denoise=denoise)
+    video = final / r.video.name if r.video is not None else None
+    return dataclasses.replace(r, image=final / r.image.name, video=video)
+
+
+def _make_figure_into(
+    spec: FigureSpec, out: Path, *, quick: bool, quality: str, denoise: bool
+) -> FigureResult:
+    """The work of :func:`make_figure`, written into the (staging) folder ``out``."""
     from harness.render.denoise import denoiser_status
     from harness.render.images import grid, stack_below, weight_colorbar, write_png
     from harness.render.video import write_mp4
 
     t0 = time.perf_counter()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     fig = _Figure(spec, quick=quick, quality=quality, denoise=denoise)
     labels = [p.label for p in spec.panels]
     still = fig.render([fig.f])[0]
@@ -445,9 +462,14 @@ def make_figures(
     quality: str = "default",
     denoise: bool = True,
 ) -> list[FigureResult]:
-    """Every figure of ``folder`` (or those named in ``only``) and a contact sheet."""
+    """Every figure of ``folder`` (or those named in ``only``) and a contact sheet.
+
+    Holds the lock of ``out_dir`` (a second run on it is refused) and removes the leftovers
+    of killed runs first; each figure is published when complete (:func:`make_figure`).
+    """
     from tqdm import tqdm
 
+    from harness.io.atomic import atomic_path, check_output_dir, cleanup_leftovers, output_lock
     from harness.render.images import grid, read_image, write_png
 
     specs = [load_figure(p) for p in figure_configs(folder)]
@@ -458,14 +480,18 @@ def make_figures(
                 folder, f"unknown figure(s) {sorted(unknown)} (have: {[s.name for s in specs]})"
             )
         specs = [s for s in specs if s.name in only]
-    results = [
-        make_figure(s, out_dir, quick=quick, quality=quality, denoise=denoise)
-        for s in tqdm(specs, desc="figures", disable=not progress)
-    ]
-    if results:
-        images = [read_image(r.image) for r in results]
-        sheet = grid(images, labels=[f"{r.name}" for r in results], columns=min(3, len(images)))
-        write_png(Path(out_dir) / "contact_sheet.png", sheet)
+    out = check_output_dir(out_dir)
+    with output_lock(out, command="figures"):
+        cleanup_leftovers(out)
+        results = [
+            make_figure(s, out, quick=quick, quality=quality, denoise=denoise)
+            for s in tqdm(specs, desc="figures", disable=not progress)
+        ]
+        if results:
+            images = [read_image(r.image) for r in results]
+            sheet = grid(images, labels=[f"{r.name}" for r in results], columns=min(3, len(images)))
+            with atomic_path(out / "contact_sheet.png") as tmp:
+                write_png(tmp, sheet)
     return results
 
 

@@ -70,6 +70,10 @@ Golden folder::
     <golden_dir>/<case>/<label>.exr       renders (float32, ZIP)
 
 Goldens are (re)written only with ``update_golden=True`` (``smear regress --update-golden``).
+
+Both folders are written atomically (:func:`harness.io.atomic.staged_output`): the report
+folder is published when the report is complete (a run that dies leaves the previous report
+as it was), and each golden case folder when all its files are written.
 """
 
 from __future__ import annotations
@@ -96,7 +100,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.errors import InputError
-from harness.io.manifest import jsonable
+from harness.io.manifest import dumps_json, jsonable
 from harness.styles import StyleSpec, parse_style
 
 log = logging.getLogger(__name__)
@@ -594,15 +598,43 @@ def run_regression(
     InputError
         A bad suite file, or ``update_golden`` where the suite's variant cannot run.
     """
-    from tqdm import tqdm
-
-    from harness.io.manifest import base_manifest, write_json
+    from harness.io.atomic import check_output_dir, staged_output
 
     t0 = time.perf_counter()
     suite = load_suite(suite_path)
     gdir = Path(golden_dir) if golden_dir is not None else suite.golden_dir
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_dir(out_dir)
+    if update_golden:
+        check_output_dir(gdir)
+    with staged_output(
+        out, owned=REPORT_OUTPUTS, last=REPORT_OUTPUTS[1:], command="regress"
+    ) as stage:
+        return _run_regression_into(
+            suite, stage, out, gdir=gdir, update_golden=update_golden, progress=progress, t0=t0
+        )
+
+
+#: The entries of a report folder (the last three mark it complete).
+REPORT_OUTPUTS = ("cases", "summary.json", "manifest.json", "report.html")
+
+
+def _run_regression_into(
+    suite: RegressionSuite,
+    stage: Path,
+    final: Path,
+    *,
+    gdir: Path,
+    update_golden: bool,
+    progress: bool,
+    t0: float,
+) -> RegressionReport:
+    """The work of :func:`run_regression`, written into the staging folder ``stage`` of the
+    report folder ``final``."""
+    from tqdm import tqdm
+
+    from harness.io.manifest import base_manifest, write_json
+
+    out = stage
 
     images_enabled, variant_reason = _init_variant(suite.variant)
     if not images_enabled:
@@ -647,7 +679,7 @@ def run_regression(
     seconds = time.perf_counter() - t0
     report = RegressionReport(
         suite=suite,
-        out_dir=out,
+        out_dir=final,
         golden_dir=gdir,
         update_golden=update_golden,
         cases=tuple(results),
@@ -655,10 +687,10 @@ def run_regression(
         images_enabled=images_enabled,
         images_reason=variant_reason,
         seconds=seconds,
-        html=out / "report.html",
-        summary_json=out / "summary.json",
+        html=final / "report.html",
+        summary_json=final / "summary.json",
     )
-    write_json(report.summary_json, _strict(report.to_dict()))
+    write_json(out / "summary.json", _strict(report.to_dict()))
     manifest = base_manifest("regress")
     manifest.update(
         {
@@ -671,7 +703,7 @@ def run_regression(
         }
     )
     write_json(out / "manifest.json", _strict(manifest))
-    report.html.write_text(_html_report(report), encoding="utf-8")
+    (out / "report.html").write_text(_html_report(report), encoding="utf-8")
     return report
 
 
@@ -885,15 +917,16 @@ def _write_golden(
 ) -> None:
     import shutil
 
-    golden.mkdir(parents=True, exist_ok=True)
-    for old in golden.iterdir():  # only what this module writes
-        if old.is_file() and (old.suffix == ".exr" or old.name in _GOLDEN_FILES):
-            old.unlink()
-    _write_npz(golden / "geometry.npz", geometry)
-    for label, src in images.items():
-        shutil.copyfile(src, golden / f"{label}.exr")
-    data = {"case": case.name, "settings": jsonable(settings), "images": sorted(images)}
-    (golden / "case.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    from harness.io.atomic import staged_output
+
+    # only what this module writes: the old renders and files; published together
+    owned = {*_GOLDEN_FILES, *(p.name for p in golden.glob("*.exr") if p.is_file())}
+    with staged_output(golden, owned=owned, last=("case.json",)) as stage:
+        _write_npz(stage / "geometry.npz", geometry)
+        for label, src in images.items():
+            shutil.copyfile(src, stage / f"{label}.exr")
+        data = {"case": case.name, "settings": jsonable(settings), "images": sorted(images)}
+        (stage / "case.json").write_text(dumps_json(data, indent=2) + "\n", encoding="utf-8")
 
 
 def _read_json(path: Path) -> dict[str, Any] | None:

@@ -38,8 +38,16 @@ Example (``experiments/batch_demo.toml``)::
     spp = 16
 
 Lists inside a style (its ``[weights]`` values and its ``ops`` parameters, not a custom
-function's ``params``) are sweeps: the style expands into the cartesian product of them.
-Unknown keys are errors naming the key and the file.
+function's ``params``) are sweeps: the style expands into the cartesian product of them; an
+empty list is an error (it would make no job).
+
+The whole config is validated when it is read, before any job starts: every value's type,
+range and finiteness (:mod:`harness.validate`), every expanded style, each input (a known
+``builtin:`` name, an existing file, folder or glob, a clip the glTF file has, read without
+its geometry) and every frame index (``frames`` of an input, ``[render] frames``,
+``[baselines] swept.frames``) against the input's frame count where it can be told cheaply
+(built-ins, glTF clips, NPZ headers, mesh sequences). Unknown keys and bad values are errors
+naming the file, the key and the value.
 """
 
 from __future__ import annotations
@@ -55,7 +63,18 @@ from pathlib import Path
 from typing import Any
 
 from harness.errors import InputError, read_toml
+from harness.io.load import BUILTIN_PREFIX
+from harness.render.scene import VALUE_RANGES
 from harness.styles import load_style, parse_style
+from harness.validate import (
+    Where,
+    check_clip,
+    check_frame_range,
+    int_item,
+    parse_frames,
+    show,
+    source_frame_count,
+)
 
 _TOP = {"name", "seed", "inputs", "styles", "baselines", "metrics", "render"}
 _INPUT = {"source", "frames", "clip", "fps", "name"}
@@ -114,27 +133,69 @@ class RunConfig:
 
 
 def _check(where: str, table: Any, allowed: set[str], what: str) -> Mapping[str, Any]:
-    if not isinstance(table, Mapping):
-        raise InputError(where, f"{what} must be a table")
-    for key in table:
-        if key not in allowed:
-            raise InputError(
-                where, f"unknown key {key!r} in {what} (allowed: {', '.join(sorted(allowed))})"
-            )
-    return table
+    return Where(where).check_keys(table, allowed, what)
 
 
 def load_run_config(path: str | os.PathLike[str], *, inputs: list[str] | None = None) -> RunConfig:
-    """Read and expand a run config. ``inputs`` (``--input``) replaces its inputs.
+    """Read, validate and expand a run config. ``inputs`` (``--input``) replaces its inputs.
+
+    The whole config is checked here, before any job runs: every value's type and range
+    (:mod:`harness.validate`), every style, that each input exists (a known ``builtin:``
+    name, an existing file or folder, a clip the glTF file has) and that its frame range and
+    the frames of ``[render]`` and ``[baselines] swept`` lie inside it (counted cheaply,
+    without loading geometry).
 
     Raises
     ------
     InputError
-        Missing file, invalid TOML, unknown keys or bad values, naming the file.
+        Missing file, invalid TOML, unknown keys or bad values, naming the file and the key.
     """
     p = Path(path)
     data = read_toml(p, what="run config")
     return parse_run_config(data, source=str(p), base_dir=str(p.parent), inputs=inputs)
+
+
+def _parse_input(w: Where, t: Any, base_dir: str, what: str) -> tuple[dict[str, Any], int | None]:
+    """One ``[[inputs]]`` table checked; returns the entry and its frame count after
+    ``frames`` (``None`` where it cannot be told without loading the input)."""
+    t = w.check_keys(t, _INPUT, what)
+    if "source" not in t:
+        raise InputError(w.path, f"{what} needs a source")
+    src = w.get_str(t, "source")
+    if not src.startswith(BUILTIN_PREFIX) and not Path(src).is_absolute():
+        src = str((Path(base_dir) / src).resolve())
+    entry: dict[str, Any] = {}
+    frames = None
+    if "frames" in t:
+        frames = parse_frames(t["frames"], w.path, w.key("frames"))
+        entry["frames"] = t["frames"]
+    clip = check_clip(t["clip"], w.path, w.key("clip")) if "clip" in t else None
+    if "clip" in t:
+        entry["clip"] = clip
+    fps = w.get_float(t, "fps", None, gt=0.0)
+    if "fps" in t:
+        entry["fps"] = t["fps"]
+    entry["source"] = src
+    default_name = src[len(BUILTIN_PREFIX) :] if src.startswith(BUILTIN_PREFIX) else Path(src).stem
+    entry["name"] = w.get_str(t, "name", default_name)
+    n = source_frame_count(src, clip=clip, fps=fps, where=w)
+    return entry, check_frame_range(frames, n, w, text=t.get("frames"))
+
+
+def _check_frames_inside(
+    w: Where, key: str, frames: list[int], inputs: list[dict[str, Any]], counts: list[int | None]
+) -> None:
+    """Refuse frames past the end of an input (frame counts known at load time)."""
+    for entry, n in zip(inputs, counts, strict=True):
+        if n is None:
+            continue
+        for j, f in enumerate(frames):
+            if f >= n:
+                raise InputError(
+                    w.path,
+                    f"{w.key(key)}[{j}] = {f} is past the end of input {entry['name']!r} "
+                    f"({n} frames: 0 to {n - 1})",
+                )
 
 
 def parse_run_config(
@@ -144,90 +205,99 @@ def parse_run_config(
     base_dir: str = ".",
     inputs: list[str] | None = None,
 ) -> RunConfig:
-    """Validate and expand a run table into jobs (see the module notes)."""
+    """Validate and expand a run table into jobs (see the module notes and
+    :func:`load_run_config`); an empty sweep, like every other bad value, is an error."""
     where = source
-    _check(where, data, _TOP, "the run config")
-    name = data.get("name", Path(source).stem)
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InputError(where, f"seed must be a non-negative integer, got {seed!r}")
+    top = Where(source)
+    top.check_keys(data, _TOP, "the run config")
+    name = top.get_str(data, "name", Path(source).stem)
+    seed = top.get_int(data, "seed", 0, ge=0)
     # inputs
     if inputs:
-        input_tables = [
-            {"source": str(Path(i).resolve()) if not i.startswith("builtin:") else i}
+        input_tables: list[Any] = [
+            {"source": str(Path(i).resolve()) if not i.startswith(BUILTIN_PREFIX) else i}
             for i in inputs
         ]
+        what = "inputs[{i}] (--input)"
     else:
-        input_tables = data.get("inputs", [])
-        if not isinstance(input_tables, list) or not input_tables:
+        raw_inputs = data.get("inputs", [])
+        if isinstance(raw_inputs, list) and not raw_inputs:
             raise InputError(where, "the run config needs at least one [[inputs]] table")
+        input_tables = top.get_list(data, "inputs", None, [])
+        what = "inputs[{i}]"
     resolved_inputs = []
+    counts: list[int | None] = []
     for i, t in enumerate(input_tables):
-        _check(where, t, _INPUT, f"inputs[{i}]")
-        if "source" not in t:
-            raise InputError(where, f"inputs[{i}] needs a source")
-        src = str(t["source"])
-        if not src.startswith("builtin:") and not Path(src).is_absolute():
-            src = str((Path(base_dir) / src).resolve())
-        entry = {k: t[k] for k in ("frames", "clip", "fps") if k in t}
-        entry["source"] = src
-        entry["name"] = str(
-            t.get("name", Path(src).stem if not src.startswith("builtin:") else src[8:])
-        )
-        if entry.get("clip") is not None and src.startswith("builtin:"):
-            raise InputError(where, f"inputs[{i}]: built-in inputs have no clips")
+        label = what.format(i=i)
+        entry, n = _parse_input(Where(source, label), t, base_dir, label)
         resolved_inputs.append(entry)
+        counts.append(n)
     # styles
-    style_tables = list(data.get("styles", []))
-    if not isinstance(style_tables, list):
-        raise InputError(where, "styles must be an array of tables ([[styles]])")
+    style_tables = list(top.get_list(data, "styles", None, [], nonempty=False))
     baselines = _check(where, data.get("baselines", {}), _BASELINES, "[baselines]")
-    if baselines.get("naive"):
+    bw = Where(source, "[baselines] ")
+    if bw.get_bool(baselines, "naive", False):
         style_tables.append(BASELINE_STYLES["naive"])
-    if baselines.get("ablations"):
+    if bw.get_bool(baselines, "ablations", False):
         style_tables += [BASELINE_STYLES["no_bone_axis"], BASELINE_STYLES["no_collinearity"]]
     if not style_tables:
         style_tables = [{"name": "ours"}]
     styles: list[dict[str, Any]] = []
     for i, t in enumerate(style_tables):
         _check(where, t, _STYLE, f"styles[{i}]")
+        sw = Where(source, f"styles[{i}]")
         if "file" in t:
             if set(t) - {"file", "name"}:
                 raise InputError(
                     where, f"styles[{i}]: a style file cannot be combined with weights/ops"
                 )
-            spec = load_style(Path(base_dir) / t["file"])
+            spec = load_style(Path(base_dir) / sw.get_str(t, "file"))
             table = {
-                "name": t.get("name", spec.name),
+                "name": sw.get_str(t, "name", spec.name),
                 **{k: v for k, v in spec.raw.items() if k != "name"},
             }
             sdir = spec.base_dir
         else:
             table = dict(t)
+            sw.get_str(t, "name", None)
             sdir = base_dir
-        for variant in _expand_sweeps(table):
+        for variant in _expand_sweeps(table, where=sw):
             # validate each expanded style now, so a typo fails before any job runs
             parse_style(variant, source=f"{where} (styles[{i}])", base_dir=sdir)
             styles.append({"table": variant, "base_dir": sdir})
     names = [s["table"].get("name", "style") for s in styles]
     # metrics, render, swept
     metrics = dict(_check(where, data.get("metrics", {}), _METRICS, "[metrics]"))
-    metrics.setdefault("enabled", True)
-    metrics.setdefault("intersections", True)
-    metrics.setdefault("every", 1)
-    if not isinstance(metrics["every"], int) or metrics["every"] < 1:
-        raise InputError(where, "[metrics] every must be a positive integer")
+    mw = Where(source, "[metrics] ")
+    metrics["enabled"] = mw.get_bool(metrics, "enabled", True)
+    metrics["intersections"] = mw.get_bool(metrics, "intersections", True)
+    metrics["every"] = mw.get_int(metrics, "every", 1, ge=1)
     render = data.get("render")
     if render is not None:
         render = dict(_check(where, render, _RENDER, "[render]"))
-        if not render.get("enabled", True):
+        rw = Where(source, "[render] ")
+        enabled = rw.get_bool(render, "enabled", True)
+        for key in ("width", "height", "spp"):
+            if key in render:
+                render[key] = rw.get_int(render, key, **VALUE_RANGES[("render", key)])
+        if "weights" in render:
+            render["weights"] = rw.get_bool(render, "weights")
+        if "frames" in render:
+            render["frames"] = rw.get_list(render, "frames", int_item(source, ge=0))
+            _check_frames_inside(rw, "frames", render["frames"], resolved_inputs, counts)
+        if not enabled:
             render = None
     swept = baselines.get("swept")
     if swept is not None:
         swept = dict(_check(where, swept, _SWEPT, "[baselines] swept"))
-        if not isinstance(swept.get("frames", []), list) or not swept.get("frames"):
+        sv = Where(source, "[baselines] swept.")
+        if "frames" not in swept:
             raise InputError(where, "[baselines] swept needs frames = [list of frames]")
-        swept.setdefault("grid_res", 128)
+        swept["frames"] = sv.get_list(swept, "frames", int_item(source, ge=0))
+        _check_frames_inside(sv, "frames", swept["frames"], resolved_inputs, counts)
+        swept["grid_res"] = sv.get_int(swept, "grid_res", 128, ge=2, le=1024)
+        if "steps" in swept:
+            swept["steps"] = sv.get_int(swept, "steps", ge=1, le=10000)
     jobs: list[Job] = []
     for inp in resolved_inputs:
         for style, label in zip(styles, _unique(names), strict=True):
@@ -288,17 +358,33 @@ def _unique(names: list[str]) -> list[str]:
     return out
 
 
-def _expand_sweeps(table: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """Cartesian product over list-valued keys of ``weights`` and of each op (not params)."""
+def _expand_sweeps(table: Mapping[str, Any], *, where: Where) -> list[dict[str, Any]]:
+    """Cartesian product over list-valued keys of ``weights`` and of each op (not params).
+
+    Raises
+    ------
+    InputError
+        For an empty list (a sweep over no values would make no job).
+    """
     slots: list[tuple[tuple[Any, ...], list[Any]]] = []
-    for key, value in dict(table.get("weights", {})).items():
+    weights = table.get("weights", {})
+    ops = table.get("ops", [])
+    for key, value in weights.items() if isinstance(weights, Mapping) else ():
         if isinstance(value, list):
             slots.append((("weights", key), value))
-    for i, op in enumerate(table.get("ops", [])):
+    for i, op in enumerate(ops if isinstance(ops, list) else ()):
         if isinstance(op, Mapping):
             for key, value in op.items():
                 if key != "params" and isinstance(value, list):
                     slots.append((("ops", i, key), value))
+    for path, values in slots:
+        if not values:
+            key = f"weights.{path[1]}" if path[0] == "weights" else f"ops[{path[1]}].{path[2]}"
+            raise InputError(
+                where.path,
+                f"{where.key(key)} is an empty sweep, got {show(values)} (a list is a sweep, "
+                "one job per value: give at least one value)",
+            )
     if not slots:
         return [copy.deepcopy(dict(table))]
     out = []

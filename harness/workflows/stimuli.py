@@ -155,7 +155,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.errors import InputError, read_toml
-from harness.io.manifest import base_manifest, write_json
+from harness.io.manifest import base_manifest, dumps_json, write_json
+from harness.validate import (
+    Where,
+    as_float,
+    as_int,
+    check_clip,
+    check_frame_range,
+    fail,
+    parse_frames,
+    source_frame_count,
+)
 from harness.workflows.batch import JobOutcome, job_done, run_payloads
 
 log = logging.getLogger(__name__)
@@ -164,6 +174,11 @@ FACTORS = ("style", "intensity", "animation", "camera", "stepped")
 FIT_MODES = ("loop", "hold", "strict")
 SCHEMES = ("full", "subset")
 ORDERS = ("latin", "shuffle")
+#: Upper bounds of the design's counts (a typo must not make a run that never ends).
+MAX_PARTICIPANTS = 100_000
+MAX_REPETITIONS = 1_000
+MAX_VIDEO_FPS = 1_000.0
+MAX_DURATION_S = 3_600.0
 #: Hex digits of a blinded id (40 bits: collisions are checked, and practically never occur).
 BLIND_ID_LENGTH = 10
 #: The seed stages, in the order they are spawned from the design seed.
@@ -314,18 +329,7 @@ class StudyDesign:
 
 
 def _check(where: str, table: Any, allowed: set[str], what: str) -> Mapping[str, Any]:
-    if not isinstance(table, Mapping):
-        raise InputError(where, f"{what} must be a table")
-    for key in table:
-        if key not in allowed:
-            raise InputError(
-                where, f"unknown key {key!r} in {what} (allowed: {', '.join(sorted(allowed))})"
-            )
-    return table
-
-
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
+    return Where(where).check_keys(table, allowed, what)
 
 
 def _is_num(v: Any) -> bool:
@@ -356,25 +360,18 @@ def load_design(path: str | os.PathLike[str]) -> StudyDesign:
 def parse_design(data: Mapping[str, Any], *, source: str, base_dir: str = ".") -> StudyDesign:
     """Validate a design table (from TOML) and resolve its conditions (module notes)."""
     where = source
-    _check(where, data, _TOP, "the design")
-    name = data.get("name", Path(source).stem)
-    if not isinstance(name, str) or not name:
-        raise InputError(where, "name must be a non-empty string")
-    seed = data.get("seed", 0)
-    if not _is_int(seed) or seed < 0:
-        raise InputError(where, f"seed must be a non-negative integer, got {seed!r}")
+    top = Where(source)
+    top.check_keys(data, _TOP, "the design")
+    name = top.get_str(data, "name", Path(source).stem)
+    seed = top.get_int(data, "seed", 0, ge=0)
     if "participants" not in data:
         raise InputError(where, "participants is required (the number of participants)")
-    participants = data["participants"]
-    if not _is_int(participants) or participants < 1:
-        raise InputError(where, f"participants must be a positive integer, got {participants!r}")
-    repetitions = data.get("repetitions", 1)
-    if not _is_int(repetitions) or repetitions < 1:
-        raise InputError(where, f"repetitions must be a positive integer, got {repetitions!r}")
+    participants = top.get_int(data, "participants", ge=1, le=MAX_PARTICIPANTS)
+    repetitions = top.get_int(data, "repetitions", 1, ge=1, le=MAX_REPETITIONS)
     video = _parse_video(where, data.get("video", {}))
     scene = _parse_scene(where, data.get("scene", {}))
     styles = _parse_styles(where, data.get("styles", {}), base_dir)
-    animations = _parse_animations(where, data.get("animations", {}), base_dir)
+    animations = _parse_animations(where, data.get("animations", {}), base_dir, video)
     cameras = _parse_cameras(where, data.get("cameras", {}), scene["camera"])
     factors = _parse_factors(where, data.get("factors", []), styles, animations, cameras)
     presentation, levels_list = _parse_presentation(
@@ -426,35 +423,27 @@ def parse_design(data: Mapping[str, Any], *, source: str, base_dir: str = ".") -
 
 
 def _parse_video(where: str, table: Any) -> VideoSpec:
-    t = dict(_check(where, table, set(_VIDEO_DEFAULTS), "[video]"))
-    v = _VIDEO_DEFAULTS | t
-    for key in ("width", "height"):
-        if not _is_int(v[key]) or v[key] < 2 or v[key] % 2:
-            raise InputError(
-                where, f"[video] {key} must be an even integer >= 2 (yuv420p), got {v[key]!r}"
-            )
-    if not _is_int(v["spp"]) or v["spp"] < 1:
-        raise InputError(where, f"[video] spp must be a positive integer, got {v['spp']!r}")
-    for key in ("fps", "duration"):
-        if not _is_num(v[key]) or v[key] <= 0:
-            raise InputError(where, f"[video] {key} must be a positive number, got {v[key]!r}")
-    if not _is_num(v["crf"]) or not 0 <= v["crf"] <= 51:
-        raise InputError(where, f"[video] crf must be a number in [0, 51], got {v['crf']!r}")
+    from harness.render.scene import VALUE_RANGES
     from harness.render.video import X264_PRESETS
 
-    if v["preset"] not in X264_PRESETS:
-        raise InputError(where, f"[video] preset must be one of {', '.join(X264_PRESETS)}")
-    if v["fit"] not in FIT_MODES:
-        raise InputError(where, f"[video] fit must be one of {', '.join(FIT_MODES)}")
+    t = dict(_check(where, table, set(_VIDEO_DEFAULTS), "[video]"))
+    w = Where(where, "[video] ")
+    size = {}
+    for key in ("width", "height"):
+        size[key] = w.get_int(t, key, _VIDEO_DEFAULTS[key], ge=2, le=16384)
+        if size[key] % 2:
+            raise fail(where, w.key(key), "an even integer in [2, 16384] (yuv420p)", t[key])
     spec = VideoSpec(
-        width=v["width"],
-        height=v["height"],
-        fps=float(v["fps"]),
-        duration=float(v["duration"]),
-        crf=float(v["crf"]),
-        spp=v["spp"],
-        preset=v["preset"],
-        fit=v["fit"],
+        width=size["width"],
+        height=size["height"],
+        fps=float(w.get_float(t, "fps", _VIDEO_DEFAULTS["fps"], gt=0.0, le=MAX_VIDEO_FPS)),
+        duration=float(
+            w.get_float(t, "duration", _VIDEO_DEFAULTS["duration"], gt=0.0, le=MAX_DURATION_S)
+        ),
+        crf=float(w.get_float(t, "crf", _VIDEO_DEFAULTS["crf"], ge=0.0, le=51.0)),
+        spp=w.get_int(t, "spp", _VIDEO_DEFAULTS["spp"], **VALUE_RANGES[("render", "spp")]),
+        preset=w.get_choice(t, "preset", X264_PRESETS, _VIDEO_DEFAULTS["preset"]),
+        fit=w.get_choice(t, "fit", FIT_MODES, _VIDEO_DEFAULTS["fit"]),
     )
     if spec.n_frames < 1:
         raise InputError(where, "[video] round(fps * duration) must be at least 1 frame")
@@ -497,7 +486,7 @@ def _parse_styles(where: str, table: Any, base_dir: str) -> dict[str, dict[str, 
         if "file" in t:
             if set(t) - {"file"}:
                 raise InputError(where, f"{what}: a style file cannot be combined with other keys")
-            spec = load_style(Path(base_dir) / str(t["file"]))
+            spec = load_style(Path(base_dir) / Where(where, f"{what} ").get_str(t, "file"))
             style = {k: v for k, v in spec.raw.items() if k != "name"}
             sdir = spec.base_dir
         else:
@@ -511,8 +500,13 @@ def _parse_styles(where: str, table: Any, base_dir: str) -> dict[str, dict[str, 
     return out
 
 
-def _parse_animations(where: str, table: Any, base_dir: str) -> dict[str, dict[str, Any]]:
-    from harness.io.load import BUILTIN_PREFIX, parse_frame_range
+def _parse_animations(
+    where: str, table: Any, base_dir: str, video: VideoSpec
+) -> dict[str, dict[str, Any]]:
+    """The ``[animations.NAME]`` tables, each checked at load time: the source exists (a
+    known built-in, an existing file), the glTF clip exists, ``frames`` lies inside the
+    clip sampled at the video's fps, and with ``fit = "strict"`` the clip is long enough."""
+    from harness.io.load import BUILTIN_PREFIX
     from harness.procedural import BUILTINS
 
     if not isinstance(table, Mapping):
@@ -521,20 +515,13 @@ def _parse_animations(where: str, table: Any, base_dir: str) -> dict[str, dict[s
     for aname, t in table.items():
         what = f"[animations.{aname}]"
         _check(where, t, _ANIMATION_KEYS, what)
+        w = Where(where, f"{what} ")
         src = t.get("source")
         if not isinstance(src, str) or not src:
             raise InputError(where, f"{what} needs source = 'builtin:NAME' or a file")
-        clip = t.get("clip")
-        if clip is not None and not (isinstance(clip, str) or _is_int(clip)):
-            raise InputError(where, f"{what} clip must be a name or an index")
+        clip = check_clip(t["clip"], where, w.key("clip")) if "clip" in t else None
         frames = t.get("frames")
-        if frames is not None:
-            if not isinstance(frames, str):
-                raise InputError(where, f"{what} frames must be a string 'A:B'")
-            try:
-                parse_frame_range(frames)
-            except ValueError as err:
-                raise InputError(where, f"{what} frames: {err}") from None
+        span = parse_frames(frames, where, w.key("frames")) if "frames" in t else None
         if src.startswith(BUILTIN_PREFIX):
             if src[len(BUILTIN_PREFIX) :] not in BUILTINS:
                 raise InputError(
@@ -548,6 +535,14 @@ def _parse_animations(where: str, table: Any, base_dir: str) -> dict[str, dict[s
             if not p.exists() and not any(c in src for c in "*?["):
                 raise InputError(where, f"{what} source: {p} not found")
             path = str(p)
+        n = source_frame_count(path, clip=clip, fps=video.fps, where=w)
+        kept = check_frame_range(span, n, w, text=frames)
+        if kept is not None and video.fit == "strict" and kept < video.n_frames:
+            raise InputError(
+                where,
+                f"{what} has {kept} frames at {video.fps:g} fps, the videos need "
+                f'{video.n_frames} ([video] fit = "strict"; "loop" or "hold" extend it)',
+            )
         table_out = {"source": src, "clip": clip, "frames": frames}
         out[str(aname)] = {"table": table_out, "path": path}
     return out
@@ -563,9 +558,10 @@ def _parse_cameras(where: str, table: Any, base: Mapping[str, Any]) -> dict[str,
     for cname, t in table.items():
         what = f"[cameras.{cname}]"
         _check(where, t, keys, what)
+        w = Where(where, f"{what} ")
         for k in ("azimuth", "elevation", "fov", "margin"):
-            if k in t and not _is_num(t[k]):
-                raise InputError(where, f"{what} {k} must be a number, got {t[k]!r}")
+            if k in t:
+                w.get_float(t, k)
         values = {k: float(v) if _is_num(v) else v for k, v in t.items()}
         try:
             spec = SceneSpec().replace(camera={**base, **values})
@@ -629,32 +625,21 @@ def _check_level(where: str, what: str, fname: str, level: Any, tables: Mapping[
             )
         return level
     if fname == "intensity":
-        if not _is_num(level) or level < 0:
-            raise InputError(where, f"{what}: intensity must be a number >= 0, got {level!r}")
-        return float(level)
-    if not _is_int(level) or level < 1:  # stepped
-        raise InputError(where, f"{what}: stepped must be an integer >= 1, got {level!r}")
-    return level
+        return as_float(level, where, f"{what}: intensity", ge=0.0)
+    return as_int(level, where, f"{what}: stepped", ge=1)
 
 
 def _parse_presentation(
     where: str, table: Any, factors: Sequence[Factor], repetitions: int
 ) -> tuple[Presentation, list[dict[str, Any]]]:
     t = _check(where, table, _PRESENTATION_KEYS, "[presentation]")
-    scheme = t.get("scheme", "full")
-    if scheme not in SCHEMES:
-        raise InputError(where, f"[presentation] scheme must be one of {', '.join(SCHEMES)}")
-    order = t.get("order", "latin")
-    if order not in ORDERS:
-        raise InputError(where, f"[presentation] order must be one of {', '.join(ORDERS)}")
-    no_repeat = t.get("no_repeat", False)
-    if not isinstance(no_repeat, bool):
-        raise InputError(where, "[presentation] no_repeat must be true or false")
+    w = Where(where, "[presentation] ")
+    scheme = w.get_choice(t, "scheme", SCHEMES, "full")
+    order = w.get_choice(t, "order", ORDERS, "latin")
+    no_repeat = w.get_bool(t, "no_repeat", False)
     if no_repeat and order != "shuffle":
         raise InputError(where, "[presentation] no_repeat applies to order = 'shuffle' only")
-    max_tries = t.get("max_tries", 100)
-    if not _is_int(max_tries) or max_tries < 1:
-        raise InputError(where, "[presentation] max_tries must be a positive integer")
+    max_tries = w.get_int(t, "max_tries", 100, ge=1, le=1_000_000)
     by_name = {f.name: f for f in factors}
     if scheme == "full":
         if "conditions" in t:
@@ -1095,6 +1080,7 @@ def generate_stimuli(
     *,
     workers: int = 1,
     scheduler: Any = None,
+    scheduler_timeout: float = 60.0,
     force: bool = False,
     progress: bool = False,
     quality: str | None = None,
@@ -1115,6 +1101,8 @@ def generate_stimuli(
         Local worker processes (0: in this process); ignored with ``scheduler``.
     scheduler : str or distributed.Client, optional
         Dask scheduler address or client.
+    scheduler_timeout : float
+        Seconds to wait for the Dask scheduler and a first worker.
     force : bool
         Render every stimulus again.
     progress : bool
@@ -1127,13 +1115,50 @@ def generate_stimuli(
     Raises
     ------
     InputError
-        A bad design (nothing is rendered then).
+        A bad design (nothing is rendered then), a study folder that cannot be written or
+        is in use by another run (its lock).
     """
+    from harness.io.atomic import check_output_dir, cleanup_leftovers, output_lock
+
     t0 = time.perf_counter()
     design = load_design(design_path)
     orders = participant_orders(design)  # before rendering: bad orders fail fast
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_dir(out_dir)
+    with output_lock(out, command="stimuli"):
+        cleanup_leftovers(out)
+        out.mkdir(parents=True, exist_ok=True)
+        return _generate_locked(
+            design_path,
+            design,
+            orders,
+            out,
+            t0=t0,
+            workers=workers,
+            scheduler=scheduler,
+            scheduler_timeout=scheduler_timeout,
+            force=force,
+            progress=progress,
+            quality=quality,
+            denoise=denoise,
+        )
+
+
+def _generate_locked(
+    design_path: str | os.PathLike[str],
+    design: StudyDesign,
+    orders: list[list[Trial]],
+    out: Path,
+    *,
+    t0: float,
+    workers: int,
+    scheduler: Any,
+    scheduler_timeout: float,
+    force: bool,
+    progress: bool,
+    quality: str | None,
+    denoise: bool | None,
+) -> StimuliResult:
+    """The work of :func:`generate_stimuli`, holding the lock of ``out``."""
     payloads = stimulus_payloads(design, quality=quality, denoise=denoise)
     t_jobs = time.perf_counter()
     outcomes = run_payloads(
@@ -1141,6 +1166,7 @@ def generate_stimuli(
         out,
         workers=workers,
         scheduler=scheduler,
+        scheduler_timeout=scheduler_timeout,
         force=force,
         progress=progress,
         name=design.name,
@@ -1149,7 +1175,7 @@ def generate_stimuli(
     rows, variants = _collect(design, payloads, out)
     _write_text(out / "manifest.csv", _csv_text(rows))
     _write_orders(out / "orders", orders, design)
-    _write_text(out / "design.json", json.dumps(design.resolved, indent=2) + "\n")
+    _write_text(out / "design.json", dumps_json(design.resolved, indent=2) + "\n")
     manifest = base_manifest("stimuli")
     stages = seed_stages(design.seed)
     design_file = Path(design_path)
@@ -1288,16 +1314,20 @@ def _csv_text(rows: list[dict[str, Any]]) -> str:
 
 
 def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    from harness.io.atomic import write_text
+
+    write_text(path, text)
 
 
 def _link_or_copy(src: Path, dest: Path) -> None:
+    """Hard-link ``src`` as ``dest``, or copy it (atomically: never a half copy)."""
     try:
         os.link(src, dest)
     except OSError:
-        shutil.copyfile(src, dest)
+        from harness.io.atomic import atomic_path
+
+        with atomic_path(dest) as tmp:
+            shutil.copyfile(src, tmp)
 
 
 def _sha256(path: Path) -> str:
