@@ -2,10 +2,22 @@
 
 Implements Basset, Bénard, Barla, "Interactive Art-Directable Smear Frame Stylization"
 (J.FIG 2023): displacement weights (Sec. 2.1, Eqs. 1-4) and elongated in-betweens
-(Sec. 2.2, Eqs. 5-8). No file I/O, printing or renderer imports here.
+(Sec. 2.2, Eqs. 5-8), plus the other two smear effects, multiples and motion lines, from
+the same offsets and trajectories (:mod:`smear.effects`). No file I/O, printing or
+renderer imports here.
 """
 
 from smear.animation import AnimatedMesh, AnimationError, Skeleton, SkinWeights
+from smear.effects import (
+    EffectError,
+    Effects,
+    Lines,
+    LinesResult,
+    Multiples,
+    MultiplesResult,
+    motion_lines,
+    multiples,
+)
 from smear.noise import worley_f1
 from smear.pipeline import (
     SmearResult,
@@ -48,8 +60,14 @@ __all__ = [
     "AnimationError",
     "Clamp",
     "Custom",
+    "EffectError",
+    "Effects",
     "Identity",
     "Lengths",
+    "Lines",
+    "LinesResult",
+    "Multiples",
+    "MultiplesResult",
     "Noise",
     "Painted",
     "Scale",
@@ -68,6 +86,8 @@ __all__ = [
     "catmull_rom_basis",
     "compute_weights",
     "displacement_weights",
+    "motion_lines",
+    "multiples",
     "naive_weights",
     "secant_planes",
     "smear_animation",

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smear.animation import AnimatedMesh
+from smear.effects import Effects, LinesResult, MultiplesResult, apply_effects
 from smear.stylize import Style, StyleContext, stylize
 from smear.trajectory import stretch
 from smear.velocity import VELOCITY_METHODS, VelocityMethod
@@ -81,6 +82,8 @@ class SmearResult(NamedTuple):
         Stylized displacement per output frame (Eq. 5).
     frames : (T,) int64 array
         Input frame each output frame starts from (stepped timing holds frames).
+    multiples, lines : MultiplesResult or LinesResult or None
+        The other smear effects (:mod:`smear.effects`), when the effects ask for them.
     """
 
     positions: FloatArray
@@ -88,6 +91,8 @@ class SmearResult(NamedTuple):
     delta_bar: FloatArray
     beta: FloatArray
     frames: IntArray
+    multiples: MultiplesResult | None = None
+    lines: LinesResult | None = None
 
 
 def compute_weights(anim: AnimatedMesh, options: WeightOptions | None = None) -> Weights:
@@ -135,6 +140,7 @@ def smear_animation(
     weights: WeightOptions | None = None,
     style: Style | None = None,
     precomputed: Weights | None = None,
+    effects: Effects | None = None,
 ) -> SmearResult:
     """Smear frames of an animated mesh: weights (Sec. 2.1), style and stretch (Sec. 2.2).
 
@@ -146,6 +152,8 @@ def smear_animation(
         Defaults to the identity (``beta = delta_bar``).
     precomputed : Weights, optional
         Reuse weights computed earlier (the pre-process), e.g. to try several styles.
+    effects : Effects, optional
+        Elongation on or off, multiples and motion lines (default: elongation only).
 
     Returns
     -------
@@ -161,13 +169,22 @@ def smear_animation(
         attributes=anim.attributes,
     )
     styled = stylize(style or Style(), ctx)
-    positions = stretch_frames(anim.X, styled.beta, styled.frames)
+    eff = effects or Effects()
+    if eff.elongate:
+        positions = stretch_frames(anim.X, styled.beta, styled.frames)
+    else:
+        positions = np.array(anim.X[styled.frames], dtype=np.float64)
+    mult, lines = (
+        apply_effects(anim.X, anim.F, styled.beta, styled.frames, eff) if eff.any else (None, None)
+    )
     return SmearResult(
         positions=positions,
         delta_hat=w.delta_hat,
         delta_bar=w.delta_bar,
         beta=styled.beta,
         frames=styled.frames,
+        multiples=mult,
+        lines=lines,
     )
 
 

@@ -16,6 +16,8 @@ continued motion; times beyond ``[-1, T]`` are clamped there.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -245,3 +247,115 @@ def _five_key_weights(beta: FloatArray, basis: FloatArray, out: FloatArray) -> N
     basis[4] *= basis[1]  # beta |beta|
     np.multiply(basis[2], basis[1], out=basis[5])  # beta^3
     np.matmul(FIVE_KEY_MATRIX, basis, out=out)
+
+
+def stretch_scaled(
+    X: FloatArray,
+    g: FloatArray,
+    scales: FloatArray,
+    *,
+    frames: IntArray | None = None,
+    block: int = 8192,
+) -> FloatArray:
+    """Several stretched copies at once: ``Q(i, f, a_k g_i(f))`` for ``k = 1..K`` (Eq. 6).
+
+    Within the five-frame window of :func:`stretch` the stretched position is a cubic
+    polynomial in the offset: ``Q(f, beta) = D0 + beta D1 + beta^2 D2 + beta^3 D3``, with
+    ``beta^2`` and ``beta^3`` taken with the signs of :data:`FIVE_KEY_MATRIX` (the terms in
+    ``|beta|``). For an offset ``a g`` with ``a >= 0`` every term scales by a power of
+    ``a``: the ``D`` vectors of ``g`` are built once per frame and each copy is one Horner
+    evaluation ``D0 + a (D1 + a (D2 + a D3))``, where :func:`stretch` would rebuild the
+    weights for each copy. Vertices whose offset reaches a frame or more go through
+    :func:`trajectory_points` (exact).
+
+    Parameters
+    ----------
+    X : (T,n,3) float64 array
+    g : (S,n) float64 array
+        Base offsets, in frames.
+    scales : (K,) or (K,S,n) float64 array, values >= 0
+        Factor of each copy (per copy, or per copy, frame and vertex).
+    frames : (S,) int64 array, optional
+        Start frame of each row of ``g`` (default ``arange(T)``).
+    block : int
+        Vertices processed together (any value gives the same result).
+
+    Returns
+    -------
+    (S,K,n,3) float64 array
+        Equal to ``stretch(X, a_k g)`` up to rounding.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    T, n, _ = X.shape
+    if T < 2:
+        raise ValueError(f"stretch needs at least 2 frames, got {T}")
+    g = np.asarray(g, dtype=np.float64)
+    f_all = np.arange(T, dtype=np.int64) if frames is None else np.asarray(frames, np.int64)
+    S = f_all.size
+    if g.shape != (S, n):
+        raise ValueError(f"g must have shape ({S},{n}), got {g.shape}")
+    a = np.asarray(scales, dtype=np.float64)
+    K = a.shape[0] if a.ndim else 0
+    if a.ndim not in (1, 3) or (a.ndim == 3 and a.shape != (K, S, n)):
+        raise ValueError(f"scales must be (K,) or (K,{S},{n}), got {a.shape}")
+    if not (np.isfinite(g).all() and np.isfinite(a).all()) or (a < 0).any():
+        raise ValueError("offsets must be finite and scales finite and >= 0")
+    if S and (f_all.min() < 0 or f_all.max() >= T):
+        raise ValueError(f"frames must lie in [0, {T})")
+    out = np.empty((S, K, n, 3), dtype=np.float64)
+    flat = X.reshape(T, 3 * n)
+    oflat = out.reshape(S, K, 3 * n)
+    ends = {
+        int(f): np.stack([_phantom_frame(X, k).reshape(-1) for k in range(f - 2, f + 3)])
+        for f in np.unique(f_all)
+        if not 2 <= f <= T - 3
+    }
+    A = FIVE_KEY_MATRIX
+    bs = max(1, min(block, n))
+    coef = np.empty((6, 3 * bs))
+    D = np.empty((4, 3 * bs))
+    gb = np.empty((3, 3 * bs))  # g, |g|, g|g| per column
+    acc = np.empty(3 * bs)
+    for v0 in range(0, n, bs):
+        v1 = min(n, v0 + bs)
+        cols = slice(3 * v0, 3 * v1)
+        m = 3 * (v1 - v0)
+        for r, f in enumerate(f_all):
+            keys = ends[int(f)][:, cols] if int(f) in ends else flat[f - 2 : f + 3, cols]
+            np.matmul(A.T, keys, out=coef[:, :m])  # (6, m): key combination of each term
+            gv = gb[0, :m].reshape(-1, 3)
+            for c in range(3):
+                gv[:, c] = g[r, v0:v1]
+            np.abs(gb[0, :m], out=gb[1, :m])
+            np.multiply(gb[0, :m], gb[1, :m], out=gb[2, :m])  # g|g|
+            # D0 + a D1 + a^2 D2 + a^3 D3 (columns: 1, b, b^2, |b|^3, b|b|, b^3)
+            np.copyto(D[0, :m], coef[0, :m])
+            np.multiply(coef[1, :m], gb[0, :m], out=D[1, :m])
+            np.multiply(gb[0, :m], gb[0, :m], out=acc[:m])  # g^2
+            np.multiply(coef[2, :m], acc[:m], out=D[2, :m])
+            D[2, :m] += coef[4, :m] * gb[2, :m]
+            acc[:m] *= gb[0, :m]  # g^3
+            np.multiply(coef[5, :m], acc[:m], out=D[3, :m])
+            np.multiply(gb[1, :m], gb[1, :m], out=acc[:m])
+            acc[:m] *= gb[1, :m]  # |g|^3
+            D[3, :m] += coef[3, :m] * acc[:m]
+            for k in range(K):
+                if a.ndim == 1:
+                    ak: Any = a[k]
+                else:
+                    ak = np.repeat(a[k, r, v0:v1], 3)
+                o = oflat[r, k, cols]
+                np.multiply(D[3, :m], ak, out=o)
+                o += D[2, :m]
+                o *= ak
+                o += D[1, :m]
+                o *= ak
+                o += D[0, :m]
+    for r, f in enumerate(f_all):
+        for k in range(K):
+            ak = a[k] if a.ndim == 1 else a[k, r]
+            beta = ak * g[r]
+            far = np.flatnonzero(np.abs(beta) >= 1.0)
+            if far.size:
+                out[r, k, far] = trajectory_points(X, f + beta[far], far)
+    return out
