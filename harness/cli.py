@@ -283,6 +283,11 @@ def bake(
         f"baked {anim.n_frames} frames x {anim.n_vertices} vertices ({spec.name}) into "
         f"{result.out_dir}: load {t['load']:.2f} s, weights {t['weights']:.2f} s, "
         f"stylize+stretch {t['stylize_stretch']:.2f} s, write {t['write']:.2f} s"
+        + "".join(
+            f", {k} {t[k] + t.get('write_' + k, 0.0):.2f} s"
+            for k in ("multiples", "lines")
+            if k in t
+        )
     )
 
 
@@ -297,6 +302,36 @@ def _resolution(value: str | None) -> tuple[int, int] | None:
     if not all(1 <= n <= 16384 for n in size):
         raise click.BadParameter(f"resolution must be in [1, 16384] pixels, got {value!r}")
     return size
+
+
+_EFFECT_NAMES = ("multiples", "lines")
+
+
+def _effects_option(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
+    """``--effects none|all|multiples,lines``: the bake's effects to draw."""
+    v = value.strip().lower()
+    if v == "all":
+        return _EFFECT_NAMES
+    if v == "none":
+        return ()
+    names = tuple(x.strip() for x in v.split(",") if x.strip())
+    bad = [x for x in names if x not in _EFFECT_NAMES]
+    if bad or not names:
+        raise click.BadParameter(
+            f"must be none, all or a comma-separated list of {', '.join(_EFFECT_NAMES)}, "
+            f"got {value!r}"
+        )
+    return names
+
+
+def _effects_flag(command: Any) -> Any:
+    return click.option(
+        "--effects",
+        default="all",
+        show_default=True,
+        callback=_effects_option,
+        help="Effects of the bake to draw: none, all, or multiples,lines.",
+    )(command)
 
 
 def _look_options(command: Any) -> Any:
@@ -344,6 +379,7 @@ def _apply_look(
 @click.option("--camera", type=click.Choice(["fixed", "follow"]), help="Camera path.")
 @click.option("--original", is_flag=True, help="Render a bake's input animation.")
 @click.option("--clip", help="glTF clip, when rendering an input file.")
+@_effects_flag
 @click.option("--variant", help="Force a Mitsuba variant (cuda_ad_rgb, llvm_ad_rgb, scalar_rgb).")
 @click.option("--no-video", is_flag=True, help="Skip MP4/GIF.")
 def render(
@@ -367,8 +403,10 @@ def render(
     no_video: bool,
     quality: str | None,
     no_denoise: bool,
+    effects: tuple[str, ...],
 ) -> None:
-    """Render a bake folder, an input animation or a mesh sequence with Mitsuba 3."""
+    """Render a bake folder, an input animation or a mesh sequence with Mitsuba 3, with
+    the multiples and motion lines the bake holds."""
     from harness.render.job import open_source, run_render
     from harness.render.scene import load_scene
     from harness.render.variant import VariantError
@@ -394,7 +432,7 @@ def render(
         mat["colormap"] = colormap
     cam = {"path": camera} if camera else {}
     scene = scene.replace(render=render_changes, material=mat, camera=cam)
-    src = open_source(source, original=original, clip=_clip_option(clip))
+    src = open_source(source, original=original, clip=_clip_option(clip), effects=effects)
     try:
         manifest = run_render(
             src,
@@ -439,6 +477,7 @@ def render(
 @click.option("--spp", type=click.IntRange(min=1), help="Samples per pixel.")
 @click.option("--res", "resolution", help="N or WxH pixels per panel.")
 @click.option("--clip", help="glTF clip for sources that are input files.")
+@_effects_flag
 @click.option("--variant", help="Force a Mitsuba variant.")
 def compare(
     sources: tuple[str, ...],
@@ -454,9 +493,12 @@ def compare(
     variant: str | None,
     quality: str | None,
     no_denoise: bool,
+    effects: tuple[str, ...],
 ) -> None:
-    """Render several bakes or inputs at one frame side by side, labelled, as one image."""
+    """Render several bakes or inputs at one frame side by side, labelled, as one image
+    (with the multiples and motion lines each bake holds)."""
     from harness.render.compare import Panel, check_grid_path, comparison_grid, write_grid
+    from harness.render.effects import effect_frames
     from harness.render.job import open_source
     from harness.render.scene import load_scene
 
@@ -474,13 +516,23 @@ def compare(
     scene = scene.replace(render=changes)
     panels = []
     for src_path, name in zip(sources, names, strict=True):
-        src = open_source(src_path, clip=_clip_option(clip))
+        src = open_source(src_path, clip=_clip_option(clip), effects=effects)
         S = src.positions.shape[0]
         f = S // 2 if frame is None else frame
         if not 0 <= f < S:
             raise InputError(src.label, f"frame {f} outside [0, {S})")
         w = src.delta[f] if (weights and src.delta is not None) else None
-        panels.append(Panel(name, src.positions[f], src.faces, weights=w, anim=src.anim))
+        fx = effect_frames(src.multiples, src.lines, [f])
+        panels.append(
+            Panel(
+                name,
+                src.positions[f],
+                src.faces,
+                weights=w,
+                anim=src.anim,
+                effects=fx[0] if fx else None,
+            )
+        )
     img = comparison_grid(panels, spec=scene, columns=columns, variant=variant)
     write_grid(out_file, img)
     click.echo(f"compared {len(panels)} panels into {out_file} ({img.shape[1]}x{img.shape[0]})")

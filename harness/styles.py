@@ -88,6 +88,17 @@ from smear import (
     StyleError,
     WeightOptions,
 )
+from smear.effects import (
+    DIRECTIONS,
+    FALLOFFS,
+    MAX_COPIES,
+    MAX_LINE_COUNT,
+    MAX_LINE_SAMPLES,
+    EffectError,
+    Effects,
+    Lines,
+    Multiples,
+)
 from smear.pipeline import WEIGHT_METHODS
 from smear.velocity import VELOCITY_METHODS
 
@@ -110,7 +121,23 @@ _OP_KEYS: dict[str, set[str]] = {
     "painted": {"file", "attribute", "column"},
     "stepped": {"every", "offset"},
     "custom": {"function", "params"},
+    # the other two smear effects: they read the final beta and do not change it
+    "multiples": {"copies", "span", "direction", "falloff", "threshold", "function", "params"},
+    "lines": {
+        "count",
+        "length",
+        "threshold",
+        "width",
+        "taper",
+        "seed",
+        "samples",
+        "min_speed",
+        "function",
+        "params",
+    },
 }
+#: Operations that are effects drawn from beta rather than changes of beta.
+EFFECT_OPS = ("multiples", "lines")
 
 
 @dataclass(frozen=True)
@@ -125,16 +152,25 @@ class StyleSpec:
     base_dir: str = "."
     source: str = "<default>"
     raw: Mapping[str, Any] = field(default_factory=dict)
+    elongate: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved style, as written into manifests."""
         w = self.weights
-        return {
+        out: dict[str, Any] = {
             "name": self.name,
             "source": self.source,
             "weights": {k: getattr(w, k) for k in sorted(_WEIGHT_KEYS)},
             "ops": [dict(op) for op in self.ops],
         }
+        if not self.elongate:  # only when off, so that existing job ids do not change
+            out["elongate"] = False
+        return out
+
+    @property
+    def effects(self) -> tuple[str, ...]:
+        """The effects this style draws besides elongation (``multiples``, ``lines``)."""
+        return tuple(op["op"] for op in self.ops if op["op"] in EFFECT_OPS)
 
 
 def default_style_spec(weights: WeightOptions | None = None) -> StyleSpec:
@@ -209,6 +245,8 @@ def _op_args(source: str, i: int, op: Any) -> dict[str, Any]:
             "attribute": w.get_str(op, "attribute", None),
             "column": w.get_int(op, "column", None, ge=0),
         }
+    if kind in EFFECT_OPS:
+        return _effect_args(w, kind, op)
     # custom
     if "function" not in op:
         raise w.error("function = 'module:function' is required")
@@ -216,6 +254,37 @@ def _op_args(source: str, i: int, op: Any) -> dict[str, Any]:
         "function": w.get_str(op, "function"),
         "params": dict(w.get_table(op, "params", {})),
     }
+
+
+def _effect_args(w: Where, kind: str, op: Mapping[str, Any]) -> dict[str, Any]:
+    """Keys of a ``multiples`` or ``lines`` op (defaults of :mod:`smear.effects`)."""
+    if kind == "multiples":
+        d: Any = Multiples()
+        out: dict[str, Any] = {
+            "copies": w.get_int(op, "copies", d.copies, ge=1, le=MAX_COPIES),
+            "span": w.get_float(op, "span", d.span, gt=0.0, le=1000.0),
+            "direction": w.get_choice(op, "direction", DIRECTIONS, d.direction),
+            "falloff": w.get_choice(op, "falloff", FALLOFFS, d.falloff),
+            "threshold": w.get_float(op, "threshold", d.threshold, ge=0.0),
+        }
+    else:
+        d = Lines()
+        out = {
+            "count": w.get_int(op, "count", d.count, ge=1, le=MAX_LINE_COUNT),
+            "length": w.get_float(op, "length", d.length, gt=0.0, le=1000.0),
+            "threshold": w.get_float(op, "threshold", d.threshold, ge=0.0),
+            "width": w.get_float(op, "width", d.width, gt=0.0, le=1.0),
+            "taper": w.get_float(op, "taper", d.taper, ge=0.0, le=1.0),
+            "seed": w.get_int(op, "seed", d.seed, ge=0),
+            "samples": w.get_int(op, "samples", d.samples, ge=2, le=MAX_LINE_SAMPLES),
+            "min_speed": w.get_float(op, "min_speed", d.min_speed, ge=0.0, le=1.0),
+        }
+    if "function" in op:
+        out["function"] = w.get_str(op, "function")
+        out["params"] = dict(w.get_table(op, "params", {}))
+    elif "params" in op:
+        raise w.error("params needs function = 'module:function'")
+    return out
 
 
 def parse_style(data: Mapping[str, Any], *, source: str, base_dir: str = ".") -> StyleSpec:
@@ -230,7 +299,7 @@ def parse_style(data: Mapping[str, Any], *, source: str, base_dir: str = ".") ->
     InputError
         Naming ``source`` and the unknown key, operation or bad value.
     """
-    data = Where(source).check_keys(data, {"name", "weights", "ops"}, "the style")
+    data = Where(source).check_keys(data, {"name", "weights", "ops", "elongate"}, "the style")
     weights_table = data.get("weights", {})
     if not isinstance(weights_table, Mapping):
         raise InputError(source, f"[weights] must be a table, got {show(weights_table)}")
@@ -247,13 +316,17 @@ def parse_style(data: Mapping[str, Any], *, source: str, base_dir: str = ".") ->
             painted = Path(base_dir) / args["file"]
             if not painted.is_file():
                 raise InputError(painted, "painted weights file not found")
-        if op["op"] == "custom":
+        if op["op"] == "custom" or (op["op"] in EFFECT_OPS and "function" in args):
             try:
                 module_name, _ = _split_function_ref(args["function"])
                 if module_name.endswith(".py"):
                     plugin_file(module_name, base_dir)
             except StyleError as err:
-                raise InputError(source, f"ops[{i}] (custom): {err}") from None
+                raise InputError(source, f"ops[{i}] ({op['op']}): {err}") from None
+    seen_effects = [op["op"] for op in resolved_ops if op["op"] in EFFECT_OPS]
+    for kind in EFFECT_OPS:
+        if seen_effects.count(kind) > 1:
+            raise InputError(source, f"at most one {kind} op per style")
     name = data.get("name", Path(source).stem if source != "<default>" else "identity")
     name = as_str(name, source, "name")
     spec = StyleSpec(
@@ -263,10 +336,11 @@ def parse_style(data: Mapping[str, Any], *, source: str, base_dir: str = ".") ->
         base_dir=base_dir,
         source=source,
         raw=dict(data),
+        elongate=Where(source).get_bool(data, "elongate", True),
     )
     # Build once without a mesh to surface bad parameters now rather than mid-run.
     for i, op in enumerate(spec.ops):
-        if op["op"] not in ("painted", "custom"):
+        if op["op"] not in ("painted", "custom", *EFFECT_OPS):
             _make_op(spec, i, op, None)
     return spec
 
@@ -285,11 +359,43 @@ def load_style(path: str | os.PathLike[str]) -> StyleSpec:
 
 
 def build_style(spec: StyleSpec, anim: AnimatedMesh | None = None) -> Style:
-    """The :class:`smear.Style` of a spec, resolving painted weights against ``anim``."""
+    """The :class:`smear.Style` of a spec, resolving painted weights against ``anim``
+    (effect ops are left to :func:`build_effects`)."""
     return Style(
-        operations=tuple(_make_op(spec, i, op, anim) for i, op in enumerate(spec.ops)),
+        operations=tuple(
+            _make_op(spec, i, op, anim)
+            for i, op in enumerate(spec.ops)
+            if op["op"] not in EFFECT_OPS
+        ),
         name=spec.name,
     )
+
+
+def build_effects(spec: StyleSpec) -> Effects:
+    """The :class:`smear.Effects` of a spec: elongation on or off, multiples, lines, and
+    their custom offset functions (plug-ins called as ``function(beta, ctx, **params)``)."""
+    kw: dict[str, Any] = {"elongate": spec.elongate}
+    for i, op in enumerate(spec.ops):
+        kind = op["op"]
+        if kind not in EFFECT_OPS:
+            continue
+        args = _op_args(spec.source, i, op)
+        where = f"ops[{i}] ({kind})"
+        fn_ref = args.pop("function", None)
+        params = args.pop("params", {})
+        try:
+            kw[kind] = (Multiples if kind == "multiples" else Lines)(**args)
+        except EffectError as err:
+            raise InputError(spec.source, f"{where}: {err}") from None
+        if fn_ref is not None:
+            try:
+                func, label = _load_function(spec, fn_ref)
+                _check_params(func, fn_ref, params)
+            except StyleError as err:
+                raise InputError(spec.source, f"{where}: {err}") from None
+            custom = Custom(func=func, params=params, name=f"{label!r} ({spec.source}, {where})")
+            kw[f"{kind}_offset"] = custom.apply
+    return Effects(**kw)
 
 
 def _make_op(spec: StyleSpec, i: int, op: Mapping[str, Any], anim: AnimatedMesh | None) -> Any:

@@ -49,7 +49,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -537,7 +537,9 @@ def motion_lines(
     )
 
 
-OffsetFunction = Callable[[FloatArray], FloatArray]
+#: ``offset(beta, ctx) -> offsets``: ``beta`` ``(S,n)`` and the style's context (a
+#: :class:`smear.StyleContext`, or None), a finite ``(S,n)`` array back.
+OffsetFunction = Callable[[FloatArray, Any], FloatArray]
 
 
 @dataclass(frozen=True)
@@ -551,8 +553,8 @@ class Effects:
         and the effects start from it.
     multiples, lines : Multiples or Lines, optional
     multiples_offset, lines_offset : callable, optional
-        Replace the offset an effect reads (``beta`` by default): called with ``beta``
-        ``(S,n)``, must return a finite ``(S,n)`` array (e.g. a custom plug-in).
+        Replace the offset an effect reads (``beta`` by default): called as
+        ``offset(beta, ctx)`` (see :data:`OffsetFunction`), e.g. a custom plug-in.
     """
 
     elongate: bool = True
@@ -567,10 +569,10 @@ class Effects:
         return self.multiples is not None or self.lines is not None
 
 
-def _offsets(fn: OffsetFunction | None, beta: FloatArray, what: str) -> FloatArray:
+def _offsets(fn: OffsetFunction | None, beta: FloatArray, ctx: Any, what: str) -> FloatArray:
     if fn is None:
         return beta
-    out = fn(beta.copy())
+    out = fn(beta.copy(), ctx)
     arr = np.asarray(out, dtype=np.float64) if isinstance(out, np.ndarray) else None
     _check(
         arr is not None and arr.shape == beta.shape,
@@ -583,15 +585,25 @@ def _offsets(fn: OffsetFunction | None, beta: FloatArray, what: str) -> FloatArr
 
 
 def apply_effects(
-    X: FloatArray, F: IntArray, beta: FloatArray, frames: IntArray, effects: Effects
+    X: FloatArray,
+    F: IntArray,
+    beta: FloatArray,
+    frames: IntArray,
+    effects: Effects,
+    *,
+    ctx: Any = None,
 ) -> tuple[MultiplesResult | None, LinesResult | None]:
-    """The multiples and lines of a style's ``beta`` (``None`` for an effect not drawn)."""
+    """The multiples and lines of a style's ``beta`` (``None`` for an effect not drawn).
+
+    Both start from the shown surface (``start = beta`` when ``effects.elongate``) and
+    read ``beta``, or what their offset function makes of it (given ``ctx``).
+    """
     start = beta if effects.elongate else None
     mult = lines = None
     if effects.multiples is not None:
-        off = _offsets(effects.multiples_offset, beta, "multiples")
+        off = _offsets(effects.multiples_offset, beta, ctx, "multiples")
         mult = multiples(X, off, frames, effects.multiples, start=start)
     if effects.lines is not None:
-        off = _offsets(effects.lines_offset, beta, "lines")
+        off = _offsets(effects.lines_offset, beta, ctx, "lines")
         lines = motion_lines(X, F, off, frames, effects.lines, start=start)
     return mult, lines

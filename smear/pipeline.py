@@ -175,7 +175,9 @@ def smear_animation(
     else:
         positions = np.array(anim.X[styled.frames], dtype=np.float64)
     mult, lines = (
-        apply_effects(anim.X, anim.F, styled.beta, styled.frames, eff) if eff.any else (None, None)
+        apply_effects(anim.X, anim.F, styled.beta, styled.frames, eff, ctx=ctx)
+        if eff.any
+        else (None, None)
     )
     return SmearResult(
         positions=positions,

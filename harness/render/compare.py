@@ -21,6 +21,7 @@ from harness.io.atomic import (
     output_error,
 )
 from harness.render.colors import weight_colors
+from harness.render.effects import EffectsFrame, attach_effects, effect_points
 from harness.render.images import grid
 from harness.render.mitsuba_backend import MitsubaRenderer
 from harness.render.pipeline import build_parts
@@ -37,19 +38,24 @@ class Panel:
     F: NDArray[np.int64]
     weights: NDArray[np.float64] | None = None
     anim: AnimatedMesh | None = None
+    effects: EffectsFrame | None = None
 
 
 def render_panels(
     panels: Sequence[Panel], *, spec: SceneSpec, variant: str | None = None
 ) -> list[NDArray[np.float32]]:
-    """Render each panel with one shared camera; panels with weights are painted with them."""
+    """Render each panel with one shared camera; panels with weights are painted with them,
+    panels with effects (multiples, motion lines) get them drawn, and framed."""
     if not panels:
         raise ValueError("a comparison needs at least one panel")
     from harness.render.checks import check_render_geometry
 
     for p in panels:
         check_render_geometry(p.label, p.V, p.F)
-    everything = np.concatenate([np.asarray(p.V, dtype=np.float64) for p in panels])
+    everything = np.concatenate(
+        [np.asarray(p.V, dtype=np.float64) for p in panels]
+        + [effect_points(p.effects) for p in panels if p.effects is not None]
+    )
     cam = camera_path(everything[None], spec.camera, aspect=spec.render.width / spec.render.height)[
         0
     ]
@@ -61,12 +67,13 @@ def render_panels(
         r = MitsubaRenderer(
             spec=s, parts=parts, extent=everything, variant=variant, vertex_colors=colored
         )
+        attach_effects(r, s, [p.effects] if p.effects is not None else None, painted=colored)
         r.set_positions(p.V)
         if colored:
             assert p.weights is not None
             r.set_colors(weight_colors(p.weights, colormap=s.material.colormap))
         r.set_camera(cam)
-        images.append(r.render())
+        images.append(r.render(effects=p.effects))
     if not images:  # pragma: no cover
         raise ValueError("nothing rendered")
     return images

@@ -25,11 +25,13 @@ from numpy.typing import NDArray
 
 from harness.errors import InputError
 from harness.io.atomic import staged_output
+from harness.io.effects_npz import LINES_FILE, MULTIPLES_FILE, read_lines, read_multiples
 from harness.io.load import load_animation
 from harness.io.manifest import base_manifest, write_json
+from harness.render.effects import effect_frames
 from harness.render.pipeline import ExrWriter, render_frames, write_images, write_videos
 from harness.render.scene import SceneSpec
-from smear import AnimatedMesh, compute_weights
+from smear import AnimatedMesh, LinesResult, MultiplesResult, compute_weights
 
 
 @dataclass
@@ -43,14 +45,27 @@ class RenderSource:
     delta: NDArray[np.float64] | None = None
     beta: NDArray[np.float64] | None = None
     anim: AnimatedMesh | None = None
+    multiples: MultiplesResult | None = None
+    lines: LinesResult | None = None
+
+    @property
+    def effects(self) -> tuple[str, ...]:
+        """The effects this source holds besides elongation."""
+        return tuple(name for name in ("multiples", "lines") if getattr(self, name) is not None)
 
 
 def open_source(
-    source: str | Path, *, original: bool = False, clip: str | int | None = None
+    source: str | Path,
+    *,
+    original: bool = False,
+    clip: str | int | None = None,
+    effects: tuple[str, ...] = ("multiples", "lines"),
 ) -> RenderSource:
     """A bake folder (``smear.npz`` + ``manifest.json``) or any input of
     :func:`harness.io.load.load_animation`. With ``original``, a bake folder renders its input
-    animation instead of the smeared one."""
+    animation instead of the smeared one. ``effects`` says which of the bake's
+    ``multiples.npz`` and ``lines.npz`` are read (checked by :mod:`harness.io.effects_npz`).
+    """
     p = Path(source)
     npz = p / "smear.npz"
     if p.is_dir() and npz.is_file():
@@ -77,6 +92,12 @@ def open_source(
             if anim is None:
                 raise InputError(p, f"the bake's input {src!r} is not available to render")
             return RenderSource(anim.X, anim.F, anim.fps, f"{src} (original)", anim=anim)
+        T, n = arrays["positions"].shape[:2]
+        mult = lines = None
+        if "multiples" in effects and (p / MULTIPLES_FILE).is_file():
+            mult = read_multiples(p / MULTIPLES_FILE, n_frames=T, n_vertices=n)
+        if "lines" in effects and (p / LINES_FILE).is_file():
+            lines = read_lines(p / LINES_FILE, n_frames=T)
         return RenderSource(
             positions=arrays["positions"],
             faces=arrays["faces"],
@@ -85,6 +106,8 @@ def open_source(
             delta=arrays.get("weights"),
             beta=arrays.get("beta"),
             anim=anim,
+            multiples=mult,
+            lines=lines,
         )
     anim = load_animation(source, clip=clip)
     return RenderSource(anim.X, anim.F, anim.fps, anim.source, anim=anim)
@@ -218,6 +241,7 @@ def _render_into(
             progress=progress,
             turntable=turntable,
             on_frame=(exrs := ExrWriter(out / "turntable", stem="view")),
+            effects=effect_frames(src.multiples, src.lines, [f]),
         )
         files += exrs.files + write_images(res, out / "turntable", stem="view", exr=False)
         if video and turntable > 1:
@@ -233,6 +257,7 @@ def _render_into(
             variant=variant,
             progress=progress,
             on_frame=(exrs := ExrWriter(out / "frames", stem="frame")),
+            effects=effect_frames(src.multiples, src.lines, idx),
         )
         files += exrs.files + write_images(res, out / "frames", stem="frame", exr=False)
         if video and idx.size > 1:
@@ -242,6 +267,7 @@ def _render_into(
     manifest.update(
         {
             "source": src.label,
+            "effects": list(src.effects),
             **res.render_info(),
             "scene": scene.to_dict(),
             **what,

@@ -111,6 +111,7 @@ class FrameTiming:
     aux: float = 0.0
     denoise: float = 0.0
     flat: float = 0.0
+    effects: float = 0.0
 
 
 @dataclass
@@ -252,6 +253,8 @@ class MitsubaRenderer:
                 {"type": "aov", "aovs": "albedo:albedo,normal:sh_normal"}
             )
         self.last: FrameBuffers | None = None
+        self._camera_params: list[Any] = []
+        self.effects_pass: Any = None
         self.setup_seconds = time.perf_counter() - t0
 
     # ------------------------------------------------------------------ building
@@ -495,6 +498,22 @@ class MitsubaRenderer:
 
     # ------------------------------------------------------------------ per frame
 
+    def add_camera_params(self, params: list[Any]) -> None:
+        """Parameters of other scenes (effect layers) whose camera follows this one's."""
+        self._camera_params.extend(params)
+
+    def key_direction(self) -> FloatArray:
+        """Unit vector from the subject's center toward the key light (or the first light,
+        or straight up without lights)."""
+        names = [lt[0] for lt in self._lights]
+        if names:
+            i = names.index("key") if "key" in names else 0
+            d = np.asarray(self._light_centers[i], dtype=np.float64) - self.center
+            n = float(np.linalg.norm(d))
+            if n > 0:
+                return np.asarray(d / n, dtype=np.float64)
+        return np.asarray(self._up, dtype=np.float64)
+
     def _param_sets(self) -> list[Any]:
         return [self.params] + ([self._flat_params] if self._flat_scene is not None else [])
 
@@ -534,16 +553,18 @@ class MitsubaRenderer:
             origin=list(pose.origin), target=list(pose.target), up=list(pose.up)
         )
         x_fov = _x_fov(pose.fov, self.spec.render.width, self.spec.render.height)
-        for params in self._param_sets():
+        for params in self._param_sets() + self._camera_params:
             params["sensor.to_world"] = to_world
             params["sensor.x_fov"] = x_fov
         self._set_rig(pose)
 
-    def render(self, *, frame: int = 0) -> NDArray[np.float32]:
+    def render(self, *, frame: int = 0, effects: Any = None) -> NDArray[np.float32]:
         """Render with the current state: ``(H,W,4)`` float32 linear RGBA, as shown.
 
         ``frame`` changes the seed when ``render.seed_policy`` is ``"frame"``. The buffers
-        (raw beauty, denoiser guides) are kept in :attr:`last`.
+        (raw beauty, denoiser guides) are kept in :attr:`last`. ``effects`` (an
+        :class:`harness.render.effects.EffectsFrame`) is drawn over the frame by
+        :attr:`effects_pass` (multiples and motion lines).
         """
         mi = self.mi
         r = self.spec.render
@@ -592,6 +613,10 @@ class MitsubaRenderer:
             shown[..., :3] *= 1.0 - 0.85 * ring[..., None]
             shown[..., 3:4] = np.maximum(shown[..., 3:4], cover)
             timing.flat = time.perf_counter() - t4
+        if effects is not None and self.effects_pass is not None:
+            t5 = time.perf_counter()
+            shown = self.effects_pass.apply(shown, effects, seed=seed, spp=int(r.aux_spp))
+            timing.effects = time.perf_counter() - t5
         self.last = FrameBuffers(shown=shown, raw=raw, albedo=albedo, normal=normal)
         self.timings.append(timing)
         return shown

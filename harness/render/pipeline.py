@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from harness.io.atomic import atomic_path
 from harness.render.colors import weight_colors
+from harness.render.effects import attach_effects, extent_with_effects
 from harness.render.mitsuba_backend import (
     FrameBuffers,
     MitsubaRenderer,
@@ -128,6 +129,7 @@ def render_frames(
     progress: bool = False,
     turntable: int | None = None,
     on_frame: Callable[[int, FrameBuffers], None] | None = None,
+    effects: Sequence[Any] | None = None,
 ) -> RenderResult:
     """Render every frame of ``positions`` ``(S,n,3)`` (or a turntable of its first frame).
 
@@ -147,6 +149,9 @@ def render_frames(
     on_frame : callable, optional
         Called as ``on_frame(k, buffers)`` after each image (e.g. to write an EXR with the
         raw beauty and the denoiser's guides as layers, without keeping them all).
+    effects : list of harness.render.effects.EffectsFrame, optional
+        Multiples and motion lines of each frame (one per frame of ``positions``), drawn
+        over it (:mod:`harness.render.effects`); the camera frames them too.
     """
     from harness.render.checks import check_render_geometry
 
@@ -159,18 +164,23 @@ def render_frames(
         raise ValueError(f"material mode {mode!r} needs per-vertex weights")
     parts = build_parts(F, n, spec, anim=anim)
     aspect = spec.render.width / spec.render.height
+    fx_list = list(effects) if effects else None
+    if fx_list is not None and len(fx_list) != S:
+        raise ValueError(f"{len(fx_list)} effect frames for {S} frames")
+    E = extent_with_effects(P, fx_list)
     if turntable:
-        extent = P[0]
-        cams = turntable_cameras(P[0], spec.camera, turntable, aspect=aspect)
+        extent = E[0]
+        cams = turntable_cameras(E[0], spec.camera, turntable, aspect=aspect)
         frames = [0] * turntable
     else:
-        extent = P
-        cams = camera_path(P, spec.camera, aspect=aspect)
+        extent = E
+        cams = camera_path(E, spec.camera, aspect=aspect)
         frames = list(range(S))
     t0 = time.perf_counter()
     r = MitsubaRenderer(
         spec=spec, parts=parts, extent=extent, variant=variant, vertex_colors=colored
     )
+    attach_effects(r, spec, fx_list, painted=colored)
     result = RenderResult(
         variant=r.choice.variant,
         variant_reason=r.choice.reason,
@@ -197,7 +207,7 @@ def render_frames(
                 r.set_colors(weight_colors(np.asarray(weights)[f], colormap=spec.material.colormap))
             last = f
         r.set_camera(cam)
-        result.images.append(r.render(frame=k))
+        result.images.append(r.render(frame=k, effects=fx_list[f] if fx_list else None))
         if on_frame is not None:
             assert r.last is not None
             on_frame(k, r.last)
@@ -209,6 +219,7 @@ def render_frames(
         "render_only": [tm.render for tm in r.timings],
         "aux": [tm.aux for tm in r.timings],
         "denoise": [tm.denoise for tm in r.timings],
+        **({"effects": [tm.effects for tm in r.timings]} if r.effects_pass is not None else {}),
         "total": time.perf_counter() - t0,
     }
     return result

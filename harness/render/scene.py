@@ -42,6 +42,11 @@ Example (every key optional; these are the studio defaults)::
     unlit_weights = true    # painted values shown exactly (flat, not shaded): +1 is 255
                             # and -1 is 0 in the PNG; the backdrop stays lit
 
+    [effects]               # how multiples and motion lines are drawn (smear.effects)
+    ghost_color = [0.78, 0.78, 0.8]   # ghost copies (display values), lit from the key
+    line_color = [0.03, 0.03, 0.035]  # ink of the motion lines
+    lines_shading = "unlit" # "unlit" (flat ink) or "lit" (shaded like the ghosts)
+
     [render]
     width = 512
     height = 512
@@ -135,6 +140,13 @@ class MaterialSpec:
 
 
 @dataclass(frozen=True)
+class EffectsLook:
+    ghost_color: tuple[float, float, float] = (0.78, 0.78, 0.8)
+    line_color: tuple[float, float, float] = (0.03, 0.03, 0.035)
+    lines_shading: Literal["unlit", "lit"] = "unlit"
+
+
+@dataclass(frozen=True)
 class RenderSettings:
     width: int = 512
     height: int = 512
@@ -163,6 +175,7 @@ class SceneSpec:
     ground: GroundSpec = field(default_factory=GroundSpec)
     material: MaterialSpec = field(default_factory=MaterialSpec)
     render: RenderSettings = field(default_factory=RenderSettings)
+    effects: EffectsLook = field(default_factory=EffectsLook)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -182,8 +195,10 @@ _SECTIONS = {
     "ground": GroundSpec,
     "material": MaterialSpec,
     "render": RenderSettings,
+    "effects": EffectsLook,
 }
 _CHOICES = {
+    ("effects", "lines_shading"): ("unlit", "lit"),
     ("camera", "path"): ("fixed", "follow", "orbit"),
     ("camera", "up"): ("y", "z"),
     ("material", "mode"): ("clay", "gltf", "weights", "beta"),

@@ -8,6 +8,11 @@ Output folder layout::
       smear.npz                   positions (T,n,3) stretched, faces (m,3), weights (T,n)
                                   delta_bar, beta (T,n), plus delta_hat (T,n), frames (T,)
                                   source frame of each output frame, times (T,), fps
+      multiples.npz               ghost copies (styles with a ``multiples`` op): positions
+                                  (T,K,n,3), opacity (T,K,n), times (T,K,n), faces
+      lines.npz                   motion lines (styles with a ``lines`` op): points, width,
+                                  opacity, line_offsets, frame_offsets, seeds
+                                  (:mod:`harness.io.effects_npz`)
       manifest.json               resolved options and style, input checksum, versions,
                                   git commit, timings
 
@@ -22,7 +27,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,11 +35,13 @@ import numpy as np
 from tqdm import tqdm
 
 from harness.io.atomic import staged_output
+from harness.io.effects_npz import LINES_FILE, MULTIPLES_FILE, lines_arrays, multiples_arrays
 from harness.io.load import source_checksum
 from harness.io.manifest import base_manifest, write_json
 from harness.io.ply import write_ply
-from harness.styles import StyleSpec, build_style, default_style_spec
-from smear import AnimatedMesh, SmearResult, compute_weights, smear_animation
+from harness.styles import StyleSpec, build_effects, build_style, default_style_spec
+from smear import AnimatedMesh, SmearResult, StyleContext, compute_weights, smear_animation
+from smear.effects import apply_effects
 
 
 @dataclass(frozen=True)
@@ -106,7 +113,7 @@ def bake(
 
 
 #: The entries of a bake folder (replaced by a re-bake; anything else there is kept).
-BAKE_OUTPUTS = ("frames", "smear.npz", "manifest.json")
+BAKE_OUTPUTS = ("frames", "smear.npz", "multiples.npz", "lines.npz", "manifest.json")
 
 
 def _bake_into(
@@ -129,10 +136,37 @@ def _bake_into(
     weights = compute_weights(anim, spec.weights)
     timings["weights"] = time.perf_counter() - t0
     t0 = time.perf_counter()
+    effects = build_effects(spec)
     res = smear_animation(
-        anim, weights=spec.weights, style=build_style(spec, anim), precomputed=weights
+        anim,
+        weights=spec.weights,
+        style=build_style(spec, anim),
+        precomputed=weights,
+        effects=replace(effects, multiples=None, lines=None),
     )
     timings["stylize_stretch"] = time.perf_counter() - t0
+    multiples_res = lines_res = None
+    if effects.multiples is not None or effects.lines is not None:
+        ctx = StyleContext(
+            delta_bar=res.delta_bar,
+            X=anim.X,
+            fps=anim.fps,
+            velocity=spec.weights.velocity,
+            attributes=anim.attributes,
+        )
+        if effects.multiples is not None:
+            t0 = time.perf_counter()
+            multiples_res, _ = apply_effects(
+                anim.X, anim.F, res.beta, res.frames, replace(effects, lines=None), ctx=ctx
+            )
+            timings["multiples"] = time.perf_counter() - t0
+        if effects.lines is not None:
+            t0 = time.perf_counter()
+            _, lines_res = apply_effects(
+                anim.X, anim.F, res.beta, res.frames, replace(effects, multiples=None), ctx=ctx
+            )
+            timings["lines"] = time.perf_counter() - t0
+        res = res._replace(multiples=multiples_res, lines=lines_res)
 
     t0 = time.perf_counter()
     delta_out = res.delta_bar[res.frames]
@@ -170,6 +204,35 @@ def _bake_into(
         )
     files.append("smear.npz")
     timings["write"] = time.perf_counter() - t0
+    effect_stats: dict[str, Any] = {}
+    for name, arrays in (
+        (MULTIPLES_FILE, multiples_arrays(multiples_res, anim.F) if multiples_res else None),
+        (LINES_FILE, lines_arrays(lines_res) if lines_res else None),
+    ):
+        if arrays is None:
+            continue
+        t0 = time.perf_counter()
+        with open(out / name, "wb") as fh:
+            np.savez(fh, allow_pickle=False, **arrays)
+        files.append(name)
+        timings[f"write_{name.split('.')[0]}"] = time.perf_counter() - t0
+    if multiples_res is not None:
+        op = multiples_res.opacity
+        effect_stats["multiples"] = {
+            "copies": int(op.shape[1]),
+            "copies_drawn": int((op > 0).any(axis=2).sum()),
+            "max_opacity": float(op.max()) if op.size else 0.0,
+        }
+    if lines_res is not None:
+        seg = np.linalg.norm(np.diff(lines_res.points, axis=0), axis=1)
+        inner = np.ones(seg.size, dtype=bool)
+        inner[lines_res.line_offsets[1:-1] - 1] = False  # no segment across two lines
+        effect_stats["lines"] = {
+            "seeds": int(lines_res.seed_faces.size),
+            "lines": int(lines_res.line_offsets.size - 1),
+            "points": int(lines_res.points.shape[0]),
+            "total_length": float(seg[inner].sum()) if seg.size else 0.0,
+        }
 
     manifest = base_manifest("bake")
     manifest.update(
@@ -186,6 +249,7 @@ def _bake_into(
                 "first_time": float(anim.times[0]),
             },
             "style": spec.to_dict(),
+            "effects": {"elongate": spec.elongate, **effect_stats},
             "outputs": files,
             "timings_s": timings,
             "stats": {

@@ -155,6 +155,7 @@ def reference_key(
     """What the reference image depends on: the scene without its sampling keys, the case,
     the geometry, the Mitsuba variant and version, and how the reference is sampled."""
     scene = spec.to_dict()
+    scene.pop("effects", None)  # how multiples and lines are drawn: none in this case
     for k in SAMPLING_KEYS:
         scene["render"].pop(k, None)
     return {
