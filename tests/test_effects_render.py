@@ -135,6 +135,10 @@ def test_an_opaque_ghost_beside_the_subject_shows_in_its_color(quad_renderer) ->
     shown = r.render(effects=fx)
     changed = np.abs(shown[..., :3] - plain[..., :3]).max(axis=2) > 1e-4
     assert changed.mean() > 0.02
+    stats = r.last.effects
+    assert stats["copies_drawn"] == 1 and stats["multiples_s"] > 0
+    # coverage before occlusion: the ghost's whole silhouette (beside the subject: all seen)
+    assert abs(stats["multiples_coverage"] - changed.mean()) < 0.02
     # facing the camera: ghost color times ambient + (1 - ambient) |n . l|, within [A, 1]
     g = np.asarray(spec.effects.ghost_color)
     px = shown[changed][:, :3]

@@ -23,6 +23,7 @@ Values are display-referred (after the tone curve), like the painted weight view
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -150,6 +151,13 @@ def layer_from_aov(
     )
 
 
+def _coverage(layers: list[Layer]) -> float:
+    """Mean over the image of the layers' combined alpha ``1 - prod(1 - alpha)``."""
+    if not layers:
+        return 0.0
+    return float(np.mean(1.0 - np.prod([1.0 - lay.alpha for lay in layers], axis=0)))
+
+
 def composite(base: Image, base_depth: Image, layers: list[Layer]) -> Image:
     """``base`` ``(H,W,3)`` with ``layers`` composited "over" in depth order (far first).
 
@@ -241,6 +249,7 @@ class EffectsPass:
         self.ghost_color = _rgb3(ghost_color)
         self.line_color = _rgb3(line_color)
         self.line_lit = bool(line_lit)
+        self.stats: dict[str, float] = {}
         self.integrator = mi.load_dict(
             {
                 "type": "aov",
@@ -322,9 +331,17 @@ class EffectsPass:
         return np.array(out, dtype=np.float32)
 
     def layers(self, fx: EffectsFrame, *, seed: int, spp: int) -> list[Layer]:
-        """Render this frame's effects into layers (the camera is the renderer's)."""
+        """Render this frame's effects into layers (the camera is the renderer's).
+
+        :attr:`stats` then holds, per effect, the seconds it took (``multiples_s``,
+        ``lines_s``) and the fraction of the image it covers before occlusion
+        (``multiples_coverage``: pixels where any copy has nonzero opacity, weighted by its
+        alpha; ``lines_coverage`` likewise), and ``copies_drawn``.
+        """
         out: list[Layer] = []
         light = self.r.key_direction()
+        self.stats: dict[str, float] = {}
+        t0 = time.perf_counter()
         if fx.ghost_positions is not None and fx.ghost_opacity is not None:
             G = np.asarray(fx.ghost_positions, dtype=np.float64)
             op_all = np.asarray(fx.ghost_opacity, dtype=np.float64)
@@ -338,7 +355,12 @@ class EffectsPass:
                 params.update()
                 aov = self._render(self.ghost_scenes[k], seed, spp)
                 out.append(layer_from_aov(aov, self.ghost_color, light_dir=light, lit=True))
+            self.stats["copies_drawn"] = float(len(out))
+            self.stats["multiples_coverage"] = _coverage(out)
+            self.stats["multiples_s"] = time.perf_counter() - t0
         if self.line_scene is not None and fx.line_points is not None:
+            t0 = time.perf_counter()
+            self.stats["lines_coverage"] = 0.0
             assert fx.line_offsets is not None
             assert fx.line_width is not None and fx.line_opacity is not None
             off = np.asarray(fx.line_offsets, np.int64)
@@ -357,7 +379,10 @@ class EffectsPass:
             self._set(self.line_params, "lines", Vf, Ff, opf, faces=True)
             self.line_params.update()
             aov = self._render(self.line_scene, seed, spp)
-            out.append(layer_from_aov(aov, self.line_color, light_dir=light, lit=self.line_lit))
+            lay = layer_from_aov(aov, self.line_color, light_dir=light, lit=self.line_lit)
+            out.append(lay)
+            self.stats["lines_coverage"] = _coverage([lay])
+            self.stats["lines_s"] = time.perf_counter() - t0
         return out
 
     def scene_depth(self, *, seed: int, spp: int) -> Image:

@@ -127,6 +127,7 @@ class FrameBuffers:
     raw: NDArray[np.float32]
     albedo: NDArray[np.float32] | None = None
     normal: NDArray[np.float32] | None = None
+    effects: dict[str, float] = field(default_factory=dict)
 
     def layers(self) -> dict[str, NDArray[np.float32]]:
         """Extra EXR layers: the raw beauty and the denoiser's guides."""
@@ -569,6 +570,7 @@ class MitsubaRenderer:
         mi = self.mi
         r = self.spec.render
         timing = FrameTiming()
+        fx_stats: dict[str, float] = {}
         t0 = time.perf_counter()
         for params in self._param_sets():
             params.update()
@@ -617,7 +619,10 @@ class MitsubaRenderer:
             t5 = time.perf_counter()
             shown = self.effects_pass.apply(shown, effects, seed=seed, spp=int(r.aux_spp))
             timing.effects = time.perf_counter() - t5
-        self.last = FrameBuffers(shown=shown, raw=raw, albedo=albedo, normal=normal)
+            fx_stats = dict(self.effects_pass.stats)
+        self.last = FrameBuffers(
+            shown=shown, raw=raw, albedo=albedo, normal=normal, effects=fx_stats
+        )
         self.timings.append(timing)
         return shown
 
