@@ -748,7 +748,13 @@ def demo(out_dir: str, quick: bool, quality: str | None, no_denoise: bool) -> No
     is_flag=True,
     help="Also time self-intersections and swept volumes.",
 )
-@click.option("--variant", help="Mitsuba variant for --render and --quality.")
+@click.option(
+    "--effects",
+    "with_effects",
+    is_flag=True,
+    help="Also time multiples and motion lines in a bake and in a render.",
+)
+@click.option("--variant", help="Mitsuba variant for --render, --quality and --effects.")
 def bench(
     quick: bool,
     repeat: int,
@@ -758,6 +764,7 @@ def bench(
     with_quality: bool,
     with_batch: bool,
     with_baselines: bool,
+    with_effects: bool,
     variant: str | None,
 ) -> None:
     """Time the weights pre-process and stylize+stretch; measure peak memory."""
@@ -783,6 +790,14 @@ def bench(
 
         baseline_rows = run_baseline_bench(quick=quick)
         click.echo(format_baseline_report(baseline_rows))
+    effects_result = None
+    if with_effects:
+        from harness.workflows.bench_effects import format_effects_report, run_effects_bench
+
+        effects_result = run_effects_bench(
+            quick=quick, repeat=1 if quick else repeat, variant=variant
+        )
+        click.echo(format_effects_report(effects_result))
     batch_result = None
     if with_batch:
         from harness.workflows.bench import format_batch_report, run_batch_bench
@@ -802,6 +817,8 @@ def bench(
             data["batch"] = batch_result
         if baseline_rows is not None:
             data["baselines"] = baseline_rows
+        if effects_result is not None:
+            data["effects"] = effects_result
         write_json(json_path, data)
 
 
