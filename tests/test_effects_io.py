@@ -173,3 +173,28 @@ def test_render_draws_the_effects_unless_told_not_to(bake_dir: Path, tmp_path: P
         main, ["render", str(bake_dir), "--out", str(tmp_path / "x"), "--effects", "ghosts"]
     )
     assert res.exit_code == 2 and "--effects" in res.output
+
+
+def test_bench_effects_quick_reports_both_effects() -> None:
+    from harness.workflows.bench_effects import bench_bake, format_effects_report
+
+    b = bench_bake(quick=True, repeat=1)
+    for name in ("multiples", "lines"):
+        r = b[name]
+        assert r["compute_ms_per_frame"]["min"] > 0 and r["write_ms_per_frame"]["min"] > 0
+        assert r["total_ms_per_frame"]["min"] == pytest.approx(
+            r["compute_ms_per_frame"]["min"] + r["write_ms_per_frame"]["min"]
+        )
+        assert r["file_mb"] > 0
+    fake_render = {
+        "case": "c",
+        "resolution": [8, 8],
+        "preset": "default",
+        **{
+            k: {"seconds": {"min": 1.0, "median": 1.0}, "effects_stage_s": {"min": 0, "median": 0}}
+            for k in ("plain", "multiples", "lines")
+        },
+    }
+    fake_render["multiples"]["ratio_median"] = fake_render["lines"]["ratio_median"] = 1.0
+    text = format_effects_report({"bake": b, "render": fake_render})
+    assert "multiples" in text and "lines" in text
