@@ -172,9 +172,18 @@ def _style_from_options(
     no_bone_axis: bool,
     no_collinearity: bool,
     naive: bool,
+    method: str | None = None,
+    prune: str | None = None,
 ) -> StyleSpec:
     spec = load_style(style_file) if style_file else default_style_spec()
     changes: dict[str, Any] = {}
+    if method is not None:
+        changes["method"] = {"plane": "secant"}.get(method, method)
+    if prune is not None:
+        names = tuple(x.strip() for x in prune.split(",") if x.strip())
+        if not names:
+            raise click.BadParameter("give bone names, comma-separated", param_hint="'--prune'")
+        changes["prune"] = names
     if smoothing is not None:
         changes["smoothing"] = smoothing
     if velocity is not None:
@@ -196,13 +205,16 @@ def _style_from_options(
             raise click.BadParameter(str(err)) from None
         if style_file is None:  # name the variant after what the options changed
             tags = {
-                "method": "naive",
+                "method": "naive" if naive else str(changes.get("method")),
                 "bone_axis": "no_bone_axis",
                 "collinearity": "no_collinearity",
                 "use_skeleton": "no_skeleton",
                 "per_part": "per_part",
             }
-            parts = [tags[k] if k in tags else f"{k}={v}" for k, v in changes.items()]
+            parts = [
+                tags[k] if k in tags else f"{k}={','.join(v) if k == 'prune' else v}"
+                for k, v in changes.items()
+            ]
             spec = dataclasses.replace(spec, name="+".join(parts))
     return spec
 
@@ -221,6 +233,13 @@ def _style_from_options(
 @click.option("--no-bone-axis", is_flag=True, help="Ablation: planes not through the bone axis.")
 @click.option("--no-collinearity", is_flag=True, help="Ablation: no collinearity weighting.")
 @click.option("--naive", is_flag=True, help="Baseline weights n.v ([JK05]).")
+@click.option(
+    "--weights",
+    "method",
+    type=click.Choice(["plane", "ribbon"]),
+    help="plane: the 2023 secant planes (default); ribbon: the 2024 follow-up's ribbons.",
+)
+@click.option("--prune", metavar="NAME[,NAME...]", help="Bones to ignore (skeleton pruning).")
 @click.option("--no-ply", is_flag=True, help="Skip the per-frame PLY files.")
 @click.option("--ascii", "ascii_ply", is_flag=True, help="Write ASCII PLY.")
 def bake(
@@ -237,6 +256,8 @@ def bake(
     no_bone_axis: bool,
     no_collinearity: bool,
     naive: bool,
+    method: str | None,
+    prune: str | None,
     no_ply: bool,
     ascii_ply: bool,
 ) -> None:
@@ -253,7 +274,11 @@ def bake(
         no_bone_axis=no_bone_axis,
         no_collinearity=no_collinearity,
         naive=naive,
+        method=method,
+        prune=prune,
     )
+    if naive and method is not None:
+        raise click.BadParameter("choose --naive or --weights, not both")
     t0 = time.perf_counter()
     anim = load_animation(
         input_path, clip=_clip_option(clip), fps=fps, frames=_frames_option(frame_range)
@@ -631,11 +656,16 @@ def figures(
         denoise=not no_denoise,
     )
     for r in results:
+        if r.skipped:
+            click.echo(f"{r.name:<8} {r.skipped}")
+            continue
         click.echo(
             f"{r.name:<8} {r.seconds:6.1f} s  {r.image}" + (f"  {r.video}" if r.video else "")
         )
     dt = time.perf_counter() - t0
-    click.echo(f"{len(results)} figures and a contact sheet in {out_dir} ({dt:.1f} s)")
+    made = sum(not r.skipped for r in results)
+    skipped = f", {len(results) - made} skipped" if made < len(results) else ""
+    click.echo(f"{made} figures{skipped} and a contact sheet in {out_dir} ({dt:.1f} s)")
 
 
 @main.command("stimuli")

@@ -11,7 +11,9 @@ Example (``experiments/styles/noise_past.toml``)::
     collinearity = true          # Fig. 4c (false: Fig. 4b)
     use_skeleton = true          # false: treat a character as an object without skeleton
     per_part = false             # without skeleton: one body part per mesh part
-    method = "secant"            # or "naive" (n.v, [JK05])
+    method = "secant"            # 2023 secant planes (also "plane"), "ribbon" (the 2024
+                                 # follow-up, smear/ribbon.py) or "naive" (n.v, [JK05])
+    prune = ["handslot.l"]       # bones to ignore (each uses its closest kept ancestor)
 
     [[ops]]                      # applied in order to beta = delta_bar (Eq. 5)
     op = "noise"                 # Eq. (8)
@@ -58,13 +60,14 @@ calls ``sys.exit`` or returns anything but a finite ``(T,n)`` array ends in one
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib
 import importlib.util
 import inspect
 import os
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -99,7 +102,7 @@ from smear.effects import (
     Lines,
     Multiples,
 )
-from smear.pipeline import WEIGHT_METHODS
+from smear.pipeline import WEIGHT_METHOD_ALIASES, WEIGHT_METHODS
 from smear.velocity import VELOCITY_METHODS
 
 _WEIGHT_KEYS = {
@@ -110,6 +113,7 @@ _WEIGHT_KEYS = {
     "use_skeleton",
     "per_part",
     "method",
+    "prune",
 }
 _OP_KEYS: dict[str, set[str]] = {
     "identity": set(),
@@ -160,7 +164,12 @@ class StyleSpec:
         out: dict[str, Any] = {
             "name": self.name,
             "source": self.source,
-            "weights": {k: getattr(w, k) for k in sorted(_WEIGHT_KEYS)},
+            # prune only when set, so that the ids of earlier jobs do not change
+            "weights": {
+                k: list(w.prune) if k == "prune" else getattr(w, k)
+                for k in sorted(_WEIGHT_KEYS)
+                if k != "prune" or w.prune
+            },
             "ops": [dict(op) for op in self.ops],
         }
         if not self.elongate:  # only when off, so that existing job ids do not change
@@ -192,8 +201,25 @@ def _weight_options(where: Where, table: Mapping[str, Any]) -> WeightOptions:
         collinearity=where.get_bool(table, "collinearity", d.collinearity),
         use_skeleton=where.get_bool(table, "use_skeleton", d.use_skeleton),
         per_part=where.get_bool(table, "per_part", d.per_part),
-        method=where.get_choice(table, "method", WEIGHT_METHODS, d.method),
+        method=where.get_choice(
+            table, "method", (*WEIGHT_METHODS, *WEIGHT_METHOD_ALIASES), d.method
+        ),
+        prune=_prune_names(where, table),
     )
+
+
+def _prune_names(where: Where, table: Mapping[str, Any]) -> tuple[str, ...]:
+    """``prune = ["bone", ...]`` (or one comma-separated string): bone names to prune."""
+    if "prune" not in table:
+        return ()
+    v = table["prune"]
+    if isinstance(v, str):
+        v = [x.strip() for x in v.split(",") if x.strip()]
+    if not isinstance(v, list) or not all(isinstance(x, str) and x.strip() for x in v):
+        raise where.error(f"prune must be a list of bone names, got {show(v)}")
+    if len(v) > 10_000:
+        raise where.error(f"prune lists {len(v)} names (at most 10000)")
+    return tuple(x.strip() for x in v)
 
 
 def _op_args(source: str, i: int, op: Any) -> dict[str, Any]:
@@ -396,6 +422,64 @@ def build_effects(spec: StyleSpec) -> Effects:
             custom = Custom(func=func, params=params, name=f"{label!r} ({spec.source}, {where})")
             kw[f"{kind}_offset"] = custom.apply
     return Effects(**kw)
+
+
+@contextlib.contextmanager
+def style_errors(spec: StyleSpec) -> Iterator[None]:
+    """Where a style is applied: a :class:`~smear.StyleError` or
+    :class:`~smear.effects.EffectError` raised by :mod:`smear` (which names the style and
+    the operation, not the file: ``smear/`` knows no files) becomes an
+    :class:`~harness.errors.InputError` naming the style's file first::
+
+        styles/fuzz.toml: style 'fuzz-style': Stepped(every=2, offset=0) produced NaN or
+        infinite values
+
+    Examples
+    --------
+    >>> with style_errors(spec):  # doctest: +SKIP
+    ...     res = smear_animation(anim, weights=spec.weights, style=build_style(spec, anim))
+    >>> check_beta(spec, res.beta)  # doctest: +SKIP
+    """
+    try:
+        yield
+    except (StyleError, EffectError) as err:
+        raise InputError(spec.source, str(err)) from None
+
+
+#: Largest ``|beta|`` a bake stores: the PLY frames hold ``beta`` as float32.
+BETA_MAX = float(np.finfo(np.float32).max)
+
+
+def check_beta(spec: StyleSpec, beta: np.ndarray) -> None:
+    """Refuse stylized weights past :data:`BETA_MAX` (finite in float64, but they would
+    become infinities in the float32 outputs), naming the style's file and name.
+
+    ``beta`` is a displacement along the trajectory in frames: values that large come
+    from huge factors (a ``scale`` length of 1e39, ``lengths`` of 1e308, hundreds of
+    ``stepped`` ops multiplying by ``every``, a plug-in returning huge values).
+
+    Raises
+    ------
+    InputError
+        ``"<style file>: style '<name>': beta reaches -3.6e+38 (frame 0, vertex 897),
+        beyond the float32 range +-3.4e+38 ..."``.
+    """
+    b = np.asarray(beta)
+    big = np.abs(b) > BETA_MAX
+    if not big.any():
+        return
+    k = int(np.flatnonzero(big.ravel())[0])
+    at = ""
+    if b.ndim == 2:
+        f, v = np.unravel_index(k, b.shape)
+        at = f"frame {int(f)}, vertex {int(v)}; "
+    raise InputError(
+        spec.source,
+        f"style {spec.name!r}: beta reaches {float(b.ravel()[k]):.4g} "
+        f"({at}{int(big.sum())} values), beyond the float32 range "
+        f"+-{BETA_MAX:.4g} the frames store it in: make its factors smaller (scale length, "
+        "lengths past/future, speed alpha, stepped every, a plug-in's values)",
+    )
 
 
 def _make_op(spec: StyleSpec, i: int, op: Mapping[str, Any], anim: AnimatedMesh | None) -> Any:

@@ -8,8 +8,9 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from smear.animation import AnimatedMesh
+from smear.animation import AnimatedMesh, AnimationError
 from smear.effects import Effects, LinesResult, MultiplesResult, apply_effects
+from smear.ribbon import object_weights, prune_skeleton, ribbon_weights
 from smear.stylize import Style, StyleContext, stylize
 from smear.trajectory import stretch
 from smear.velocity import VELOCITY_METHODS, VelocityMethod
@@ -18,7 +19,9 @@ from smear.weights import displacement_weights, naive_weights, temporal_smoothin
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-WEIGHT_METHODS: tuple[str, ...] = ("secant", "naive")
+WEIGHT_METHODS: tuple[str, ...] = ("secant", "ribbon", "naive")
+#: Other names accepted for a method (``plane`` is the 2023 secant plane).
+WEIGHT_METHOD_ALIASES = {"plane": "secant"}
 
 
 @dataclass(frozen=True)
@@ -41,8 +44,13 @@ class WeightOptions:
     per_part : bool
         Without a skeleton, one body part per mesh part instead of one for the whole mesh
         (useful for inputs made of several independently moving rigid parts).
-    method : {"secant", "naive"}
-        ``secant``: the paper's method. ``naive``: ``delta = n_hat . v_hat`` ([JK05]).
+    method : {"secant", "ribbon", "naive"}
+        ``secant`` (also ``plane``): the 2023 paper's secant planes. ``ribbon``: the 2024
+        follow-up's ribbons with normalization at joints (:mod:`smear.ribbon`; without a
+        skeleton, the add-on's object path). ``naive``: ``delta = n_hat . v_hat`` ([JK05]).
+    prune : tuple of str
+        Bones to ignore (skeleton pruning): each uses the head and tail of its closest
+        kept ancestor; with ``secant`` its vertices join that ancestor's body part.
     """
 
     smoothing: int = 2
@@ -51,9 +59,12 @@ class WeightOptions:
     collinearity: bool = True
     use_skeleton: bool = True
     per_part: bool = False
-    method: Literal["secant", "naive"] = "secant"
+    method: Literal["secant", "ribbon", "naive"] = "secant"
+    prune: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "method", WEIGHT_METHOD_ALIASES.get(self.method, self.method))
+        object.__setattr__(self, "prune", tuple(self.prune))
         if int(self.smoothing) != self.smoothing or self.smoothing < 0:
             raise ValueError(f"smoothing must be an integer >= 0, got {self.smoothing!r}")
         if self.velocity not in VELOCITY_METHODS:
@@ -108,15 +119,39 @@ def compute_weights(anim: AnimatedMesh, options: WeightOptions | None = None) ->
     Weights
     """
     opt = options or WeightOptions()
+    skeletal = opt.use_skeleton and anim.skeleton is not None and anim.skin is not None
+    if opt.prune and not skeletal:
+        raise AnimationError(
+            f"{anim.source}: prune needs a skeleton and skinning weights, the input has none"
+        )
     if opt.method == "naive":
         delta_hat = naive_weights(anim.X, anim.F, velocity=opt.velocity)
-    elif opt.use_skeleton and anim.skeleton is not None and anim.skin is not None:
-        delta_hat = displacement_weights(
+    elif opt.method == "ribbon" and skeletal:
+        assert anim.skeleton is not None and anim.skin is not None
+        delta_hat = ribbon_weights(
             anim.X,
             skin_indices=anim.skin.indices,
             skin_weights=anim.skin.weights,
             heads=anim.skeleton.heads,
             tails=anim.skeleton.tails,
+            parents=anim.skeleton.parents,
+            pruned=_pruned(anim, opt.prune),
+        )
+    elif opt.method == "ribbon":
+        delta_hat = object_weights(anim.X)
+    elif skeletal:
+        assert anim.skeleton is not None and anim.skin is not None
+        heads, tails, indices = anim.skeleton.heads, anim.skeleton.tails, anim.skin.indices
+        pruned = _pruned(anim, opt.prune)
+        if pruned is not None:
+            heads, tails, ancestor = prune_skeleton(heads, tails, anim.skeleton.parents, pruned)
+            indices = ancestor[indices]  # a pruned bone's vertices join its ancestor's part
+        delta_hat = displacement_weights(
+            anim.X,
+            skin_indices=indices,
+            skin_weights=anim.skin.weights,
+            heads=heads,
+            tails=tails,
             velocity=opt.velocity,
             bone_axis=opt.bone_axis,
             collinearity=opt.collinearity,
@@ -132,6 +167,37 @@ def compute_weights(anim: AnimatedMesh, options: WeightOptions | None = None) ->
     else:
         delta_hat = displacement_weights(anim.X, velocity=opt.velocity)
     return Weights(delta_hat=delta_hat, delta_bar=temporal_smoothing(delta_hat, k=opt.smoothing))
+
+
+def _pruned(anim: AnimatedMesh, names: tuple[str, ...]) -> NDArray[np.bool_] | None:
+    """The bones named in ``names`` as a mask (None for no pruning).
+
+    Raises
+    ------
+    AnimationError
+        An unknown name (the message lists the bones), or a pruned bone without a kept
+        ancestor.
+    """
+    if not names:
+        return None
+    assert anim.skeleton is not None
+    bones = list(anim.skeleton.joint_names)
+    unknown = [b for b in names if b not in bones]
+    if unknown:
+        raise AnimationError(
+            f"{anim.source}: unknown bones to prune: {', '.join(unknown)} "
+            f"(the skeleton has: {', '.join(bones)})"
+        )
+    mask = np.isin(np.asarray(bones, dtype=object), list(names))
+    sk = anim.skeleton
+    try:  # only to check that every pruned bone has a kept ancestor
+        prune_skeleton(sk.heads[:1], sk.tails[:1], sk.parents, mask)
+    except ValueError:
+        raise AnimationError(
+            f"{anim.source}: cannot prune {', '.join(names)}: a pruned bone needs an "
+            "ancestor that is kept (do not prune a root and all its descendants' ancestors)"
+        ) from None
+    return np.asarray(mask, dtype=bool)
 
 
 def smear_animation(

@@ -122,7 +122,7 @@ def _style(tmp_path: Path, text: str, name: str = "style.toml") -> Path:
         ("[weights]\nsmoothing = inf", "[weights] smoothing must be an integer >= 0, got inf"),
         ("[weights]\nbone_axis = 'no'", '[weights] bone_axis must be true or false, got "no"'),
         ("[weights]\nper_part = 1", "[weights] per_part must be true or false, got 1"),
-        ("[weights]\nmethod = 3", 'method must be one of "secant", "naive", got 3'),
+        ("[weights]\nmethod = 3", 'method must be one of "secant", "ribbon", "naive", "plane", got 3'),
         ("weights = 3", "[weights] must be a table, got 3"),
         ("ops = 3", "ops must be an array of tables ([[ops]]), got 3"),
         ("ops = [3]", "ops[0] must be a table, got 3"),

@@ -1,0 +1,62 @@
+"""Both weight methods, with and without pruning, on every asset of ../shared/assets: finite
+everywhere (the add-on gives NaN in several of these cases)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness.io.assets import shared_assets_dir
+from smear import WeightOptions, compute_weights
+
+ASSETS = [
+    "KayKit_Knight/Knight.glb",
+    "RobotExpressive/RobotExpressive.glb",
+    "RiggedFigure/RiggedFigure.glb",
+    "SimpleSkin/SimpleSkin.gltf",
+    "BoxAnimated/BoxAnimated.gltf",
+    "AnimatedTriangle/AnimatedTriangle.gltf",
+    "BevyAnimations/animations.gltf",
+    "AnimatedMorphCube/AnimatedMorphCube.gltf",
+]
+
+
+def _load(rel: str):
+    from harness.io.load import load_animation
+
+    path = shared_assets_dir() / rel
+    if not path.is_file():
+        pytest.skip(f"shared assets not found ({path}): clone ../shared beside the project")
+    return load_animation(path, frames=(0, 60))
+
+
+@pytest.mark.parametrize("rel", ASSETS)
+@pytest.mark.parametrize("method", ["secant", "ribbon"])
+def test_weights_are_finite_on_every_asset(rel: str, method: str) -> None:
+    anim = _load(rel)
+    w = compute_weights(anim, WeightOptions(method=method))
+    assert np.isfinite(w.delta_hat).all() and np.isfinite(w.delta_bar).all()
+    assert w.delta_hat.shape == (anim.n_frames, anim.n_vertices)
+    if anim.skeleton is not None:
+        # prune every bone that has a parent and no children (the leaves)
+        sk = anim.skeleton
+        has_child = np.zeros(sk.n_bones, dtype=bool)
+        has_child[sk.parents[sk.parents >= 0]] = True
+        leaves = [
+            n for i, n in enumerate(sk.joint_names) if sk.parents[i] >= 0 and not has_child[i]
+        ]
+        if leaves:
+            p = compute_weights(anim, WeightOptions(method=method, prune=tuple(leaves)))
+            assert np.isfinite(p.delta_hat).all()
+
+
+def test_knight_ribbon_weights_reach_the_add_ons_range() -> None:
+    """The description: on the Knight spin attack the add-on's weights reach about +-4.5."""
+    from harness.io.load import load_animation
+
+    path = shared_assets_dir() / "KayKit_Knight/Knight.glb"
+    if not path.is_file():
+        pytest.skip(f"shared assets not found ({path})")
+    anim = load_animation(path, clip="2H_Melee_Attack_Spin")
+    w = compute_weights(anim, WeightOptions(method="ribbon"))
+    assert 4.0 < np.abs(w.delta_hat).max() < 5.0
