@@ -137,7 +137,7 @@ def _clip_option(value: str | None) -> str | int | None:
 @click.option("--clip", help="glTF clip by name or index (default: the first).")
 @click.option("--fps", type=float, callback=_fps_option, help="Sampling rate (default 24).")
 def info(input_path: str, clip: str | None, fps: float | None) -> None:
-    """Frames, fps, vertices, faces, bones and clips of INPUT."""
+    """Frames, fps, vertices, faces, bones, parts (skinned, or rigid on a bone) and clips."""
     anim = load_animation(input_path, clip=_clip_option(clip), fps=fps)
     click.echo(f"input     {anim.source}")
     click.echo(f"clip      {anim.clip}")
@@ -148,7 +148,14 @@ def info(input_path: str, clip: str | None, fps: float | None) -> None:
     click.echo(f"vertices  {anim.n_vertices}")
     click.echo(f"faces     {anim.n_faces}")
     click.echo(f"bones     {anim.n_bones}")
-    click.echo(f"parts     {len(anim.part_names)}")
+    from harness.io.parts import format_parts, part_structure
+
+    parts = part_structure(anim)
+    kinds = {k: sum(p.kind == k for p in parts) for k in ("skinned", "rigid", "unbound")}
+    summary = ", ".join(f"{v} {k}" for k, v in kinds.items() if v)
+    click.echo(f"parts     {len(parts)}" + (f" ({summary})" if summary else ""))
+    for line in format_parts(parts):
+        click.echo(line)
     if anim.attributes:
         click.echo(f"attributes {', '.join(sorted(anim.attributes))}")
     if Path(input_path).suffix.lower() in (".gltf", ".glb"):

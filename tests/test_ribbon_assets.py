@@ -60,3 +60,42 @@ def test_knight_ribbon_weights_reach_the_add_ons_range() -> None:
     anim = load_animation(path, clip="2H_Melee_Attack_Spin")
     w = compute_weights(anim, WeightOptions(method="ribbon"))
     assert 4.0 < np.abs(w.delta_hat).max() < 5.0
+
+
+def test_held_poses_smear_nothing_with_both_methods() -> None:
+    """Frames outside the keyframes hold the pose: zero weights there, finite everywhere
+    (the add-on leaves stale values outside its keyframe range)."""
+    import dataclasses
+
+    from harness.procedural import two_bone_cylinder
+
+    anim = two_bone_cylinder(n_vertices=2_000, n_frames=12)
+    hold = 4
+    X = np.concatenate([np.repeat(anim.X[:1], hold, 0), anim.X, np.repeat(anim.X[-1:], hold, 0)])
+    sk = anim.skeleton
+    assert sk is not None
+    pad = lambda a: np.concatenate([np.repeat(a[:1], hold, 0), a, np.repeat(a[-1:], hold, 0)])  # noqa: E731
+    sk2 = dataclasses.replace(sk, heads=pad(sk.heads), tails=pad(sk.tails), world=None)
+    T = X.shape[0]
+    held = dataclasses.replace(anim, X=X, times=np.arange(T) / anim.fps, skeleton=sk2)
+    for method in ("secant", "ribbon"):
+        w = compute_weights(held, WeightOptions(method=method, smoothing=0))
+        assert np.isfinite(w.delta_hat).all()
+        # the held frames, except the last held-in frame whose forward difference moves
+        np.testing.assert_array_equal(w.delta_hat[: hold - 1], 0.0)
+        np.testing.assert_array_equal(w.delta_hat[-hold + 1 :], 0.0)
+        assert np.abs(w.delta_hat[hold + 2 : -hold - 2]).max() > 0.1
+
+
+def test_info_reports_the_knights_parts() -> None:
+    from harness.io.load import load_animation
+    from harness.io.parts import part_structure
+
+    path = shared_assets_dir() / "KayKit_Knight/Knight.glb"
+    if not path.is_file():
+        pytest.skip(f"shared assets not found ({path})")
+    parts = part_structure(load_animation(path, frames=(0, 3)))
+    kinds = [p.kind for p in parts]
+    assert len(parts) == 15 and kinds.count("skinned") == 5 and kinds.count("rigid") == 10
+    swords = [p for p in parts if "Sword" in p.name]
+    assert swords and all(p.kind == "rigid" and p.bones[0].startswith("handslot") for p in swords)
