@@ -12,6 +12,27 @@ Geometry (pure functions over arrays, ``V`` (n,3) float64, ``F`` (m,3) int64):
   :func:`hausdorff_one_sided`, :func:`hausdorff`.
 * :func:`frame_metrics` (input frame vs. smeared frame) and :func:`baseline_metrics`
   (a swept-volume baseline vs. the smeared frame) gather them into ``{name: float}``.
+* :func:`multiples_metrics` (ghost copies drawn, their opacity) and :func:`lines_metrics`
+  (motion lines drawn, their total length, :func:`polyline_lengths`) describe one frame of
+  the other smear effects (:mod:`smear.effects`).
+
+Effect metrics of the batch tables (``smear run``; only in jobs whose style draws the
+effect; per output frame unless noted):
+
+* ``copies_drawn``: ghost copies with a nonzero opacity at any vertex (of ``copies``);
+  ``ghost_opacity_mean`` / ``ghost_opacity_max``: mean and largest opacity over all the
+  frame's ghost vertices (``copies`` x n, transparent ones included).
+* ``line_count``: motion lines drawn in the frame; ``line_length_total``: the sum of their
+  lengths (segments within each line, scene units).
+* ``multiples_coverage`` / ``lines_coverage`` (``[metrics] effect_coverage = true``): the
+  fraction of the image each effect covers, before occlusion by the subject, from a
+  coverage-only pass (:mod:`harness.render.coverage`); ``still_multiples_coverage`` /
+  ``still_lines_coverage``: the same, measured in the ``[render]`` stills, at their frames.
+* Timings (frame -1 rows, seconds): ``time_multiples`` / ``time_lines`` (computing each
+  effect for the whole clip), ``time_effect_coverage`` (the coverage pass, set-up
+  included) with ``time_coverage_multiples`` / ``time_coverage_lines`` (drawing each
+  effect in it, all frames), ``time_render_multiples`` / ``time_render_lines`` (drawing
+  each effect in the stills).
 
 Tables: :func:`long_table` turns records ``{input, clip, style, params_hash, frame, ...,
 metrics: {name: value}}`` into one row per (identity, metric); :func:`summary_table`
@@ -47,7 +68,10 @@ from numpy.typing import ArrayLike, NDArray
 from harness.native import captured_native_output
 
 __all__ = [
+    "COVERAGE_METRICS",
     "IDENTITY_COLUMNS",
+    "LINES_METRICS",
+    "MULTIPLES_METRICS",
     "area",
     "baseline_metrics",
     "displacement",
@@ -57,8 +81,11 @@ __all__ = [
     "hausdorff",
     "hausdorff_one_sided",
     "is_closed",
+    "lines_metrics",
     "long_table",
+    "multiples_metrics",
     "plot_metrics",
+    "polyline_lengths",
     "read_table",
     "save_table",
     "self_intersecting_pairs",
@@ -822,6 +849,107 @@ def baseline_metrics(
         "hausdorff_to_smear": hausdorff_one_sided(SV, SF, V_out, F),
         "hausdorff_from_smear": hausdorff_one_sided(V_out, F, SV, SF),
     }
+
+
+# --------------------------------------------------------------------------------------
+# The other smear effects (multiples and motion lines, :mod:`smear.effects`)
+# --------------------------------------------------------------------------------------
+
+#: Per-frame metric names of :func:`multiples_metrics` and :func:`lines_metrics`, and of
+#: the image coverage measured when effects are drawn (``multiples_coverage``,
+#: ``lines_coverage``: see :func:`harness.render.coverage.effect_coverage`).
+MULTIPLES_METRICS = ("copies_drawn", "ghost_opacity_mean", "ghost_opacity_max")
+LINES_METRICS = ("line_count", "line_length_total")
+COVERAGE_METRICS = ("multiples_coverage", "lines_coverage")
+
+
+def multiples_metrics(opacity: ArrayLike) -> dict[str, float]:
+    """The ghost copies of one frame, from their per-vertex opacity.
+
+    Parameters
+    ----------
+    opacity : (K,n) float array in [0, 1]
+        Opacity of every vertex of each of the ``K`` ghost copies of the frame (a frame
+        of ``multiples.npz``'s ``opacity``).
+
+    Returns
+    -------
+    dict
+        ``copies_drawn``: copies with a nonzero opacity at any vertex (a copy that is
+        transparent everywhere draws nothing), in ``[0, K]``; ``ghost_opacity_mean``: mean
+        opacity over all ``K n`` ghost vertices of the frame, transparent ones included
+        (0 for a still input); ``ghost_opacity_max``: the largest. All 0 for no copies or
+        no vertices.
+    """
+    op = np.asarray(opacity, dtype=np.float64)
+    if op.ndim != 2:
+        raise ValueError(f"opacity must be (K,n), got shape {op.shape}")
+    if not np.isfinite(op).all():
+        raise ValueError("opacity holds non-finite values")
+    if op.size == 0:
+        return dict.fromkeys(MULTIPLES_METRICS, 0.0)
+    return {
+        "copies_drawn": float((op > 0).any(axis=1).sum()),
+        "ghost_opacity_mean": float(op.mean()),
+        "ghost_opacity_max": float(op.max()),
+    }
+
+
+def polyline_lengths(points: ArrayLike, line_offsets: ArrayLike) -> FloatArray:
+    """Length of each polyline: the sum of its segments' lengths.
+
+    Parameters
+    ----------
+    points : (N,3) float array
+    line_offsets : (L+1,) int array, non-decreasing
+        Line ``l`` owns points ``line_offsets[l]:line_offsets[l+1]``; no segment joins the
+        last point of a line to the first of the next.
+
+    Returns
+    -------
+    (L,) float64 array
+        0 for a line of fewer than two points.
+    """
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    off = np.asarray(line_offsets)
+    if off.ndim != 1 or off.size == 0 or not np.issubdtype(off.dtype, np.integer):
+        raise ValueError(f"line_offsets must be a nonempty 1-d integer array, got {off!r}")
+    off = off.astype(np.int64)
+    if (np.diff(off) < 0).any() or off[0] < 0 or off[-1] > len(P):
+        raise ValueError(f"line_offsets must rise within [0, {len(P)}], got {off.tolist()}")
+    if not np.isfinite(P).all():
+        raise ValueError("points hold non-finite coordinates")
+    L = off.size - 1
+    out = np.zeros(L, dtype=np.float64)
+    if L == 0 or off[-1] - off[0] < 2:
+        return out
+    Q = P[off[0] : off[-1]]
+    owner = np.repeat(np.arange(L), np.diff(off))
+    seg = np.linalg.norm(np.diff(Q, axis=0), axis=1)
+    inner = owner[1:] == owner[:-1]  # segments inside one line
+    np.add.at(out, owner[1:][inner], seg[inner])
+    return out
+
+
+def lines_metrics(points: ArrayLike, line_offsets: ArrayLike) -> dict[str, float]:
+    """The motion lines of one frame.
+
+    Parameters
+    ----------
+    points : (N,3) float array
+        The frame's line points (see :func:`harness.io.effects_npz.frame_lines`).
+    line_offsets : (L+1,) int array
+        The frame's lines, local to ``points``.
+
+    Returns
+    -------
+    dict
+        ``line_count``: lines ``L`` drawn in the frame (0 for a still input);
+        ``line_length_total``: the sum over those lines of their segment lengths
+        (:func:`polyline_lengths`), in scene units.
+    """
+    lengths = polyline_lengths(points, line_offsets)
+    return {"line_count": float(lengths.size), "line_length_total": float(lengths.sum())}
 
 
 # --------------------------------------------------------------------------------------

@@ -9,6 +9,9 @@ Run folder::
                                  timings, peak memory
         metrics.parquet/.csv     long-form metrics of the job
         smear.npz | swept_*.ply  results (stretched positions, or swept-volume surfaces)
+        multiples.npz, lines.npz the style's other effects, if it draws them (the arrays
+                                 of a bake's, ghost positions and times in float32)
+        render_<frame>.png       ``[render]`` stills, effects drawn
     OUT/failed/<job_id>.json     error and traceback of a failed job (removed on success)
     OUT/jobs.csv                 one row per job: status, seconds, error
     OUT/metrics.parquet/.csv     every finished job's metrics together
@@ -44,7 +47,7 @@ import time
 import traceback
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -166,8 +169,14 @@ def _run_job(job: Job, folder: Path) -> None:
     import resource
 
     from harness.io.load import load_animation, parse_frame_range, source_checksum
-    from harness.metrics import baseline_metrics, frame_metrics, long_table, save_table
-    from harness.styles import build_style, parse_style
+    from harness.metrics import (
+        COVERAGE_METRICS,
+        baseline_metrics,
+        frame_metrics,
+        long_table,
+        save_table,
+    )
+    from harness.styles import build_effects, build_style, parse_style
     from smear import compute_weights, smear_animation
 
     timings: dict[str, float] = {}
@@ -194,10 +203,18 @@ def _run_job(job: Job, folder: Path) -> None:
         weights = compute_weights(anim, spec.weights)
         timings["weights"] = time.perf_counter() - t
         t = time.perf_counter()
+        effects = build_effects(spec)
         res = smear_animation(
-            anim, weights=spec.weights, style=build_style(spec, anim), precomputed=weights
+            anim,
+            weights=spec.weights,
+            style=build_style(spec, anim),
+            precomputed=weights,
+            effects=replace(effects, multiples=None, lines=None),
         )
         timings["stylize"] = time.perf_counter() - t
+        if effects.any:
+            res = _apply_effects(anim, spec, effects, res, timings)
+            outputs += _write_effects(folder, res, anim.F)
         np.savez_compressed(
             folder / "smear.npz",
             positions=res.positions.astype(np.float32),
@@ -207,9 +224,28 @@ def _run_job(job: Job, folder: Path) -> None:
             frames=res.frames,
         )
         outputs.append("smear.npz")
+        metric_frames = list(range(0, anim.n_frames, every))
+        coverage = None
+        if want_metrics and effects.any and job.metrics.get("effect_coverage", False):
+            from harness.render.coverage import effect_coverage
+
+            t = time.perf_counter()
+            coverage = effect_coverage(
+                res.positions,
+                anim.F,
+                res.multiples,
+                res.lines,
+                frames=metric_frames,
+                size=int(job.metrics.get("effect_coverage_size", 128)),
+                seed=int(job.seed),
+                anim=anim,
+            )
+            timings["effect_coverage"] = time.perf_counter() - t
+            for k, v in coverage.seconds.items():
+                timings[f"coverage_{k}"] = v
         t = time.perf_counter()
         if want_metrics:
-            for f in range(0, anim.n_frames, every):
+            for i, f in enumerate(metric_frames):
                 m = frame_metrics(
                     anim.X[res.frames[f]],
                     res.positions[f],
@@ -218,12 +254,24 @@ def _run_job(job: Job, folder: Path) -> None:
                     beta_prev=res.beta[f - 1] if f > 0 else None,
                     intersections=intersections,
                 )
+                m |= _effect_metrics(res, f)
+                if coverage is not None:
+                    cov = coverage.per_frame[i]
+                    m |= {k: cov[k] for k in COVERAGE_METRICS if k in cov}
                 records.append({**identity, "frame": f, "metrics": m})
         timings["metrics"] = time.perf_counter() - t
         if job.render:
             t = time.perf_counter()
-            outputs += _render_stills(job, anim, res.positions, res.delta_bar, folder)
+            files, stills = _render_stills(job, anim, res, folder)
+            outputs += files
             timings["render"] = time.perf_counter() - t
+            drawn = [k for k in ("multiples", "lines") if getattr(res, k) is not None]
+            for k in drawn:  # seconds drawing each effect over the frame, all stills
+                timings[f"render_{k}"] = sum(s.get(f"{k}_s", 0.0) for _, s in stills)
+            if want_metrics and drawn:  # the stills' coverage, at their frames
+                for f, s in stills:
+                    m = {f"still_{k}_coverage": s.get(f"{k}_coverage", 0.0) for k in drawn}
+                    records.append({**identity, "frame": f, "metrics": m})
     else:
         from harness.baselines.swept import swept_baseline
         from harness.io.ply import write_ply
@@ -271,7 +319,71 @@ def _run_job(job: Job, folder: Path) -> None:
     write_json(folder / "manifest.json", manifest)
 
 
-def _render_stills(job: Job, anim: Any, positions: Any, weights: Any, folder: Path) -> list[str]:
+def _apply_effects(anim: Any, spec: Any, effects: Any, res: Any, timings: dict[str, float]) -> Any:
+    """``res`` with the style's multiples and motion lines, each one timed on its own
+    (``timings["multiples"]``, ``timings["lines"]``), as in a bake."""
+    from smear import StyleContext
+    from smear.effects import apply_effects
+
+    ctx = StyleContext(
+        delta_bar=res.delta_bar,
+        X=anim.X,
+        fps=anim.fps,
+        velocity=spec.weights.velocity,
+        attributes=anim.attributes,
+    )
+    found: dict[str, Any] = {}
+    for k, other in (("multiples", "lines"), ("lines", "multiples")):
+        if getattr(effects, k) is None:
+            continue
+        t = time.perf_counter()
+        mult, lines = apply_effects(
+            anim.X, anim.F, res.beta, res.frames, replace(effects, **{other: None}), ctx=ctx
+        )
+        found[k] = mult if k == "multiples" else lines
+        timings[k] = time.perf_counter() - t
+    return res._replace(**found)
+
+
+def _write_effects(folder: Path, res: Any, faces: Any) -> list[str]:
+    """``multiples.npz`` and ``lines.npz`` of a job (the arrays of a bake's, compressed;
+    ghost positions and times as float32 like ``smear.npz``, opacities in float64)."""
+    from harness.io.effects_npz import LINES_FILE, MULTIPLES_FILE, lines_arrays, multiples_arrays
+
+    out = []
+    if res.multiples is not None:
+        arrays = multiples_arrays(res.multiples, faces)
+        for k in ("positions", "times"):
+            arrays[k] = arrays[k].astype(np.float32)
+        np.savez_compressed(folder / MULTIPLES_FILE, allow_pickle=False, **arrays)
+        out.append(MULTIPLES_FILE)
+    if res.lines is not None:
+        np.savez_compressed(folder / LINES_FILE, allow_pickle=False, **lines_arrays(res.lines))
+        out.append(LINES_FILE)
+    return out
+
+
+def _effect_metrics(res: Any, f: int) -> dict[str, float]:
+    """The multiples and lines metrics of output frame ``f`` (none for an effect the style
+    does not draw)."""
+    from harness.io.effects_npz import frame_lines
+    from harness.metrics import lines_metrics, multiples_metrics
+
+    m: dict[str, float] = {}
+    if res.multiples is not None:
+        m |= multiples_metrics(res.multiples.opacity[f])
+    if res.lines is not None:
+        points, _, _, offsets = frame_lines(res.lines, f)
+        m |= lines_metrics(points, offsets)
+    return m
+
+
+def _render_stills(
+    job: Job, anim: Any, res: Any, folder: Path
+) -> tuple[list[str], list[tuple[int, dict[str, float]]]]:
+    """PNG stills of ``[render] frames``, with the style's effects drawn; the files and,
+    per still, its frame and the effects' statistics (``FrameBuffers.effects``)."""
+    from harness.render.effects import effect_frames
     from harness.render.images import write_png
     from harness.render.pipeline import render_frames
     from harness.render.scene import SceneSpec
@@ -288,18 +400,21 @@ def _render_stills(job: Job, anim: Any, positions: Any, weights: Any, folder: Pa
     )
     frames = [int(f) for f in r.get("frames", [anim.n_frames // 2])]
     out = []
+    seen: list[dict[str, float]] = []  # one frame per call: one entry per still
     for f in frames:
-        res = render_frames(
-            positions[f : f + 1],
+        rendered = render_frames(
+            res.positions[f : f + 1],
             anim.F,
             spec=spec,
             anim=anim,
-            weights=weights[f : f + 1] if r.get("weights") else None,
+            weights=res.delta_bar[f : f + 1] if r.get("weights") else None,
+            effects=effect_frames(res.multiples, res.lines, [f]),
+            on_frame=lambda k, buffers: seen.append(dict(buffers.effects)),
         )
         name = f"render_{f:04d}.png"
-        write_png(folder / name, res.images[0])
+        write_png(folder / name, rendered.images[0])
         out.append(name)
-    return out
+    return out, list(zip(frames, seen, strict=True))
 
 
 # ----------------------------------------------------------------------------- the run

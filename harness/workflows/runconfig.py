@@ -30,12 +30,20 @@ Example (``experiments/batch_demo.toml``)::
     [metrics]
     intersections = true                # self-intersection counts (the slowest metric)
     every = 1                           # every n-th frame
+    effect_coverage = false             # styles with multiples/lines: image coverage of
+    effect_coverage_size = 128          #   each effect per frame (a small AOV-only pass)
 
     [render]                            # optional stills of each job
     frames = [12]
     width = 256
     height = 256
     spp = 16
+
+``effect_coverage`` applies to the jobs whose style draws multiples or motion lines (it is
+left out of the other jobs, so their ids do not change): every metrics frame gets the
+fraction of a ``effect_coverage_size`` x ``effect_coverage_size`` image each effect covers
+(:func:`harness.render.coverage.effect_coverage`: the effect layers only, 1 sample, the
+default scene's camera framing the clip).
 
 Lists inside a style (its ``[weights]`` values and its ``ops`` parameters, not a custom
 function's ``params``) are sweeps: the style expands into the cartesian product of them; an
@@ -78,10 +86,10 @@ from harness.validate import (
 
 _TOP = {"name", "seed", "inputs", "styles", "baselines", "metrics", "render"}
 _INPUT = {"source", "frames", "clip", "fps", "name"}
-_STYLE = {"name", "file", "weights", "ops"}
+_STYLE = {"name", "file", "weights", "ops", "elongate"}
 _BASELINES = {"naive", "ablations", "swept"}
 _SWEPT = {"frames", "grid_res", "steps"}
-_METRICS = {"intersections", "every", "enabled"}
+_METRICS = {"intersections", "every", "enabled", "effect_coverage", "effect_coverage_size"}
 _RENDER = {"frames", "width", "height", "spp", "enabled", "weights"}
 
 #: Baseline styles of the paper's comparisons (Sec. 2.1, Figs. 3b and 4b, [JK05]).
@@ -263,8 +271,8 @@ def parse_run_config(
             sdir = base_dir
         for variant in _expand_sweeps(table, where=sw):
             # validate each expanded style now, so a typo fails before any job runs
-            parse_style(variant, source=f"{where} (styles[{i}])", base_dir=sdir)
-            styles.append({"table": variant, "base_dir": sdir})
+            parsed = parse_style(variant, source=f"{where} (styles[{i}])", base_dir=sdir)
+            styles.append({"table": variant, "base_dir": sdir, "effects": bool(parsed.effects)})
     names = [s["table"].get("name", "style") for s in styles]
     # metrics, render, swept
     metrics = dict(_check(where, data.get("metrics", {}), _METRICS, "[metrics]"))
@@ -272,6 +280,14 @@ def parse_run_config(
     metrics["enabled"] = mw.get_bool(metrics, "enabled", True)
     metrics["intersections"] = mw.get_bool(metrics, "intersections", True)
     metrics["every"] = mw.get_int(metrics, "every", 1, ge=1)
+    coverage = mw.get_bool(metrics, "effect_coverage", False)
+    coverage_size = mw.get_int(metrics, "effect_coverage_size", 128, ge=8, le=4096)
+    metrics.pop("effect_coverage", None)
+    metrics.pop("effect_coverage_size", None)
+    # only where a style draws effects, and only when on: other job ids stay as they were
+    fx_metrics = (
+        {"effect_coverage": True, "effect_coverage_size": coverage_size} if coverage else {}
+    )
     render = data.get("render")
     if render is not None:
         render = dict(_check(where, render, _RENDER, "[render]"))
@@ -307,7 +323,7 @@ def parse_run_config(
                     input=inp,
                     style=style["table"] | {"name": label},
                     swept=None,
-                    metrics=metrics,
+                    metrics=(metrics | fx_metrics) if style["effects"] else metrics,
                     render=render,
                     seed=seed,
                     base_dir=style["base_dir"],
@@ -334,7 +350,7 @@ def parse_run_config(
         "inputs": resolved_inputs,
         "styles": [s["table"] for s in styles],
         "baselines": dict(baselines),
-        "metrics": metrics,
+        "metrics": metrics | fx_metrics,
         "render": render,
     }
     return RunConfig(
