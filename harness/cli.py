@@ -181,6 +181,7 @@ def _style_from_options(
     naive: bool,
     method: str | None = None,
     prune: str | None = None,
+    camera_space: bool = False,
 ) -> StyleSpec:
     spec = load_style(style_file) if style_file else default_style_spec()
     changes: dict[str, Any] = {}
@@ -191,6 +192,8 @@ def _style_from_options(
         if not names:
             raise click.BadParameter("give bone names, comma-separated", param_hint="'--prune'")
         changes["prune"] = names
+    if camera_space:
+        changes["camera_space"] = True
     if smoothing is not None:
         changes["smoothing"] = smoothing
     if velocity is not None:
@@ -217,6 +220,7 @@ def _style_from_options(
                 "collinearity": "no_collinearity",
                 "use_skeleton": "no_skeleton",
                 "per_part": "per_part",
+                "camera_space": "camera_space",
             }
             parts = [
                 tags[k] if k in tags else f"{k}={','.join(v) if k == 'prune' else v}"
@@ -247,6 +251,13 @@ def _style_from_options(
     help="plane: the 2023 secant planes (default); ribbon: the 2024 follow-up's ribbons.",
 )
 @click.option("--prune", metavar="NAME[,NAME...]", help="Bones to ignore (skeleton pruning).")
+@click.option("--camera-space", is_flag=True, help="Smear the motion seen by the scene's camera.")
+@click.option(
+    "--scene",
+    "scene_file",
+    type=click.Path(dir_okay=False),
+    help="Scene TOML whose camera --camera-space uses (default: the studio camera).",
+)
 @click.option("--no-ply", is_flag=True, help="Skip the per-frame PLY files.")
 @click.option("--ascii", "ascii_ply", is_flag=True, help="Write ASCII PLY.")
 def bake(
@@ -265,10 +276,13 @@ def bake(
     naive: bool,
     method: str | None,
     prune: str | None,
+    camera_space: bool,
+    scene_file: str | None,
     no_ply: bool,
     ascii_ply: bool,
 ) -> None:
     """Smear INPUT and write per-frame PLY meshes, smear.npz and manifest.json."""
+    from harness.render.scene import load_scene
     from harness.workflows.bake import bake as run_bake
 
     check_output_dir(out_dir)
@@ -283,6 +297,7 @@ def bake(
         naive=naive,
         method=method,
         prune=prune,
+        camera_space=camera_space,
     )
     if naive and method is not None:
         raise click.BadParameter("choose --naive or --weights, not both")
@@ -309,6 +324,7 @@ def bake(
         progress=sys.stderr.isatty(),
         load_seconds=load_s,
         extra=options,
+        scene=load_scene(scene_file) if scene_file else None,
     )
     t = result.timings
     click.echo(

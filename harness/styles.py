@@ -75,7 +75,7 @@ from typing import Any
 import numpy as np
 
 from harness.errors import InputError, read_toml
-from harness.validate import Where, as_str, check_keys, show
+from harness.validate import Where, as_name, as_str, check_keys, show
 from smear import (
     AnimatedMesh,
     Clamp,
@@ -114,6 +114,7 @@ _WEIGHT_KEYS = {
     "per_part",
     "method",
     "prune",
+    "camera_space",
 }
 _OP_KEYS: dict[str, set[str]] = {
     "identity": set(),
@@ -168,7 +169,7 @@ class StyleSpec:
             "weights": {
                 k: list(w.prune) if k == "prune" else getattr(w, k)
                 for k in sorted(_WEIGHT_KEYS)
-                if k != "prune" or w.prune
+                if (k != "prune" or w.prune) and (k != "camera_space" or w.camera_space)
             },
             "ops": [dict(op) for op in self.ops],
         }
@@ -205,6 +206,7 @@ def _weight_options(where: Where, table: Mapping[str, Any]) -> WeightOptions:
             table, "method", (*WEIGHT_METHODS, *WEIGHT_METHOD_ALIASES), d.method
         ),
         prune=_prune_names(where, table),
+        camera_space=where.get_bool(table, "camera_space", d.camera_space),
     )
 
 
@@ -313,12 +315,17 @@ def _effect_args(w: Where, kind: str, op: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def parse_style(data: Mapping[str, Any], *, source: str, base_dir: str = ".") -> StyleSpec:
+def parse_style(
+    data: Mapping[str, Any], *, source: str, base_dir: str = ".", user_name: bool = False
+) -> StyleSpec:
     """Validate a style table (from TOML) into a :class:`StyleSpec`.
 
     Every value is read with the shared readers of :mod:`harness.validate` (types, ranges,
     finiteness); a custom plug-in file is resolved (not run) against the trust boundary of
-    :func:`plugin_file`.
+    :func:`plugin_file`. With ``user_name`` (a table the user wrote, e.g. a style file), a
+    given ``name`` must be a name of at most :data:`~harness.validate.MAX_NAME_LENGTH`
+    characters (:func:`~harness.validate.as_name`); otherwise (names a run config derives,
+    e.g. ``"speed[alpha=0.5]"`` of a sweep) any non-empty string.
 
     Raises
     ------
@@ -354,7 +361,11 @@ def parse_style(data: Mapping[str, Any], *, source: str, base_dir: str = ".") ->
         if seen_effects.count(kind) > 1:
             raise InputError(source, f"at most one {kind} op per style")
     name = data.get("name", Path(source).stem if source != "<default>" else "identity")
-    name = as_str(name, source, "name")
+    name = (
+        as_name(name, source, "name")
+        if user_name and "name" in data
+        else as_str(name, source, "name")
+    )
     spec = StyleSpec(
         name=name,
         weights=weights,
@@ -381,7 +392,7 @@ def load_style(path: str | os.PathLike[str]) -> StyleSpec:
     """
     p = Path(path)
     data = read_toml(p, what="style file")
-    return parse_style(data, source=str(p), base_dir=str(p.parent))
+    return parse_style(data, source=str(p), base_dir=str(p.parent), user_name=True)
 
 
 def build_style(spec: StyleSpec, anim: AnimatedMesh | None = None) -> Style:

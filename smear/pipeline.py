@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smear.animation import AnimatedMesh, AnimationError
+from smear.camera import from_camera_space, lines_from_camera_space, to_camera_space
 from smear.effects import Effects, LinesResult, MultiplesResult, apply_effects
 from smear.ribbon import object_weights, prune_skeleton, ribbon_weights
 from smear.stylize import Style, StyleContext, stylize
@@ -51,6 +52,9 @@ class WeightOptions:
     prune : tuple of str
         Bones to ignore (skeleton pruning): each uses the head and tail of its closest
         kept ancestor; with ``secant`` its vertices join that ancestor's body part.
+    camera_space : bool
+        Smear the motion seen by the render camera (the caller passes the camera matrices
+        to :func:`smear_animation`; see :mod:`smear.camera`).
     """
 
     smoothing: int = 2
@@ -61,6 +65,7 @@ class WeightOptions:
     per_part: bool = False
     method: Literal["secant", "ribbon", "naive"] = "secant"
     prune: tuple[str, ...] = ()
+    camera_space: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "method", WEIGHT_METHOD_ALIASES.get(self.method, self.method))
@@ -207,6 +212,7 @@ def smear_animation(
     style: Style | None = None,
     precomputed: Weights | None = None,
     effects: Effects | None = None,
+    camera: FloatArray | None = None,
 ) -> SmearResult:
     """Smear frames of an animated mesh: weights (Sec. 2.1), style and stretch (Sec. 2.2).
 
@@ -220,11 +226,37 @@ def smear_animation(
         Reuse weights computed earlier (the pre-process), e.g. to try several styles.
     effects : Effects, optional
         Elongation on or off, multiples and motion lines (default: elongation only).
+    camera : (T,4,4) float array, optional
+        Camera-to-world matrix per frame: weights and trajectories are computed in the
+        camera's frame and the results mapped back (:mod:`smear.camera`); ``precomputed``
+        weights must then come from the camera-space input.
 
     Returns
     -------
     SmearResult
     """
+    if camera is not None:
+        res = smear_animation(
+            to_camera_space(anim, camera),
+            weights=weights,
+            style=style,
+            precomputed=precomputed,
+            effects=effects,
+        )
+        mult, lines = res.multiples, res.lines
+        if mult is not None:
+            mult = mult._replace(positions=from_camera_space(mult.positions, camera, res.frames))
+        if lines is not None:
+            lines = lines._replace(
+                points=lines_from_camera_space(
+                    lines.points, lines.frame_offsets, lines.line_offsets, camera, res.frames
+                )
+            )
+        return res._replace(
+            positions=from_camera_space(res.positions, camera, res.frames),
+            multiples=mult,
+            lines=lines,
+        )
     opt = weights or WeightOptions()
     w = precomputed if precomputed is not None else compute_weights(anim, opt)
     ctx = StyleContext(

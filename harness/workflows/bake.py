@@ -32,15 +32,25 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from tqdm import tqdm
 
+from harness.errors import InputError
 from harness.io.atomic import staged_output
 from harness.io.effects_npz import LINES_FILE, MULTIPLES_FILE, lines_arrays, multiples_arrays
 from harness.io.load import source_checksum
 from harness.io.manifest import base_manifest, write_json
 from harness.io.ply import write_ply
-from harness.styles import StyleSpec, build_effects, build_style, default_style_spec
+from harness.styles import (
+    StyleSpec,
+    build_effects,
+    build_style,
+    check_beta,
+    default_style_spec,
+    style_errors,
+)
 from smear import AnimatedMesh, SmearResult, StyleContext, compute_weights, smear_animation
+from smear.camera import from_camera_space, lines_from_camera_space, to_camera_space
 from smear.effects import apply_effects
 
 
@@ -64,6 +74,7 @@ def bake(
     progress: bool = False,
     load_seconds: float | None = None,
     extra: dict[str, Any] | None = None,
+    scene: Any = None,
 ) -> BakeResult:
     """Smear ``anim`` with ``style`` and write the results into ``out_dir``.
 
@@ -86,6 +97,9 @@ def bake(
         Time spent loading the input, recorded in the manifest.
     extra : dict, optional
         More fields for the manifest (e.g. the command-line options).
+    scene : harness.render.scene.SceneSpec, optional
+        Whose camera (``fixed`` or ``follow``) a style with ``camera_space`` smears in
+        (default: the studio scene's).
 
     Returns
     -------
@@ -99,10 +113,20 @@ def bake(
     """
     out = Path(out_dir)
     with staged_output(out, owned=BAKE_OUTPUTS, command="bake") as stage:
+        spec = style or default_style_spec()
+        camera = None
+        if spec.weights.camera_space:
+            from harness.render.camera_space import camera_matrices
+            from harness.render.scene import SceneSpec
+
+            sc = scene if scene is not None else SceneSpec()
+            camera = camera_matrices(anim.X, sc.camera, aspect=sc.render.width / sc.render.height)
+            extra = {**(extra or {}), "camera_space": {"path": sc.camera.path}}
         res, timings, files = _bake_into(
             anim,
             stage,
-            spec=style or default_style_spec(),
+            camera=camera,
+            spec=spec,
             write_frames=write_frames,
             binary=binary,
             progress=progress,
@@ -110,6 +134,24 @@ def bake(
             extra=extra,
         )
     return BakeResult(out_dir=out, result=res, timings=timings, files=(*files, "manifest.json"))
+
+
+def _from_camera(res: SmearResult, camera: NDArray[np.float64]) -> SmearResult:
+    """``res`` (computed in camera space) with its positions mapped back to world space."""
+    mult, lines = res.multiples, res.lines
+    if mult is not None:
+        mult = mult._replace(positions=from_camera_space(mult.positions, camera, res.frames))
+    if lines is not None:
+        lines = lines._replace(
+            points=lines_from_camera_space(
+                lines.points, lines.frame_offsets, lines.line_offsets, camera, res.frames
+            )
+        )
+    return res._replace(
+        positions=from_camera_space(res.positions, camera, res.frames),
+        multiples=mult,
+        lines=lines,
+    )
 
 
 #: The entries of a bake folder (replaced by a re-bake; anything else there is kept).
@@ -126,24 +168,36 @@ def _bake_into(
     progress: bool,
     load_seconds: float | None,
     extra: dict[str, Any] | None,
+    camera: NDArray[np.float64] | None = None,
 ) -> tuple[SmearResult, dict[str, float], list[str]]:
     """The work of :func:`bake`, written into the (staging) folder ``out``."""
     timings: dict[str, float] = {}
     if load_seconds is not None:
         timings["load"] = load_seconds
+    world_anim = anim
+    if camera is not None:  # camera-space smears: computed in the camera's frame
+        anim = to_camera_space(anim, camera)
 
     t0 = time.perf_counter()
     weights = compute_weights(anim, spec.weights)
     timings["weights"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     effects = build_effects(spec)
-    res = smear_animation(
-        anim,
-        weights=spec.weights,
-        style=build_style(spec, anim),
-        precomputed=weights,
-        effects=replace(effects, multiples=None, lines=None),
-    )
+    with style_errors(spec):  # errors of the style name its file
+        res = smear_animation(
+            anim,
+            weights=spec.weights,
+            style=build_style(spec, anim),
+            precomputed=weights,
+            effects=replace(effects, multiples=None, lines=None),
+        )
+    check_beta(spec, res.beta)
+    if not np.isfinite(res.positions).all():
+        raise InputError(
+            anim.source,
+            f"smearing with style {spec.name!r} ({spec.source}) gave NaN or infinite "
+            "positions (an input of absurd scale, or a style's factors too large)",
+        )
     timings["stylize_stretch"] = time.perf_counter() - t0
     multiples_res = lines_res = None
     if effects.multiples is not None or effects.lines is not None:
@@ -156,17 +210,23 @@ def _bake_into(
         )
         if effects.multiples is not None:
             t0 = time.perf_counter()
-            multiples_res, _ = apply_effects(
-                anim.X, anim.F, res.beta, res.frames, replace(effects, lines=None), ctx=ctx
-            )
+            with style_errors(spec):
+                multiples_res, _ = apply_effects(
+                    anim.X, anim.F, res.beta, res.frames, replace(effects, lines=None), ctx=ctx
+                )
             timings["multiples"] = time.perf_counter() - t0
         if effects.lines is not None:
             t0 = time.perf_counter()
-            _, lines_res = apply_effects(
-                anim.X, anim.F, res.beta, res.frames, replace(effects, multiples=None), ctx=ctx
-            )
+            with style_errors(spec):
+                _, lines_res = apply_effects(
+                    anim.X, anim.F, res.beta, res.frames, replace(effects, multiples=None), ctx=ctx
+                )
             timings["lines"] = time.perf_counter() - t0
         res = res._replace(multiples=multiples_res, lines=lines_res)
+    if camera is not None:  # back to world space, each frame with its camera
+        res = _from_camera(res, camera)
+        multiples_res, lines_res = res.multiples, res.lines
+        anim = world_anim
 
     t0 = time.perf_counter()
     delta_out = res.delta_bar[res.frames]

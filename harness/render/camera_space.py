@@ -1,0 +1,30 @@
+"""Camera-to-world matrices of the render camera at every frame, for camera-space smears
+(:mod:`smear.camera`)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from harness.render.framing import camera_basis
+from harness.render.scene import CameraPose, CameraSpec, camera_path
+
+FloatArray = NDArray[np.float64]
+
+
+def pose_matrix(pose: CameraPose) -> FloatArray:
+    """The camera-to-world matrix of ``pose``: columns right, up, backward (the camera
+    looks along its -z, right-handed) and the origin."""
+    o = np.asarray(pose.origin, dtype=np.float64)
+    r, u, f = camera_basis(o - np.asarray(pose.target, dtype=np.float64), pose.up)
+    M = np.eye(4)
+    M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = r, u, -f, o
+    return M
+
+
+def camera_matrices(X: FloatArray, spec: CameraSpec, *, aspect: float = 1.0) -> FloatArray:
+    """``(T,4,4)``: the scene camera of each frame of the animation ``X`` ``(T,n,3)``
+    (``fixed``: one camera framing every frame; ``follow``: tracking the subject), as
+    :func:`harness.render.scene.camera_path` places it for renders."""
+    poses = camera_path(np.asarray(X, dtype=np.float64), spec, aspect=aspect)
+    return np.stack([pose_matrix(p) for p in poses])  # one per frame
