@@ -15,7 +15,8 @@ Rules
 - numbers: an integer or a float, finite (no ``nan``, ``inf``); no booleans, no strings.
 - booleans: only TOML's ``true`` / ``false``; strings such as ``"no"`` or ``"true"`` and
   numbers are refused.
-- strings, choices (one of the listed strings), lists (non-empty where they must be, each
+- strings; names (:func:`as_name`: at most :data:`MAX_NAME_LENGTH` characters, one line);
+  choices (one of the listed strings), lists (non-empty where they must be, each
   item read by its own reader) and tables.
 
 A :class:`Where` names the file and the prefix of the keys it reads (``"ops[1] (stepped): "``,
@@ -37,6 +38,9 @@ from harness.errors import InputError
 
 T = TypeVar("T")
 
+#: How :func:`show` writes the common control characters (others as ``\\xNN``).
+_ESCAPES = {"\n": "\\n", "\t": "\\t", "\r": "\\r"}
+
 #: Longest rendering of a bad value in a message (longer ones are cut with "...").
 _SHOW_MAX = 60
 
@@ -47,6 +51,10 @@ def show(value: Any) -> str:
         text = "true" if value else "false"
     elif isinstance(value, str):
         text = '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        # control characters escaped, so that a message stays on one line
+        text = "".join(
+            _ESCAPES.get(c, f"\\x{ord(c):02x}") if ord(c) < 32 or ord(c) == 127 else c for c in text
+        )
     elif isinstance(value, float):
         text = "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
         if math.isfinite(value):
@@ -179,6 +187,36 @@ def as_str(value: Any, path: str | os.PathLike[str], key: str, *, nonempty: bool
     return value
 
 
+#: Longest name (of a style, a run, an input, a label) a config may give: names end up in
+#: job labels, table rows, plot legends and terminal tables, where a 5,000-character name
+#: costs seconds per figure and helps nobody.
+MAX_NAME_LENGTH = 200
+
+
+def as_name(value: Any, path: str | os.PathLike[str], key: str) -> str:
+    """A name: a non-empty string of at most :data:`MAX_NAME_LENGTH` characters on one
+    line (no control characters such as newlines).
+
+    Raises
+    ------
+    InputError
+        ``"<path>: <key> must be a name of at most 200 characters, got 5000 characters:
+        "xxx...""``; ``"... must be a non-empty string, got 3"``; ``"... must be a name on
+        one line (no control characters), got "a\\nb""``.
+    """
+    if not isinstance(value, str) or not value:
+        raise fail(path, key, "a non-empty string", value)
+    if len(value) > MAX_NAME_LENGTH:
+        raise InputError(
+            path,
+            f"{key} must be a name of at most {MAX_NAME_LENGTH} characters, got "
+            f"{len(value)} characters: {show(value)}",
+        )
+    if any(ord(c) < 32 or ord(c) == 127 for c in value):
+        raise fail(path, key, "a name on one line (no control characters)", value)
+    return value
+
+
 def as_choice(value: Any, choices: Collection[str], path: str | os.PathLike[str], key: str) -> str:
     """One of the strings ``choices``."""
     if not isinstance(value, str) or value not in choices:
@@ -292,6 +330,11 @@ class Where:
         """``table[name]`` as :func:`as_str` (``default`` when absent, returned as is)."""
         v = self._get(table, name, default)
         return v if name not in table else as_str(v, self.path, self.key(name), nonempty=nonempty)
+
+    def get_name(self, table: Mapping[str, Any], name: str, default: Any = _MISSING) -> Any:
+        """``table[name]`` as :func:`as_name` (``default`` when absent, returned as is)."""
+        v = self._get(table, name, default)
+        return v if name not in table else as_name(v, self.path, self.key(name))
 
     def get_choice(
         self,

@@ -336,10 +336,12 @@ def stylize(style: Style, ctx: StyleContext) -> Stylized:
     beta = np.array(ctx.delta_bar, dtype=np.float64, copy=True)
     T = beta.shape[0]
     frames = np.arange(T, dtype=np.int64)
-    for op in style.operations:
-        beta = np.asarray(op.apply(beta, ctx), dtype=np.float64)
-        if isinstance(op, Stepped):
-            frames = frames[stepped_frames(T, every=op.every, offset=op.offset)]
+    # An overflow is reported below as a StyleError naming the operation, not as a warning.
+    with np.errstate(over="ignore", invalid="ignore"):
+        for op in style.operations:
+            beta = np.asarray(op.apply(beta, ctx), dtype=np.float64)
+            if isinstance(op, Stepped):
+                frames = frames[stepped_frames(T, every=op.every, offset=op.offset)]
     if not np.isfinite(beta).all():
         raise StyleError(
             f"style {style.name!r}: {_first_non_finite(style, ctx)!r} produced NaN or "
@@ -353,8 +355,9 @@ def stylize(style: Style, ctx: StyleContext) -> Stylized:
 def _first_non_finite(style: Style, ctx: StyleContext) -> Any:
     """The first operation of ``style`` whose output is not finite (for error messages)."""
     beta = np.array(ctx.delta_bar, dtype=np.float64, copy=True)
-    for op in style.operations:
-        beta = np.asarray(op.apply(beta, ctx), dtype=np.float64)
-        if not np.isfinite(beta).all():
-            return op
+    with np.errstate(over="ignore", invalid="ignore"):
+        for op in style.operations:
+            beta = np.asarray(op.apply(beta, ctx), dtype=np.float64)
+            if not np.isfinite(beta).all():
+                return op
     return style  # pragma: no cover (stylize checked the same chain)

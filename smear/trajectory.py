@@ -241,12 +241,14 @@ def _five_key_weights(beta: FloatArray, basis: FloatArray, out: FloatArray) -> N
     b = basis[1].reshape(-1, 3)
     for c in range(3):
         b[:, c] = beta
-    np.multiply(basis[1], basis[1], out=basis[2])  # beta^2
-    np.abs(basis[1], out=basis[4])  # |beta|
-    np.multiply(basis[4], basis[2], out=basis[3])  # |beta|^3
-    basis[4] *= basis[1]  # beta |beta|
-    np.multiply(basis[2], basis[1], out=basis[5])  # beta^3
-    np.matmul(FIVE_KEY_MATRIX, basis, out=out)
+    # A huge |beta| (overwritten by the caller) may overflow its powers: no warning for it.
+    with np.errstate(over="ignore", invalid="ignore"):
+        np.multiply(basis[1], basis[1], out=basis[2])  # beta^2
+        np.abs(basis[1], out=basis[4])  # |beta|
+        np.multiply(basis[4], basis[2], out=basis[3])  # |beta|^3
+        basis[4] *= basis[1]  # beta |beta|
+        np.multiply(basis[2], basis[1], out=basis[5])  # beta^3
+        np.matmul(FIVE_KEY_MATRIX, basis, out=out)
 
 
 def stretch_scaled(

@@ -119,7 +119,7 @@ def test_scene_file_parsing(tmp_path):
         ("[render]\nsamples = 4", "unknown key 'samples' in [render]"),
         ("[render]\nspp = 0", "[render] spp must be an integer in [1, 1048576], got 0"),
         ("[render]\nfilter = 'lanczos'", "filter must be one of"),
-        ("[camera]\nfov = 200", "fov must be a finite number in (0, 180), got 200"),
+        ("[camera]\nfov = 200", "fov must be a finite number in [0.01, 179], got 200"),
         (
             "[ground]\ncolor = [2, 0, 0]",
             "[ground] color[0] must be a finite number in [0, 1], got 2",

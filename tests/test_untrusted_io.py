@@ -701,3 +701,328 @@ def test_cli_obj_overflowing_index_one_line(tmp_path: Path) -> None:
         f"error: {seq / 'f1.obj'}: line 4: face indices outside [0, 3): the reference "
         "99999999999999999999 is past the 3 vertices of the file (OBJ counts from 1)"
     )
+
+
+# --------------------------------------------------------------------------------------
+# Fuzz findings: accessor counts, node TRS, NPZ times and skeletons, bake manifests,
+# staging paths in errors, style errors naming their file, render sizes
+# --------------------------------------------------------------------------------------
+
+
+def _gltf_doc(path: Path) -> dict[str, Any]:
+    return json.loads(_gltf(path).read_text())
+
+
+def _put(path: Path, doc: dict[str, Any]) -> Path:
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def _with_morph(doc: dict[str, Any], accessor: dict[str, Any]) -> dict[str, Any]:
+    doc["accessors"].append(accessor)
+    doc["meshes"][0]["primitives"][0]["targets"] = [{"POSITION": len(doc["accessors"]) - 1}]
+    return doc
+
+
+@pytest.mark.parametrize(
+    ("what", "accessor", "message"),
+    [
+        (
+            "morph",
+            {"componentType": 5126, "count": 10**8, "type": "VEC3"},
+            "accessors[3] (morph target 0 of primitive 'tri/mesh0/0') has count 100000000, "
+            "expected 3 (the 3 vertices of its POSITION)",
+        ),
+        (
+            "attribute",
+            {"componentType": 5126, "count": 10**9, "type": "SCALAR"},
+            "accessors[3] (_SMEAR of primitive 'tri/mesh0/0') has count 1000000000, expected 3",
+        ),
+        (
+            "sparse morph",
+            {
+                "componentType": 5126,
+                "count": 10**9,
+                "type": "VEC3",
+                "sparse": {
+                    "count": 1,
+                    "indices": {"bufferView": 1, "componentType": 5125},
+                    "values": {"bufferView": 0},
+                },
+            },
+            "has count 1000000000, expected 3",
+        ),
+    ],
+)
+def test_gltf_accessor_count_checked_before_allocating(
+    tmp_path: Path, what: str, accessor: dict[str, Any], message: str
+) -> None:
+    doc = _gltf_doc(tmp_path / "a.gltf")
+    if what == "attribute":
+        doc["accessors"].append(accessor)
+        doc["meshes"][0]["primitives"][0]["attributes"]["_SMEAR"] = 3
+    else:
+        _with_morph(doc, accessor)
+    path = _put(tmp_path / "a.gltf", doc)
+    t0 = time.perf_counter()
+    with pytest.raises(InputError) as err:
+        load_gltf(path)
+    assert time.perf_counter() - t0 < 5  # refused, not allocated
+    assert err.value.path == str(path)
+    assert message in err.value.problem, err.value.problem
+
+
+def test_gltf_accessor_budget_and_sparse_count(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    # an accessor with no count to match (POSITION) is checked against the memory budget
+    doc = _gltf_doc(tmp_path / "a.gltf")
+    doc["accessors"][0] = {"componentType": 5126, "count": 10**10, "type": "VEC3"}
+    path = _put(tmp_path / "a.gltf", doc)
+    with pytest.raises(InputError) as err:
+        load_gltf(path)
+    assert "accessors[0] (POSITION of primitive 'tri/mesh0/0') would need 360 GB" in str(err.value)
+    assert "10000000000 elements of VEC3 x (4 + 8) bytes" in str(err.value)
+    _limit(monkeypatch, "1K")
+    doc["accessors"][0] = {"componentType": 5126, "count": 1000, "type": "VEC3"}
+    with pytest.raises(InputError, match=r"would need 36 kB .*the limit is 1 kB"):
+        load_gltf(_put(tmp_path / "a.gltf", doc))
+    monkeypatch.delenv(budget.ENV_VAR)
+    # a sparse accessor cannot hold more replaced elements than it has
+    doc = _gltf_doc(tmp_path / "b.gltf")
+    doc["accessors"][0]["sparse"] = {
+        "count": 5,
+        "indices": {"bufferView": 1, "componentType": 5121},
+        "values": {"bufferView": 0},
+    }
+    with pytest.raises(InputError, match=r"sparse count of 5, more than its 3 elements"):
+        load_gltf(_put(tmp_path / "b.gltf", doc))
+
+
+@pytest.mark.parametrize(
+    ("node", "message"),
+    [
+        ({"translation": ["1", "2", "3"]}, "has a non-numeric 'translation': expected 3 finite"),
+        ({"rotation": [0, 0, 0, "1"]}, "has a non-numeric 'rotation'"),
+        ({"scale": [True, 1, 1]}, "has a non-numeric 'scale'"),
+        ({"scale": [1, 1]}, "has an invalid 'scale': expected 3 finite numbers, got [1, 1]"),
+        ({"translation": "1 2 3"}, "has an invalid 'translation'"),
+        ({"translation": [[1], 2, 3]}, "has a non-numeric 'translation'"),
+        ({"matrix": ["1"] * 16}, "has a non-numeric 'matrix': expected 16 finite"),
+        ({"translation": [10**400, 0, 0]}, "has an invalid 'translation'"),
+        ({"weights": ["0.5"]}, "has a non-numeric 'weights'"),
+    ],
+)
+def test_gltf_node_trs_must_be_finite_numbers(
+    tmp_path: Path, node: dict[str, Any], message: str
+) -> None:
+    doc = _with_morph(
+        _gltf_doc(tmp_path / "a.gltf"),
+        {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"},
+    )
+    doc["nodes"][0].update(node)
+    path = tmp_path / "a.gltf"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(InputError) as err:
+        load_gltf(path)
+    assert err.value.path == str(path)
+    assert err.value.problem.startswith('nodes[0] ("tri") '), err.value.problem
+    assert message in err.value.problem, err.value.problem
+
+
+def test_gltf_mesh_default_weights_must_be_numbers(tmp_path: Path) -> None:
+    doc = _with_morph(
+        _gltf_doc(tmp_path / "a.gltf"),
+        {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"},
+    )
+    doc["meshes"][0]["weights"] = ["0.5"]
+    with pytest.raises(InputError, match=r"the mesh of primitive 'tri/mesh0/0' has a non-num"):
+        load_gltf(_put(tmp_path / "a.gltf", doc))
+    doc["meshes"][0]["weights"] = [0.5]
+    assert load_gltf(_put(tmp_path / "a.gltf", doc)).n_frames == 25
+
+
+def _skinned_npz(path: Path, **changes: Any) -> Path:
+    from harness.io.npzcache import save_npz
+
+    save_npz(load_builtin("capsule_bend", n_frames=6), path)
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    for key, value in changes.items():
+        if value is None:
+            arrays.pop(key)
+        else:
+            arrays[key] = value
+    np.savez(path, **arrays)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        (
+            {"times": np.arange(6.0)[::-1] / 24},
+            "'times' must be strictly increasing (one time per frame, in order), but they "
+            "decrease at frame 1: 0.208333 then 0.166667",
+        ),
+        ({"times": np.array([0, 1, 1, 2, 3, 4.0])}, "but they repeat at frame 2: 1 then 1"),
+        ({"times": np.array([0, 1, np.nan, 2, 3, 4])}, "'times' holds 1 NaN or infinite values"),
+        (
+            {"times": None, "frames": np.array([0, 1, 2, 5, 4, 6])},
+            "'frames' must be strictly increasing",
+        ),
+        ({"joint_parents": np.array([-1, 1])}, "'joint_parents': joint 1 is its own parent"),
+        (
+            {"joint_parents": np.array([1, 0])},
+            "'joint_parents' holds a cycle: the ancestors of joint 0 never reach a root",
+        ),
+        ({"joint_parents": np.array([-1, 7])}, "'joint_parents' has values in [-1, 7]"),
+        ({"joint_parents": np.array([-2, 0])}, "expected within [-1, 2)"),
+    ],
+)
+def test_npz_times_and_skeleton_forest(
+    tmp_path: Path, changes: dict[str, Any], message: str
+) -> None:
+    path = _skinned_npz(tmp_path / "a.npz", **changes)
+    with pytest.raises(InputError) as err:
+        load_npz(path)
+    assert err.value.path == str(path)
+    assert message in err.value.problem, err.value.problem
+
+
+def test_npz_forest_check_is_vectorised() -> None:
+    from harness.io.npzcache import _Getter
+
+    get = _Getter("f.npz", {})
+    chain = np.arange(-1, 200_000 - 1)  # one chain 200,000 joints deep: a valid tree
+    t0 = time.perf_counter()
+    get.forest("joint_parents", chain)
+    assert time.perf_counter() - t0 < 1.0
+    ring = np.roll(np.arange(200_000), 1)  # one cycle through every joint
+    ring_with_root = np.concatenate([[-1], np.arange(2, 200_000), [1]])  # a root and a cycle
+    for parents in (ring, ring_with_root):
+        with pytest.raises(InputError, match="holds a cycle"):
+            get.forest("joint_parents", parents)
+    get.forest("joint_parents", np.array([-1, 0, 0, 2, -1, 4]))  # two trees
+
+
+@pytest.mark.parametrize(
+    ("manifest", "message"),
+    [
+        ({"options": {"frames": 12}}, 'options.frames must be a frame range "A:B" (a string)'),
+        ({"options": {"frames": "a:b"}}, 'options.frames must be a frame range "A:B" with int'),
+        ({"input": {"source": "builtin:capsule_bend", "fps": "24"}}, "input.fps must be a fin"),
+        ({"input": {"source": "x.glb", "clip": [1]}}, "input.clip must be a clip name or an"),
+        ({"input": {"source": 5}}, "input.source must be a non-empty string, got 5"),
+        ({"input": [1]}, "input must be a table, got [1]"),
+        ({"options": "0:4"}, 'options must be a table, got "0:4"'),
+        ([1, 2], "invalid manifest: expected a JSON object, got [1, 2]"),
+    ],
+)
+def test_render_of_a_bake_checks_its_manifest(tmp_path: Path, manifest: Any, message: str) -> None:
+    P = np.array([[[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]] * 2)
+    folder = _bake_folder(tmp_path / "bake", positions=P, faces=np.array([[0, 1, 2]]))
+    if isinstance(manifest, dict):
+        manifest.setdefault("input", {"source": "builtin:capsule_bend"})
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(InputError) as err:
+        open_source(folder, original=True)
+    assert err.value.path == str(folder / "manifest.json")
+    assert message in err.value.problem, err.value.problem
+
+
+def test_render_original_with_manifest_frames_int_is_one_line(tmp_path: Path) -> None:
+    P = np.array([[[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]] * 2)
+    folder = _bake_folder(tmp_path / "bake", positions=P, faces=np.array([[0, 1, 2]]))
+    manifest = {"input": {"source": "builtin:capsule_bend"}, "options": {"frames": 12}}
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    proc = _run("render", "bake", "--original", "--out", "r", cwd=tmp_path)
+    line = _one_clean_line(proc)
+    assert line.startswith(f"error: {Path('bake') / 'manifest.json'}: options.frames must be")
+    assert "partition" not in line and not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("existing", [False, True])
+def test_errors_inside_a_staging_folder_name_the_output(tmp_path: Path, existing: bool) -> None:
+    from harness.io.atomic import staged_output
+
+    out = tmp_path / "out"
+    if existing:  # a re-run: the staging folder is inside the output folder
+        out.mkdir()
+    for exc in (InputError, ValueError):
+        with pytest.raises(exc) as err:
+            with staged_output(out) as stage:
+                (stage / "frames").mkdir()
+                bad = stage / "frames" / ".frame_0003.tmp-12-ab.ply"
+                if exc is InputError:
+                    raise InputError(bad, f"cannot write it (in {stage}, see {bad})")
+                raise ValueError(f"{bad}: bad")
+        text = str(err.value)
+        assert ".tmp" not in text, text
+        assert text.startswith(str(out / "frames" / "frame_0003.ply")), text
+        if exc is InputError:
+            assert err.value.path == str(out / "frames" / "frame_0003.ply")
+            assert err.value.problem == f"cannot write it (in {out}, see {err.value.path})"
+        assert sorted(p.name for p in tmp_path.iterdir()) == (["out"] if existing else [])
+
+
+def _style_file(folder: Path, text: str) -> Path:
+    p = folder / "huge.toml"
+    p.write_text('name = "huge"\n' + text)
+    return p
+
+
+@pytest.mark.parametrize(
+    ("ops", "message"),
+    [
+        ("[[ops]]\nop = 'scale'\nlength = 1e39\n", "style 'huge': beta reaches "),
+        ("[[ops]]\nop = 'lengths'\npast = 1e308\n", "beyond the float32 range +-3.403e+38"),
+        ("[[ops]]\nop = 'stepped'\nevery = 2\n" * 200, "e+59 (frame 0, vertex 1;"),
+        (
+            "[[ops]]\nop = 'scale'\nlength = 1e300\n[[ops]]\nop = 'stepped'\nevery = 1000000000\n",
+            "style 'huge': Stepped(every=1000000000, offset=0) produced NaN or infinite values",
+        ),
+    ],
+)
+def test_bake_style_errors_name_the_style_file(tmp_path: Path, ops: str, message: str) -> None:
+    from harness.styles import load_style
+    from harness.workflows.bake import bake
+
+    style = _style_file(tmp_path, ops)
+    anim = load_builtin("capsule_bend", n_frames=4)
+    with pytest.raises(InputError) as err:
+        bake(anim, tmp_path / "out", style=load_style(style))
+    assert err.value.path == str(style)
+    assert message in err.value.problem, err.value.problem
+    assert ".tmp" not in str(err.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_bake_huge_length_one_line_naming_the_style(tmp_path: Path) -> None:
+    _style_file(tmp_path, "[[ops]]\nop = 'scale'\nlength = 1e39\n")
+    (tmp_path / "out").mkdir()  # a re-bake: the staging folder would be inside it
+    proc = _run(
+        "bake", "builtin:capsule_bend", "--frames", "0:4", "--style", "huge.toml",
+        "--out", "out", cwd=tmp_path,
+    )  # fmt: skip
+    line = _one_clean_line(proc)
+    assert line.startswith("error: huge.toml: style 'huge': beta reaches"), line
+    assert ".tmp" not in line and list((tmp_path / "out").iterdir()) == []
+
+
+def test_render_size_checked_against_the_budget(monkeypatch: pytest.MonkeyPatch) -> None:
+    from harness.render.pipeline import render_frames
+    from harness.render.scene import SceneSpec
+
+    _limit(monkeypatch, "100G")
+    anim = load_builtin("capsule_bend", n_frames=2)
+    spec = SceneSpec().replace(render={"width": 16384, "height": 16384})
+    t0 = time.perf_counter()
+    with pytest.raises(InputError) as err:
+        render_frames(anim.X, anim.F, spec=spec, anim=anim)
+    assert time.perf_counter() - t0 < 5
+    assert err.value.path == "builtin:capsule_bend"
+    assert err.value.problem.startswith(
+        "rendering 2 image(s) of 16384x16384 pixels would need 283 GB (268435456 pixels x "
+        "(1024 bytes while rendering + 16 bytes per image kept)); the limit is 100 GB"
+    ), err.value.problem

@@ -122,7 +122,10 @@ def _style(tmp_path: Path, text: str, name: str = "style.toml") -> Path:
         ("[weights]\nsmoothing = inf", "[weights] smoothing must be an integer >= 0, got inf"),
         ("[weights]\nbone_axis = 'no'", '[weights] bone_axis must be true or false, got "no"'),
         ("[weights]\nper_part = 1", "[weights] per_part must be true or false, got 1"),
-        ("[weights]\nmethod = 3", 'method must be one of "secant", "ribbon", "naive", "plane", got 3'),
+        (
+            "[weights]\nmethod = 3",
+            'method must be one of "secant", "ribbon", "naive", "plane", got 3',
+        ),
         ("weights = 3", "[weights] must be a table, got 3"),
         ("ops = 3", "ops must be an array of tables ([[ops]]), got 3"),
         ("ops = [3]", "ops[0] must be a table, got 3"),
@@ -327,15 +330,24 @@ def test_plugin_module_and_missing_file(tmp_path, monkeypatch):
         ("[render]\ndenoise = 'no'", '[render] denoise must be true or false, got "no"'),
         ("[render]\nexposure = nan", "exposure must be a finite number in [-20, 20], got nan"),
         ("[render]\nseed = -1", "[render] seed must be an integer in [0, 4294967295], got -1"),
-        ("[camera]\nfov = inf", "[camera] fov must be a finite number in (0, 180), got inf"),
-        ("[camera]\nfov = 0", "[camera] fov must be a finite number in (0, 180), got 0"),
-        ("[camera]\nelevation = 90", "elevation must be a finite number in (-90, 90), got 90"),
+        ("[camera]\nfov = inf", "[camera] fov must be a finite number in [0.01, 179], got inf"),
+        ("[camera]\nfov = 0", "[camera] fov must be a finite number in [0.01, 179], got 0"),
+        ("[camera]\nfov = 1e-320", "fov must be a finite number in [0.01, 179], got 1e-320"),
+        ("[camera]\nfov = 179.5", "fov must be a finite number in [0.01, 179], got 179.5"),
+        ("[camera]\nelevation = 90", "elevation must be a finite number in [-89.9, 89.9], got 90"),
+        (
+            "[camera]\nelevation = 89.99999999999999",
+            "elevation must be a finite number in [-89.9, 89.9], got 89.99999999999999",
+        ),
+        ("[light]\nfill_intensity = 1e30", "fill_intensity must be a finite number in [0, 1e+06]"),
+        ("[light]\nenv_intensity = 1e308", "env_intensity must be a finite number in [0, 1e+06]"),
+        ("[light]\nkey_size = 1e308", "[light] key_size must be a finite number in [0, 1]"),
         ("[camera]\nmargin = 0", "[camera] margin must be a finite number in [0.1, 100], got 0"),
         ("[camera]\npath = 3", "[camera] path must be one of"),
         ("[ground]\nenabled = 'yes'", '[ground] enabled must be true or false, got "yes"'),
         ("[ground]\ncolor = [0.1, 0.2]", "[ground] color must be a list of 3 items"),
         ("[material]\nunlit_weights = 0", "unlit_weights must be true or false, got 0"),
-        ("[light]\nkey_intensity = -1", "[light] key_intensity must be a finite number >= 0"),
+        ("[light]\nkey_intensity = -1", "key_intensity must be a finite number in [0, 1e+06]"),
         ("[light]\nrim_azimuth = inf", "[light] rim_azimuth must be a finite number, got inf"),
         ("[render]\nwidth = 64\n[render.x]\ny = 1", "unknown key 'x' in [render]"),
         ("render = 3", "[render] must be a table"),
@@ -655,3 +667,113 @@ def test_run_config_counts_npz_and_mesh_sequence_frames(tmp_path):
     p = _run_config(tmp_path, "[[inputs]]\nsource = 'a.npz'\nclip = 'x'")
     with pytest.raises(InputError, match=r"inputs\[0\]: only glTF inputs have animation clips"):
         load_run_config(p)
+
+
+# ----------------------------------------------------------------------------- names
+
+LONG = "x" * 5000
+
+
+def test_names_are_bounded():
+    from harness.validate import MAX_NAME_LENGTH, as_name
+
+    assert MAX_NAME_LENGTH == 200
+    assert as_name("y" * 200, "f", "name") == "y" * 200
+    with pytest.raises(InputError) as err:
+        as_name("y" * 201, "f", "name")
+    assert str(err.value).startswith(
+        'f: name must be a name of at most 200 characters, got 201 characters: "yyy'
+    )
+    assert len(str(err.value)) < 200  # the name itself is cut in the message
+    with pytest.raises(InputError, match=r'one line \(no control characters\), got "a\\nb"'):
+        as_name("a\nb", "f", "name")
+    with pytest.raises(InputError, match="name must be a non-empty string, got 3"):
+        as_name(3, "f", "name")
+    assert show("a\tb\x00") == '"a\\tb\\x00"'  # messages stay on one line
+
+
+def test_style_file_name_is_bounded(tmp_path):
+    p = _style(tmp_path, f'name = "{LONG}"\n')
+    with pytest.raises(InputError) as err:
+        load_style(p)
+    assert str(err.value).startswith(f"{p}: name must be a name of at most 200 characters")
+    assert "got 5000 characters" in str(err.value)
+    long_stem = _style(tmp_path, "", name="s" * 220 + ".toml")  # a default name: the stem
+    assert load_style(long_stem).name == "s" * 220
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        (f'name = "{LONG}"\n' + THROWN, "name"),
+        (THROWN + f'name = "{LONG}"\n', "inputs[0].name"),
+        (THROWN + f'[[styles]]\nname = "{LONG}"\n', "styles[0].name"),
+        (THROWN + f'[[styles]]\nfile = "s.toml"\nname = "{LONG}"\n', "styles[0].name"),
+        (THROWN + '[[styles]]\nname = "a\\nb"\n', "styles[0].name"),
+    ],
+)
+def test_run_config_names_are_bounded(tmp_path, text, key):
+    (tmp_path / "s.toml").write_text('name = "s"\n')
+    p = _run_config(tmp_path, text)
+    with pytest.raises(InputError) as err:
+        load_run_config(p)
+    assert str(err.value).startswith(f"{p}: {key} must be a name"), str(err.value)
+
+
+def test_run_with_a_5000_character_style_name_fails_fast(tmp_path):
+    import time
+
+    p = _run_config(tmp_path, THROWN + f'[[styles]]\nname = "{LONG}"\n')
+    t0 = time.perf_counter()
+    result = CliRunner().invoke(main, ["run", str(p), "--out", str(tmp_path / "out")])
+    assert time.perf_counter() - t0 < 5
+    assert result.exit_code == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {p}: styles[0].name must be a name")
+    assert not (tmp_path / "out").exists()
+
+
+def test_run_config_sweep_names_may_grow_past_the_bound(tmp_path):
+    name = "n" * 200
+    p = _run_config(
+        tmp_path,
+        THROWN + f'[[styles]]\nname = "{name}"\n[[styles.ops]]\nop = "speed"\nalpha = [0.5, 1]\n',
+    )
+    cfg = load_run_config(p)
+    assert [j.style["name"] for j in cfg.jobs] == [
+        f"{name}[speed.alpha=0.5]",
+        f"{name}[speed.alpha=1]",
+    ]
+
+
+def test_run_config_sweep_of_2_pow_200_is_refused_at_once(tmp_path):
+    import time
+
+    p = _run_config(
+        tmp_path,
+        THROWN
+        + "[[styles]]\nname = 's'\n"
+        + "[[styles.ops]]\nop = 'speed'\nalpha = [1, 2]\n" * 200,
+    )
+    t0 = time.perf_counter()
+    with pytest.raises(InputError, match=r"make about 1e60 styles \(2 x 2 x "):
+        load_run_config(p)
+    assert time.perf_counter() - t0 < 5
+
+
+def test_run_config_sweep_size_is_bounded(tmp_path):
+    values = "[" + ", ".join(str(v) for v in range(1, 101)) + "]"
+    p = _run_config(
+        tmp_path,
+        THROWN
+        + "[[styles]]\nname = 's'\n"
+        + f"[[styles.ops]]\nop = 'stepped'\nevery = {values}\n"
+        + f"[[styles.ops]]\nop = 'scale'\nlength = {values}\n"
+        + "[[styles.ops]]\nop = 'speed'\nalpha = [1, 2]\n",
+    )
+    with pytest.raises(InputError) as err:
+        load_run_config(p)
+    assert str(err.value) == (
+        f"{p}: styles[0]: the sweep lists make 20000 styles (100 x 100 x 2 values), more "
+        "than 10000: sweep fewer values or split the run"
+    )

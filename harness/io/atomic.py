@@ -622,6 +622,7 @@ def staged_output(
             try:
                 yield stage
             except BaseException as err:
+                _unstage_error(err, stage, p)
                 translated = (
                     output_error(p, err, stage=stage)
                     if isinstance(err, Exception) and not isinstance(err, InputError)
@@ -641,6 +642,54 @@ def staged_output(
                 raise translated from err
         finally:
             _ACTIVE.discard(str(stage))
+
+
+def _stage_prefixes(stage: Path, final: Path) -> list[tuple[str, str]]:
+    """``(staging prefix, final prefix)`` pairs, longest first: the staging folder as given,
+    absolute and with symbolic links resolved, each mapped to the same form of ``final``."""
+    pairs = {
+        str(stage): str(final),
+        os.path.abspath(stage): os.path.abspath(final),
+        os.path.realpath(stage): os.path.join(os.path.realpath(final.parent), final.name),
+    }
+    return sorted(pairs.items(), key=lambda kv: -len(kv[0]))
+
+
+def unstage_text(text: str, stage: PathLike, final: PathLike) -> str:
+    """``text`` with every path inside the staging folder ``stage`` named as the path the
+    user gave (inside ``final``), temporary file names included
+    (``OUT/.smear-stage.tmp-1-ab/frames/.frame_0003.tmp-1-cd.ply`` ->
+    ``OUT/frames/frame_0003.ply``)."""
+    if not text:
+        return text
+    out = text
+    for staged, public in _stage_prefixes(Path(stage), Path(final)):
+        if staged == public or staged not in out:
+            continue
+        pattern = re.compile(re.escape(staged) + r"((?:/[^\s'\"(),:;]*)?)")
+
+        def repl(m: re.Match[str], public: str = public) -> str:
+            rest = m.group(1).strip("/")
+            return os.path.join(public, _public_name(Path(rest))) if rest else public
+
+        out = pattern.sub(repl, out)
+    return out
+
+
+def _unstage_error(err: BaseException, stage: Path, final: Path) -> None:
+    """Rename, in place, the staging paths an error raised inside :func:`staged_output`
+    names (its arguments, and an :class:`InputError`'s ``path`` and ``problem``), so the
+    message names the output folder the user gave, never the hidden staging folder."""
+    try:
+        if isinstance(err, InputError):
+            err.path = unstage_text(err.path, stage, final)
+            err.problem = unstage_text(err.problem, stage, final)
+        if not isinstance(err, OSError):  # output_error names those (relative to stage)
+            err.args = tuple(
+                unstage_text(a, stage, final) if isinstance(a, str) else a for a in err.args
+            )
+    except (AttributeError, TypeError):  # an exception type with read-only fields
+        pass
 
 
 def _refuse_foreign(folder: Path, command: str) -> None:

@@ -23,7 +23,16 @@ file and the uri (:meth:`_Document.external_file`).
 
 Memory: before sampling, ``frames x vertices`` is checked against the memory budget of
 :mod:`harness.budget` (a clip lasting 1e7 s, or ``fps = 1e7``, is refused with the estimate
-and the limit instead of exhausting the machine).
+and the limit instead of exhausting the machine). Before an accessor is decoded, its
+``count`` is checked against the number of elements it must hold (the vertices of its
+primitive for morph targets, ``JOINTS_n``/``WEIGHTS_n``, ``TEXCOORD_0``, ``COLOR_0`` and
+custom attributes; the keys of its sampler for TRS values) and ``count x element size`` against
+the budget, so a ``count`` of 1e9 without a ``bufferView`` (zeros) is refused, not allocated;
+a sparse accessor replaces at most ``count`` elements.
+
+Node transforms (``translation``, ``rotation``, ``scale``, ``matrix``) and default morph
+``weights`` must be JSON arrays of finite numbers of the right length (strings such as
+``["1", "2", "3"]`` are refused naming the node).
 
 Scene and merge order
 ---------------------
@@ -109,7 +118,7 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
-from harness.budget import check_frames
+from harness.budget import check_allocation, check_frames
 from harness.errors import InputError
 from smear.animation import AnimatedMesh, AnimationError, Skeleton, SkinWeights
 
@@ -374,10 +383,27 @@ class _Document:
             )
         return np.ascontiguousarray(rows).view(dtype).reshape(count, n_comp)
 
-    def accessor(self, index: Any, what: str, *, finite: bool = False) -> NDArray[Any]:
+    def accessor(
+        self,
+        index: Any,
+        what: str,
+        *,
+        finite: bool = False,
+        count: int | None = None,
+        count_of: str = "",
+    ) -> NDArray[Any]:
         """Decoded accessor ``(count, n_components)``: float64 for float or normalised
         data, int64 for integers. Matrices are flattened column-major, as stored.
-        ``finite=True`` rejects NaN and infinite values."""
+        ``finite=True`` rejects NaN and infinite values. ``count`` is the number of
+        elements the accessor must hold (e.g. the vertices of its primitive, described by
+        ``count_of``): another count is refused before anything is decoded or allocated."""
+        if count is not None:
+            declared = self.item("accessors", index, what).get("count")
+            if _is_int(declared) and declared != count:
+                raise self.fail(
+                    f"accessors[{index}] ({what}) has count {declared}, expected {count}"
+                    + (f" ({count_of})" if count_of else "")
+                )
         out = self._decode(index, what)
         if finite and out.dtype.kind == "f" and not np.isfinite(out).all():
             raise self.fail(f"{what} (accessors[{index}]) contains NaN or infinite values")
@@ -401,6 +427,15 @@ class _Document:
         dtype = np.dtype(code)
         shape = _TYPES[atype]
         n_comp = math.prod(shape)
+        # Before anything is allocated: the elements in their stored type and decoded to
+        # 8-byte floats or integers must fit the memory budget (a count of 1e9 without a
+        # bufferView would otherwise allocate zeros until the machine runs out of memory).
+        check_allocation(
+            self.source,
+            label,
+            float(count) * n_comp * (dtype.itemsize + 8),
+            detail=f"{count} elements of {atype} x ({dtype.itemsize} + 8) bytes",
+        )
         if acc.get("bufferView") is not None:
             raw = self._read_view(
                 acc["bufferView"], acc.get("byteOffset", 0), count, dtype, shape, label
@@ -437,6 +472,11 @@ class _Document:
         values = sparse.get("values")
         if not _is_int(n) or n < 1 or not isinstance(indices, dict):
             raise self.fail(f"{label} has a malformed sparse object")
+        if n > raw.shape[0]:
+            raise self.fail(
+                f"{label} has a sparse count of {n}, more than its {raw.shape[0]} elements "
+                "(sparse indices are distinct elements of the accessor)"
+            )
         if not isinstance(values, dict):
             raise self.fail(f"{label} has a malformed sparse object")
         ictype = indices.get("componentType")
@@ -724,15 +764,36 @@ class _Nodes:
     matrices: dict[int, FloatArray]  # node -> (4,4) for nodes given by ``matrix``
 
 
-def _vector(doc: _Document, node: Json, key: str, default: list[float], what: str) -> FloatArray:
-    value = node.get(key, default)
+def _numbers(doc: _Document, value: Any, key: str, what: str, length: int | None) -> FloatArray:
+    """``value`` as float64 when it is a JSON array of ``length`` (any when None) finite
+    numbers; strings (``["1", "2", "3"]``), booleans, nested arrays, NaN and infinities
+    are refused naming the file, ``what`` (e.g. the node) and ``key``."""
+    expected = f"{length} finite numbers" if length is not None else "an array of finite numbers"
+    if not isinstance(value, list) or (length is not None and len(value) != length):
+        raise doc.fail(f"{what} has an invalid '{key}': expected {expected}, got {_shown(value)}")
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise doc.fail(
+                f"{what} has a non-numeric '{key}': expected {expected}, got {_shown(value)}"
+            )
     try:
         out = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise doc.fail(f"{what} has a non-numeric '{key}'") from exc
-    if out.shape != (len(default),) or not np.isfinite(out).all():
-        raise doc.fail(f"{what} has an invalid '{key}' (expected {len(default)} finite numbers)")
+    except OverflowError:  # a JSON integer past the float range
+        out = np.full(len(value), np.inf)
+    if not np.isfinite(out).all():
+        raise doc.fail(f"{what} has an invalid '{key}': expected {expected}, got {_shown(value)}")
     return out
+
+
+def _shown(value: Any) -> str:
+    text = json.dumps(value, allow_nan=True, default=str)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _vector(doc: _Document, node: Json, key: str, default: list[float], what: str) -> FloatArray:
+    if key not in node:
+        return np.asarray(default, dtype=np.float64)
+    return _numbers(doc, node[key], key, what, len(default))
 
 
 def _read_nodes(doc: _Document) -> _Nodes:
@@ -762,7 +823,8 @@ def _read_nodes(doc: _Document) -> _Nodes:
     s = np.ones((N, 3))
     matrices: dict[int, FloatArray] = {}
     for i, node in enumerate(nodes):
-        what = f"nodes[{i}]"
+        name = node.get("name")
+        what = f"nodes[{i}]" + (f" ({_shown(name)})" if isinstance(name, str) and name else "")
         if "matrix" in node:
             matrices[i] = _vector(doc, node, "matrix", [0.0] * 16, what).reshape(4, 4).T
             continue
@@ -864,9 +926,15 @@ def _read_channels(doc: _Document, anim_index: int, *, decode_values: bool) -> l
 def _channel_values(
     doc: _Document, sampler: Json, path: str, K: int, interpolation: str, what: str
 ) -> FloatArray:
-    values = doc.accessor(sampler.get("output"), f"values of {what}", finite=True)
-    values = values.astype(np.float64)
     per_key = 3 if interpolation == "CUBICSPLINE" else 1
+    values = doc.accessor(
+        sampler.get("output"),
+        f"values of {what}",
+        finite=True,
+        count=None if path == "weights" else K * per_key,
+        count_of=f"{K} keys{' x 3' if per_key == 3 else ''}",
+    )
+    values = values.astype(np.float64)
     if path == "weights":
         if values.shape[1] != 1 or values.shape[0] % (K * per_key):
             raise doc.fail(
@@ -1107,20 +1175,39 @@ def _read_part(
     if not isinstance(targets_json, list):
         raise doc.fail(f"{what} has malformed morph targets")
     targets: FloatArray | None = None
+    per_vertex = f"the {n_vertices} vertices of its POSITION"
     if targets_json:
+        check_allocation(
+            doc.source,
+            f"the morph targets of {what}",
+            float(len(targets_json)) * n_vertices * 3 * 8,
+            detail=f"{len(targets_json)} targets x {n_vertices} vertices x 24 bytes",
+        )
         targets = np.zeros((len(targets_json), n_vertices, 3))
         for k, target in enumerate(targets_json):
             if isinstance(target, dict) and target.get("POSITION") is not None:
-                D = doc.accessor(target["POSITION"], f"morph target {k} of {what}", finite=True)
+                D = doc.accessor(
+                    target["POSITION"],
+                    f"morph target {k} of {what}",
+                    finite=True,
+                    count=n_vertices,
+                    count_of=per_vertex,
+                )
                 if D.shape != (n_vertices, 3):
                     raise doc.fail(f"morph target {k} of {what} has shape {D.shape}")
                 targets[k] = D
     n_targets = len(targets_json)
+    node_name = node.get("name")
+    owner = f"nodes[{n}]" + (
+        f" ({_shown(node_name)})" if isinstance(node_name, str) and node_name else ""
+    )
+    if node.get("weights") is None:
+        owner = f"the mesh of {what}"
     default = node.get("weights", mesh.get("weights"))
     if default is None:
         default_weights = np.zeros(n_targets)
     else:
-        default_weights = np.asarray(default, dtype=np.float64)
+        default_weights = _numbers(doc, default, "weights", owner, None)
         if default_weights.shape != (n_targets,):
             raise doc.fail(
                 f"{what} has {n_targets} morph targets but {default_weights.size} default weights"
@@ -1135,7 +1222,9 @@ def _read_part(
     extra: dict[str, FloatArray] = {}
     for key, acc in attrs.items():
         if key in ("TEXCOORD_0", "COLOR_0") or key.startswith("_"):
-            A = doc.accessor(acc, f"{key} of {what}").astype(np.float64)
+            A = doc.accessor(acc, f"{key} of {what}", count=n_vertices, count_of=per_vertex).astype(
+                np.float64
+            )
             if A.shape[0] != n_vertices:
                 raise doc.fail(f"{key} of {what} has {A.shape[0]} rows, POSITION {n_vertices}")
             if key == "COLOR_0" and A.shape[1] == 3:
@@ -1157,8 +1246,17 @@ def _read_influences(
     while attrs.get(f"JOINTS_{s}") is not None:
         if attrs.get(f"WEIGHTS_{s}") is None:
             raise doc.fail(f"{what} has JOINTS_{s} but no WEIGHTS_{s}")
-        j = doc.accessor(attrs[f"JOINTS_{s}"], f"JOINTS_{s} of {what}")
-        w = doc.accessor(attrs[f"WEIGHTS_{s}"], f"WEIGHTS_{s} of {what}", finite=True)
+        per_vertex = f"the {n} vertices of its POSITION"
+        j = doc.accessor(
+            attrs[f"JOINTS_{s}"], f"JOINTS_{s} of {what}", count=n, count_of=per_vertex
+        )
+        w = doc.accessor(
+            attrs[f"WEIGHTS_{s}"],
+            f"WEIGHTS_{s} of {what}",
+            finite=True,
+            count=n,
+            count_of=per_vertex,
+        )
         if j.dtype.kind != "i":
             raise doc.fail(f"JOINTS_{s} of {what} is not an integer accessor")
         if j.shape != (n, 4) or w.shape != (n, 4):
@@ -1517,6 +1615,11 @@ def _load(doc: _Document, clip: str | int | None, fps: float) -> AnimatedMesh:
         extra_what=f"the matrices of {len(nodes.names)} nodes",
     )
     times = start + np.arange(T) / fps
+    if not (np.diff(times) > 0).all():
+        raise doc.fail(
+            f"clip {clip_name!r} starts at {start:.6g} s: at {fps:g} fps its frame times "
+            "are not distinct in double precision (key times too large for the frame rate)"
+        )
     n_renormalized = sum(p.n_renormalized for p in parts)
     if n_renormalized:
         logger.warning(

@@ -35,7 +35,9 @@ key                       shape         dtype    meaning (default when absent)
 † The six skeleton keys come all together (a skinned mesh) or not at all. Other numeric
 dtypes are accepted on load and converted (float kinds to float64, integer kinds to int64).
 
-Loading checks shapes, dtypes, index ranges and finiteness and raises
+Loading checks shapes, dtypes, index ranges and finiteness (frame times, from ``times`` or
+``frames``, must be finite and strictly increasing; ``joint_parents`` must describe a
+forest: ``-1`` for roots, no joint its own parent or ancestor) and raises
 :class:`~harness.errors.InputError` naming the file and the problem; it also rejects a
 one-frame animation, a corrupt or truncated archive, a zip whose members are not ``.npy``
 arrays, and arrays whose headers declare more than the memory budget of
@@ -213,6 +215,10 @@ def load_npz(path: str | os.PathLike[str]) -> AnimatedMesh:
         times = frames.astype(np.float64) / fps
     else:
         times = np.arange(T, dtype=np.float64) / fps
+    # where the times come from, for the messages
+    t_key = "times" if "times" in z else ("frames" if frames is not None else "times (frame / fps)")
+    get.finite(t_key, times)
+    get.increasing(t_key, times)
     if "rest" in z:
         rest = get.array("rest", "f", (n, 3))
         get.finite("rest", rest)
@@ -418,6 +424,48 @@ class _Getter:
                 f"{key!r} holds {int(bad.sum())} NaN or infinite values (first at index {first})",
             )
 
+    def increasing(self, key: str, t: NDArray[np.float64]) -> None:
+        """Refuse frame times that are not strictly increasing (decreasing or repeated)."""
+        step = np.diff(t)
+        bad = np.flatnonzero(~(step > 0))
+        if bad.size:
+            k = int(bad[0])
+            what = "decrease" if step[k] < 0 else "repeat"
+            raise InputError(
+                self.fname,
+                f"{key!r} must be strictly increasing (one time per frame, in order), but "
+                f"they {what} at frame {k + 1}: {t[k]:.6g} then {t[k + 1]:.6g}",
+            )
+
+    def forest(self, key: str, parents: NDArray[np.int64]) -> None:
+        """Refuse parent indices that do not describe a forest: every entry is ``-1`` (a
+        root) or another joint's index, and following parents from any joint reaches a
+        root (no joint is its own parent or ancestor).
+
+        Vectorised by pointer doubling: with a sentinel ``B`` standing for "above a root"
+        (its own parent), ``up = up[up]`` makes every joint jump ``2^k`` levels after ``k``
+        steps, so ``ceil(log2(B)) + 1`` steps reach the sentinel from every joint of a
+        forest (depth < ``B``); a joint on or above a cycle never does."""
+        B = parents.size
+        self.index_range(key, parents, -1, B)
+        own = np.flatnonzero(parents == np.arange(B))
+        if own.size:
+            raise InputError(
+                self.fname,
+                f"{key!r}: joint {int(own[0])} is its own parent (roots have parent -1)",
+            )
+        up = np.append(np.where(parents < 0, B, parents), B)
+        for _ in range(max(1, B).bit_length() + 1):
+            up = up[up]
+        if (up == B).all():
+            return
+        cycle = int(np.flatnonzero(up != B)[0])
+        raise InputError(
+            self.fname,
+            f"{key!r} holds a cycle: the ancestors of joint {cycle} never reach a root "
+            "(the joints must form a forest, roots with parent -1)",
+        )
+
     def index_range(self, key: str, a: NDArray[np.int64], lo: int, hi: int) -> None:
         if a.size and (a.min() < lo or a.max() >= hi):
             raise InputError(
@@ -445,7 +493,7 @@ def _load_skeleton(get: _Getter, T: int, n: int) -> tuple[Skeleton | None, SkinW
     if B == 0:
         raise InputError(fname, "'joint_names' is empty: a skeleton needs at least one joint")
     parents = get.array("joint_parents", "i", (B,))
-    get.index_range("joint_parents", parents, -1, B)
+    get.forest("joint_parents", parents)
     heads = get.array("bone_heads", "f", (T, B, 3))
     tails = get.array("bone_tails", "f", (T, B, 3))
     get.finite("bone_heads", heads)

@@ -31,6 +31,7 @@ from harness.io.manifest import base_manifest, write_json
 from harness.render.effects import effect_frames
 from harness.render.pipeline import ExrWriter, render_frames, write_images, write_videos
 from harness.render.scene import SceneSpec
+from harness.validate import Where, check_clip, parse_frames, show
 from smear import AnimatedMesh, LinesResult, MultiplesResult, compute_weights
 
 
@@ -74,18 +75,14 @@ def open_source(
                 p, "incomplete bake folder: smear.npz without manifest.json (bake it again)"
             )
         manifest = _read_manifest(p)
-        inp = manifest.get("input", {})
+        src, clip, fps, frames = _bake_input(p / "manifest.json", manifest)
         anim = None
-        src = inp.get("source")
         if src and (src.startswith("builtin:") or Path(src).exists()):
-            frames = manifest.get("options", {}).get("frames")
-            from harness.io.load import parse_frame_range
-
             anim = load_animation(
                 src,
-                clip=inp.get("clip") if src.lower().endswith((".gltf", ".glb")) else None,
-                fps=inp.get("fps"),
-                frames=parse_frame_range(frames) if frames else None,
+                clip=clip if src.lower().endswith((".gltf", ".glb")) else None,
+                fps=fps,
+                frames=frames,
             )
         arrays = _read_bake(npz)
         if original:
@@ -150,7 +147,29 @@ def _read_manifest(folder: Path) -> dict[str, Any]:
         data = json.loads(m.read_text())
     except (OSError, ValueError) as err:
         raise InputError(m, f"invalid manifest: {err}") from None
-    return data if isinstance(data, dict) else {}
+    if not isinstance(data, dict):
+        raise InputError(m, f"invalid manifest: expected a JSON object, got {show(data)}")
+    return data
+
+
+def _bake_input(
+    manifest_path: Path, manifest: dict[str, Any]
+) -> tuple[str | None, str | int | None, float | None, tuple[int | None, int | None] | None]:
+    """The input a bake was made from, as its ``manifest.json`` records it: ``input.source``,
+    ``input.clip``, ``input.fps`` and ``options.frames``, each read with the shared
+    readers of :mod:`harness.validate` (a value of the wrong type, e.g. ``options.frames =
+    12``, is an :class:`InputError` naming the manifest and the key)."""
+    path = str(manifest_path)
+    top = Where(path)
+    inp = top.get_table(manifest, "input", {})
+    options = top.get_table(manifest, "options", {})
+    w = Where(path, "input")
+    src = w.get_str(inp, "source", None) if inp.get("source") is not None else None
+    clip = check_clip(inp["clip"], path, w.key("clip")) if inp.get("clip") is not None else None
+    fps = w.get_float(inp, "fps", None, gt=0.0) if inp.get("fps") is not None else None
+    raw = options.get("frames")
+    frames = parse_frames(raw, path, "options.frames") if raw not in (None, "") else None
+    return src, clip, fps, frames
 
 
 def run_render(

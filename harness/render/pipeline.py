@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from harness.budget import check_allocation
 from harness.io.atomic import atomic_path
 from harness.render.colors import weight_colors
 from harness.render.effects import attach_effects, extent_with_effects
@@ -94,6 +95,14 @@ def _wrap(mode: str) -> str:
     return {"repeat": "repeat", "mirror": "mirror", "clamp": "clamp"}.get(mode, "repeat")
 
 
+#: Peak bytes per pixel of one frame while rendering (Mitsuba's film and wavefront, the
+#: auxiliary pass, the denoiser, the tone-mapped copy): measured at about 860 B at
+#: 2048x2048, 1 spp, denoised, llvm variant.
+RENDER_BYTES_PER_PIXEL = 1024
+#: Bytes per pixel of each image kept until the videos are written (float32 RGBA).
+IMAGE_BYTES_PER_PIXEL = 16
+
+
 @dataclass
 class RenderResult:
     """Images rendered (``(H,W,4)`` float32 linear) and where they were written."""
@@ -155,9 +164,19 @@ def render_frames(
     """
     from harness.render.checks import check_render_geometry
 
-    check_render_geometry(anim.source if anim is not None else "render input", positions, F)
+    label = anim.source if anim is not None else "render input"
+    check_render_geometry(label, positions, F)
     P = np.asarray(positions, dtype=np.float64)
     S, n, _ = P.shape
+    W, H = spec.render.width, spec.render.height
+    n_images = turntable or S
+    check_allocation(  # before the renderer allocates its film
+        label,
+        f"rendering {n_images} image(s) of {W}x{H} pixels",
+        float(W) * H * (RENDER_BYTES_PER_PIXEL + IMAGE_BYTES_PER_PIXEL * n_images),
+        detail=f"{W * H} pixels x ({RENDER_BYTES_PER_PIXEL} bytes while rendering + "
+        f"{IMAGE_BYTES_PER_PIXEL} bytes per image kept)",
+    )
     mode = spec.material.mode
     colored = mode in ("weights", "beta")
     if colored and weights is None:

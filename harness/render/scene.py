@@ -6,17 +6,17 @@ Example (every key optional; these are the studio defaults)::
     path = "fixed"          # "fixed" (frames the whole animation), "follow" (tracks the
                             # subject at a constant size), or "orbit" (turntables)
     azimuth = 35.0          # degrees around the up axis, 0 = looking along -Z
-    elevation = 18.0        # degrees above the horizon
-    fov = 30.0              # vertical field of view, degrees
+    elevation = 18.0        # degrees above the horizon, in [-89.9, 89.9]
+    fov = 30.0              # vertical field of view, degrees, in [0.01, 179]
     margin = 1.15           # the subject's projected box fills 1/margin of the frame
                             # (width or height, whichever binds)
     up = "y"                # "y" or "z"
 
     [light]                 # a key + fill + rim rig that turns with the camera
-    key_intensity = 3.5     # irradiance of the key light at the subject
+    key_intensity = 3.5     # irradiance of the key light at the subject (<= 1e6)
     key_azimuth = -55.0     # degrees, relative to the camera azimuth (+ = camera right)
     key_elevation = 40.0
-    key_size = 0.15         # radius of the spherical light / its distance (soft shadows)
+    key_size = 0.15         # radius of the spherical light / its distance, in [0, 1]
     fill_intensity = 0.5    # a dimmer light on the other side
     fill_azimuth = 70.0
     fill_elevation = 20.0
@@ -215,9 +215,16 @@ _CHOICES = {
 
 #: Ranges of the numeric keys (keyword arguments of :func:`harness.validate.as_int` /
 #: :func:`~harness.validate.as_float`); numbers not listed only need to be finite.
+#: The bounds keep to what the renderer takes: a fov of 1e-320 passes ``> 0`` but Mitsuba
+#: refuses it, an elevation within 1e-10 degrees of the pole makes the camera's up vector
+#: parallel to its view, and lights past about 1e30 give infinite pixels (1e6 is 20 stops
+#: above the defaults, beyond what the exposure range can bring back).
 VALUE_RANGES: dict[tuple[str, str], dict[str, Any]] = {
-    ("camera", "elevation"): {"gt": -90.0, "lt": 90.0},
-    ("camera", "fov"): {"gt": 0.0, "lt": 180.0},
+    ("camera", "elevation"): {"ge": -89.9, "le": 89.9},
+    ("camera", "fov"): {"ge": 0.01, "le": 179.0},
+    **{("light", f"{n}_intensity"): {"ge": 0.0, "le": 1e6} for n in ("key", "fill", "rim", "env")},
+    # the radius of a light over its distance (the renderer caps its apparent size at 0.99)
+    **{("light", f"{n}_size"): {"ge": 0.0, "le": 1.0} for n in ("key", "fill", "rim")},
     ("camera", "margin"): {"ge": 0.1, "le": 100.0},
     ("render", "width"): {"ge": 1, "le": 16384},
     ("render", "height"): {"ge": 1, "le": 16384},
@@ -271,8 +278,7 @@ def _read_section(name: str, base: Any, values: Mapping[str, Any], source: str) 
         elif isinstance(default, int):
             out[key] = as_int(v, source, k, **rng)
         elif isinstance(default, float):
-            lo = 0.0 if name == "light" and key.endswith(("_intensity", "_size")) else None
-            out[key] = as_float(v, source, k, **({"ge": lo} if lo is not None else rng))
+            out[key] = as_float(v, source, k, **rng)
         elif isinstance(default, tuple):  # colors
             out[key] = tuple(as_list(v, source, k, float_item(source, ge=0.0, le=1.0), length=3))
         else:  # pragma: no cover (every field has a rule)

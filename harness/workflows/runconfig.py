@@ -64,6 +64,7 @@ import copy
 import hashlib
 import itertools
 import json
+import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -91,6 +92,9 @@ _BASELINES = {"naive", "ablations", "swept"}
 _SWEPT = {"frames", "grid_res", "steps"}
 _METRICS = {"intersections", "every", "enabled", "effect_coverage", "effect_coverage_size"}
 _RENDER = {"frames", "width", "height", "spp", "enabled", "weights"}
+
+#: Most styles one ``[[styles]]`` table may expand into (the product of its sweep lists).
+MAX_SWEEP_VARIANTS = 10_000
 
 #: Baseline styles of the paper's comparisons (Sec. 2.1, Figs. 3b and 4b, [JK05]).
 BASELINE_STYLES: dict[str, dict[str, Any]] = {
@@ -185,7 +189,7 @@ def _parse_input(w: Where, t: Any, base_dir: str, what: str) -> tuple[dict[str, 
         entry["fps"] = t["fps"]
     entry["source"] = src
     default_name = src[len(BUILTIN_PREFIX) :] if src.startswith(BUILTIN_PREFIX) else Path(src).stem
-    entry["name"] = w.get_str(t, "name", default_name)
+    entry["name"] = w.get_name(t, "name", default_name)
     n = source_frame_count(src, clip=clip, fps=fps, where=w)
     return entry, check_frame_range(frames, n, w, text=t.get("frames"))
 
@@ -218,7 +222,7 @@ def parse_run_config(
     where = source
     top = Where(source)
     top.check_keys(data, _TOP, "the run config")
-    name = top.get_str(data, "name", Path(source).stem)
+    name = top.get_name(data, "name", Path(source).stem)
     seed = top.get_int(data, "seed", 0, ge=0)
     # inputs
     if inputs:
@@ -261,13 +265,13 @@ def parse_run_config(
                 )
             spec = load_style(Path(base_dir) / sw.get_str(t, "file"))
             table = {
-                "name": sw.get_str(t, "name", spec.name),
+                "name": sw.get_name(t, "name", spec.name),
                 **{k: v for k, v in spec.raw.items() if k != "name"},
             }
             sdir = spec.base_dir
         else:
             table = dict(t)
-            sw.get_str(t, "name", None)
+            sw.get_name(t, "name", None)
             sdir = base_dir
         for variant in _expand_sweeps(table, where=sw):
             # validate each expanded style now, so a typo fails before any job runs
@@ -403,6 +407,15 @@ def _expand_sweeps(table: Mapping[str, Any], *, where: Where) -> list[dict[str, 
             )
     if not slots:
         return [copy.deepcopy(dict(table))]
+    n_variants = math.prod(len(values) for _, values in slots)
+    if n_variants > MAX_SWEEP_VARIANTS:  # before expanding: 200 sweeps of 2 make 2^200
+        sizes = " x ".join(str(len(values)) for _, values in slots)
+        count = str(n_variants) if n_variants < 10**12 else f"about 1e{len(str(n_variants)) - 1}"
+        raise InputError(
+            where.path,
+            f"{where.prefix}: the sweep lists make {count} styles ({sizes} values), "
+            f"more than {MAX_SWEEP_VARIANTS}: sweep fewer values or split the run",
+        )
     out = []
     for combo in itertools.product(*[values for _, values in slots]):
         t = copy.deepcopy(dict(table))
