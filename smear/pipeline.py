@@ -243,20 +243,7 @@ def smear_animation(
             precomputed=precomputed,
             effects=effects,
         )
-        mult, lines = res.multiples, res.lines
-        if mult is not None:
-            mult = mult._replace(positions=from_camera_space(mult.positions, camera, res.frames))
-        if lines is not None:
-            lines = lines._replace(
-                points=lines_from_camera_space(
-                    lines.points, lines.frame_offsets, lines.line_offsets, camera, res.frames
-                )
-            )
-        return res._replace(
-            positions=from_camera_space(res.positions, camera, res.frames),
-            multiples=mult,
-            lines=lines,
-        )
+        return result_to_world(res, camera)
     opt = weights or WeightOptions()
     w = precomputed if precomputed is not None else compute_weights(anim, opt)
     ctx = StyleContext(
@@ -283,6 +270,26 @@ def smear_animation(
         delta_bar=w.delta_bar,
         beta=styled.beta,
         frames=styled.frames,
+        multiples=mult,
+        lines=lines,
+    )
+
+
+def result_to_world(res: SmearResult, camera: FloatArray) -> SmearResult:
+    """A result computed in camera space (:func:`smear.camera.to_camera_space`) with its
+    smeared positions, ghosts and lines mapped back to world space, each output frame
+    with the camera of the input frame it shows."""
+    mult, lines = res.multiples, res.lines
+    if mult is not None:
+        mult = mult._replace(positions=from_camera_space(mult.positions, camera, res.frames))
+    if lines is not None:
+        lines = lines._replace(
+            points=lines_from_camera_space(
+                lines.points, lines.frame_offsets, lines.line_offsets, camera, res.frames
+            )
+        )
+    return res._replace(
+        positions=from_camera_space(res.positions, camera, res.frames),
         multiples=mult,
         lines=lines,
     )

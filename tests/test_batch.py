@@ -167,6 +167,19 @@ def test_failing_job_is_isolated(tmp_path):
     assert not list((out / "jobs").glob(".*tmp*"))  # no half-written folder left
 
 
+def test_a_job_whose_beta_overflows_float32_fails_with_the_style_named(tmp_path):
+    text = SMALL + "[[styles]]\nname = 'huge'\n[[styles.ops]]\nop = 'scale'\nlength = 1e39\n"
+    p = _config(tmp_path, text)
+    out = tmp_path / "out"
+    r = CliRunner().invoke(main, ["run", str(p), "--out", str(out), "--workers", "0"])
+    assert r.exit_code == 1 and "huge" in r.stderr
+    jobs = pd.read_csv(out / "jobs.csv")
+    failed = jobs[jobs["status"] == "failed"]
+    assert len(failed) >= 1
+    assert failed["error"].astype(str).str.contains("float32").all()
+    assert not (out / "jobs" / failed["job_id"].iloc[0] / "smear.npz").exists()
+
+
 def _per_frame(df: pd.DataFrame) -> pd.DataFrame:
     """Metric rows of frames (timings, which differ run to run, are frame -1)."""
     rows = df[df["frame"] >= 0]

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -28,3 +30,13 @@ def camera_matrices(X: FloatArray, spec: CameraSpec, *, aspect: float = 1.0) -> 
     :func:`harness.render.scene.camera_path` places it for renders."""
     poses = camera_path(np.asarray(X, dtype=np.float64), spec, aspect=aspect)
     return np.stack([pose_matrix(p) for p in poses])  # one per frame
+
+
+def scene_camera(anim: Any, scene: Any = None) -> tuple[FloatArray, str]:
+    """``(matrices, path)``: the camera of ``scene`` (default the studio scene) at every
+    frame of ``anim``, for a style with ``camera_space``."""
+    from harness.render.scene import SceneSpec
+
+    sc = scene if scene is not None else SceneSpec()
+    aspect = sc.render.width / sc.render.height
+    return camera_matrices(anim.X, sc.camera, aspect=aspect), str(sc.camera.path)

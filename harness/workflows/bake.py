@@ -50,8 +50,9 @@ from harness.styles import (
     style_errors,
 )
 from smear import AnimatedMesh, SmearResult, StyleContext, compute_weights, smear_animation
-from smear.camera import from_camera_space, lines_from_camera_space, to_camera_space
+from smear.camera import to_camera_space
 from smear.effects import apply_effects
+from smear.pipeline import result_to_world
 
 
 @dataclass(frozen=True)
@@ -116,12 +117,10 @@ def bake(
         spec = style or default_style_spec()
         camera = None
         if spec.weights.camera_space:
-            from harness.render.camera_space import camera_matrices
-            from harness.render.scene import SceneSpec
+            from harness.render.camera_space import scene_camera
 
-            sc = scene if scene is not None else SceneSpec()
-            camera = camera_matrices(anim.X, sc.camera, aspect=sc.render.width / sc.render.height)
-            extra = {**(extra or {}), "camera_space": {"path": sc.camera.path}}
+            camera, path = scene_camera(anim, scene)
+            extra = {**(extra or {}), "camera_space": {"path": path}}
         res, timings, files = _bake_into(
             anim,
             stage,
@@ -134,24 +133,6 @@ def bake(
             extra=extra,
         )
     return BakeResult(out_dir=out, result=res, timings=timings, files=(*files, "manifest.json"))
-
-
-def _from_camera(res: SmearResult, camera: NDArray[np.float64]) -> SmearResult:
-    """``res`` (computed in camera space) with its positions mapped back to world space."""
-    mult, lines = res.multiples, res.lines
-    if mult is not None:
-        mult = mult._replace(positions=from_camera_space(mult.positions, camera, res.frames))
-    if lines is not None:
-        lines = lines._replace(
-            points=lines_from_camera_space(
-                lines.points, lines.frame_offsets, lines.line_offsets, camera, res.frames
-            )
-        )
-    return res._replace(
-        positions=from_camera_space(res.positions, camera, res.frames),
-        multiples=mult,
-        lines=lines,
-    )
 
 
 #: The entries of a bake folder (replaced by a re-bake; anything else there is kept).
@@ -224,7 +205,7 @@ def _bake_into(
             timings["lines"] = time.perf_counter() - t0
         res = res._replace(multiples=multiples_res, lines=lines_res)
     if camera is not None:  # back to world space, each frame with its camera
-        res = _from_camera(res, camera)
+        res = result_to_world(res, camera)
         multiples_res, lines_res = res.multiples, res.lines
         anim = world_anim
 

@@ -176,8 +176,9 @@ def _run_job(job: Job, folder: Path) -> None:
         long_table,
         save_table,
     )
-    from harness.styles import build_effects, build_style, parse_style
+    from harness.styles import build_effects, build_style, check_beta, parse_style, style_errors
     from smear import compute_weights, smear_animation
+    from smear.pipeline import result_to_world
 
     timings: dict[str, float] = {}
     t = time.perf_counter()
@@ -199,21 +200,35 @@ def _run_job(job: Job, folder: Path) -> None:
     if job.kind == "style":
         assert job.style is not None
         spec = parse_style(job.style, source=f"job {job.label}", base_dir=job.base_dir)
+        world_anim, camera = anim, None
+        if spec.weights.camera_space:  # computed in the studio camera's frame
+            from harness.render.camera_space import scene_camera
+            from smear.camera import to_camera_space
+
+            camera, _ = scene_camera(anim)
+            anim = to_camera_space(anim, camera)
         t = time.perf_counter()
         weights = compute_weights(anim, spec.weights)
         timings["weights"] = time.perf_counter() - t
         t = time.perf_counter()
         effects = build_effects(spec)
-        res = smear_animation(
-            anim,
-            weights=spec.weights,
-            style=build_style(spec, anim),
-            precomputed=weights,
-            effects=replace(effects, multiples=None, lines=None),
-        )
+        with style_errors(spec):  # a style's failure names its file
+            res = smear_animation(
+                anim,
+                weights=spec.weights,
+                style=build_style(spec, anim),
+                precomputed=weights,
+                effects=replace(effects, multiples=None, lines=None),
+            )
+        check_beta(spec, res.beta)
         timings["stylize"] = time.perf_counter() - t
         if effects.any:
-            res = _apply_effects(anim, spec, effects, res, timings)
+            with style_errors(spec):
+                res = _apply_effects(anim, spec, effects, res, timings)
+        if camera is not None:
+            res = result_to_world(res, camera)
+            anim = world_anim
+        if effects.any:
             outputs += _write_effects(folder, res, anim.F)
         np.savez_compressed(
             folder / "smear.npz",
