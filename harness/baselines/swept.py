@@ -5,6 +5,8 @@ animation by the swept volume of the current frame and one adjacent frame in the
 future". Here frame ``f`` is replaced by the union of the poses the mesh takes over the time
 window ``[f-1, f+1]`` (clamped to the animation), sampled finely enough that consecutive
 poses move by at most about one grid cell, so the union has no ridges between poses.
+``window = w`` (every function takes it, default 1) sweeps ``[f-w, f+w]`` instead (the
+user-study stimuli use it as the swept-volume condition's intensity).
 
 Sub-frame poses follow the per-vertex Catmull-Rom trajectories of the smear
 (:func:`smear.trajectory.stretch`), so the baseline and our method sweep the same motion.
@@ -235,14 +237,18 @@ def rigidity_residual(X: ArrayLike) -> float:
 # --------------------------------------------------------------------------- sub-frame poses
 
 
-def sweep_window(n_frames: int, frame: int) -> tuple[int, int]:
-    """First and last keyframe of the sweep of ``frame``: ``[frame-1, frame+1]`` clamped."""
+def sweep_window(n_frames: int, frame: int, *, window: int = 1) -> tuple[int, int]:
+    """First and last keyframe of the sweep of ``frame``: ``[frame-w, frame+w]`` clamped
+    to the animation (``w = window``, an integer >= 1 frames; 1 is the paper's)."""
     if not 0 <= frame < n_frames:
         raise ValueError(f"frame {frame} outside [0, {n_frames})")
-    return max(frame - 1, 0), min(frame + 1, n_frames - 1)
+    if isinstance(window, bool) or int(window) != window or window < 1:
+        raise ValueError(f"window must be an integer >= 1 (frames), got {window!r}")
+    w = int(window)
+    return max(frame - w, 0), min(frame + w, n_frames - 1)
 
 
-def grid_cell(X: ArrayLike, frame: int, *, grid_res: int) -> float:
+def grid_cell(X: ArrayLike, frame: int, *, grid_res: int, window: int = 1) -> float:
     """Grid cell size of the sweep of ``frame``.
 
     Parameters
@@ -251,24 +257,28 @@ def grid_cell(X: ArrayLike, frame: int, *, grid_res: int) -> float:
     frame : int
     grid_res : int
         Cells along the longest side.
+    window : int
+        Frames each side of ``frame`` (see :func:`sweep_window`).
 
     Returns
     -------
     float
-        Longest side of the bounding box of the keyframes ``X[f-1..f+1]`` (scene units)
+        Longest side of the bounding box of the keyframes ``X[f-w..f+w]`` (scene units)
         divided by ``grid_res``.
     """
     X = np.asarray(X, dtype=np.float64)
     if int(grid_res) != grid_res or grid_res < 2:
         raise ValueError(f"grid_res must be an integer >= 2, got {grid_res!r}")
-    lo, hi = sweep_window(X.shape[0], frame)
+    lo, hi = sweep_window(X.shape[0], frame, window=window)
     side = float(np.ptp(X[lo : hi + 1].reshape(-1, 3), axis=0).max())
     if side <= 0:
         raise ValueError("the mesh has an empty bounding box")
     return side / grid_res
 
 
-def subframe_poses(X: ArrayLike, frame: int, *, steps: int) -> tuple[FloatArray, FloatArray]:
+def subframe_poses(
+    X: ArrayLike, frame: int, *, steps: int, window: int = 1
+) -> tuple[FloatArray, FloatArray]:
     """Poses sampled uniformly in time over the sweep window of ``frame``.
 
     Parameters
@@ -277,6 +287,8 @@ def subframe_poses(X: ArrayLike, frame: int, *, steps: int) -> tuple[FloatArray,
     frame : int
     steps : int
         Sub-steps per frame interval (>= 1).
+    window : int
+        Frames each side of ``frame`` (see :func:`sweep_window`).
 
     Returns
     -------
@@ -292,7 +304,7 @@ def subframe_poses(X: ArrayLike, frame: int, *, steps: int) -> tuple[FloatArray,
     if int(steps) != steps or steps < 1:
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
     s = int(steps)
-    lo, hi = sweep_window(X.shape[0], frame)
+    lo, hi = sweep_window(X.shape[0], frame, window=window)
     beta = (np.arange(s * (hi - lo) + 1) - s * (frame - lo)) / float(s)
     P = stretch(
         X,
@@ -310,15 +322,16 @@ def _max_step(P: FloatArray) -> float:
 
 
 def _adaptive_poses(
-    X: FloatArray, frame: int, cell: float, steps: int | None
+    X: FloatArray, frame: int, cell: float, steps: int | None, window: int = 1
 ) -> tuple[int, FloatArray, FloatArray]:
     """``(steps, times, P)``: the given steps, or the fewest with <= one cell per step."""
     if steps is not None:
-        return (int(steps), *subframe_poses(X, frame, steps=int(steps)))
+        return (int(steps), *subframe_poses(X, frame, steps=int(steps), window=window))
     # speed from 8 samples per frame, then refine until no step exceeds a cell
-    s = max(1, math.ceil(8 * _max_step(subframe_poses(X, frame, steps=8)[1]) / cell))
+    s0 = _max_step(subframe_poses(X, frame, steps=8, window=window)[1])
+    s = max(1, math.ceil(8 * s0 / cell))
     for _ in range(8):
-        times, P = subframe_poses(X, frame, steps=s)
+        times, P = subframe_poses(X, frame, steps=s, window=window)
         worst = _max_step(P)
         if worst <= cell * (1.0 + 1e-9):
             break
@@ -326,7 +339,7 @@ def _adaptive_poses(
     return s, times, P
 
 
-def default_steps(X: ArrayLike, frame: int, *, cell: float) -> int:
+def default_steps(X: ArrayLike, frame: int, *, cell: float, window: int = 1) -> int:
     """Sub-steps per frame that move every vertex by at most ``cell`` per step.
 
     Parameters
@@ -335,6 +348,8 @@ def default_steps(X: ArrayLike, frame: int, *, cell: float) -> int:
     frame : int
     cell : float
         Grid cell size (scene units), see :func:`grid_cell`.
+    window : int
+        Frames each side of ``frame`` (see :func:`sweep_window`).
 
     Returns
     -------
@@ -343,10 +358,12 @@ def default_steps(X: ArrayLike, frame: int, *, cell: float) -> int:
         (from 8 samples per frame), raised until consecutive poses of
         :func:`subframe_poses` differ by at most ``cell`` at every vertex.
     """
-    return _adaptive_poses(np.asarray(X, dtype=np.float64), frame, cell, None)[0]
+    return _adaptive_poses(np.asarray(X, dtype=np.float64), frame, cell, None, window)[0]
 
 
-def subframe_rigid_transforms(X: ArrayLike, frame: int, *, steps: int) -> list[FloatArray]:
+def subframe_rigid_transforms(
+    X: ArrayLike, frame: int, *, steps: int, window: int = 1
+) -> list[FloatArray]:
     """Rigid transforms from ``X[frame]`` to the sub-frame poses of :func:`subframe_poses`.
 
     Each transform is the least-squares rigid fit (:func:`rigid_transform`) of the frame's
@@ -362,6 +379,8 @@ def subframe_rigid_transforms(X: ArrayLike, frame: int, *, steps: int) -> list[F
     frame : int
     steps : int
         Sub-steps per frame interval.
+    window : int
+        Frames each side of ``frame`` (see :func:`sweep_window`).
 
     Returns
     -------
@@ -369,7 +388,7 @@ def subframe_rigid_transforms(X: ArrayLike, frame: int, *, steps: int) -> list[F
         In time order over the window; the identity (to rounding) at ``frame``.
     """
     X = np.asarray(X, dtype=np.float64)
-    _, P = subframe_poses(X, frame, steps=steps)
+    _, P = subframe_poses(X, frame, steps=steps, window=window)
     R, t = _kabsch(X[frame], P)
     return [np.ascontiguousarray(M) for M in _homogeneous(R, t)]
 
@@ -465,11 +484,17 @@ def _fill_cavities(V: FloatArray, F: IntArray) -> tuple[FloatArray, IntArray]:
 
 
 def _swept_rigid(
-    X: FloatArray, F: IntArray, frame: int, grid_res: int, steps: int | None, fill: bool
+    X: FloatArray,
+    F: IntArray,
+    frame: int,
+    grid_res: int,
+    steps: int | None,
+    fill: bool,
+    window: int = 1,
 ) -> tuple[FloatArray, IntArray, int]:
-    cell = grid_cell(X, frame, grid_res=grid_res)
-    steps = default_steps(X, frame, cell=cell) if steps is None else int(steps)
-    transforms = subframe_rigid_transforms(X, frame, steps=steps)
+    cell = grid_cell(X, frame, grid_res=grid_res, window=window)
+    steps = default_steps(X, frame, cell=cell, window=window) if steps is None else int(steps)
+    transforms = subframe_rigid_transforms(X, frame, steps=steps, window=window)
     log.debug("rigid sweep of frame %d: %d poses at grid %d", frame, len(transforms), grid_res)
     with captured_native_output("libigl swept_volume"):
         SV, SF = igl.swept_volume(
@@ -494,8 +519,10 @@ def swept_volume_rigid(
     grid_res: int = 128,
     steps: int | None = None,
     fill_cavities: bool = True,
+    window: int = 1,
 ) -> tuple[FloatArray, IntArray]:
-    """Swept volume of a rigidly moving mesh over ``[frame-1, frame+1]`` (libigl).
+    """Swept volume of a rigidly moving mesh over ``[frame-w, frame+w]`` (libigl;
+    ``w = window``, default 1).
 
     Parameters
     ----------
@@ -519,7 +546,7 @@ def swept_volume_rigid(
         (fast-winding-number sign, isolevel 0).
     """
     X, F = _check_mesh(X, F)
-    SV, SF, _ = _swept_rigid(X, F, frame, grid_res, steps, fill_cavities)
+    SV, SF, _ = _swept_rigid(X, F, frame, grid_res, steps, fill_cavities, window)
     return SV, SF
 
 
@@ -911,14 +938,15 @@ def _swept_deforming(
     parts: IntArray | None,
     affine_tol: float,
     fill: bool,
+    window: int = 1,
 ) -> tuple[FloatArray, IntArray, int]:
     t0 = time.perf_counter()
-    cell = grid_cell(X, frame, grid_res=grid_res)
+    cell = grid_cell(X, frame, grid_res=grid_res, window=window)
     face_part = np.zeros(F.shape[0], np.int64) if parts is None else parts[F[:, 0]]
     pieces = []
     for p in np.unique(face_part):
         vp, local = np.unique(F[face_part == p], return_inverse=True)
-        s, times, P = _adaptive_poses(X[:, vp], frame, cell, steps)
+        s, times, P = _adaptive_poses(X[:, vp], frame, cell, steps, window)
         pieces.append((vp, np.ascontiguousarray(local.reshape(-1, 3), np.int64), s, times, P))
     # band: more than a cell (exact crossings) and than a step (interior of other poses)
     step_max = max(_max_step(P) for *_, P in pieces)
@@ -986,8 +1014,10 @@ def swept_volume_deforming(
     parts: ArrayLike | None = None,
     affine_tol: float = DEFAULT_AFFINE_TOL,
     fill_cavities: bool = True,
+    window: int = 1,
 ) -> tuple[FloatArray, IntArray]:
-    """Swept volume of a deforming mesh over ``[frame-1, frame+1]`` (marching cubes).
+    """Swept volume of a deforming mesh over ``[frame-w, frame+w]`` (marching cubes;
+    ``w = window``, default 1).
 
     Parameters
     ----------
@@ -1048,7 +1078,7 @@ def swept_volume_deforming(
         if parts.shape != (X.shape[1],):
             raise ValueError(f"parts must have shape ({X.shape[1]},), got {parts.shape}")
     SV, SF, _ = _swept_deforming(
-        X, F, frame, grid_res, steps, band, parts, affine_tol, fill_cavities
+        X, F, frame, grid_res, steps, band, parts, affine_tol, fill_cavities, window
     )
     return SV, SF
 
@@ -1064,6 +1094,7 @@ def swept_baseline(
     steps: int | None = None,
     rigid: bool | None = None,
     fill_cavities: bool = True,
+    window: int = 1,
 ) -> SweptResult:
     """Swept volume of ``frame`` with its neighbours: the baseline of the paper's Fig. 6c.
 
@@ -1080,6 +1111,9 @@ def swept_baseline(
         :func:`rigidity_residual` of the window's keyframes is below ``1e-6``.
     fill_cavities : bool
         Remove enclosed cavities.
+    window : int
+        Frames swept each side of ``frame``: ``[frame-w, frame+w]`` clamped (default 1,
+        the paper's).
 
     Returns
     -------
@@ -1088,22 +1122,23 @@ def swept_baseline(
     """
     t0 = time.perf_counter()
     X, F = _check_mesh(anim.X, anim.F)
-    lo, hi = sweep_window(X.shape[0], frame)
+    lo, hi = sweep_window(X.shape[0], frame, window=window)
     if rigid is None:
         rigid = rigidity_residual(X[lo : hi + 1]) < RIGID_RESIDUAL
     if rigid:
-        SV, SF, s = _swept_rigid(X, F, frame, grid_res, steps, fill_cavities)
+        SV, SF, s = _swept_rigid(X, F, frame, grid_res, steps, fill_cavities, window)
     else:
         parts = None if anim.part_ids is None else np.asarray(anim.part_ids, dtype=np.int64)
         SV, SF, s = _swept_deforming(
-            X, F, frame, grid_res, steps, None, parts, DEFAULT_AFFINE_TOL, fill_cavities
+            X, F, frame, grid_res, steps, None, parts, DEFAULT_AFFINE_TOL, fill_cavities, window
         )
     seconds = time.perf_counter() - t0
     method = "rigid" if rigid else "deforming"
     log.info(
-        "swept volume of %s frame %d (%s, grid %d, %d steps/frame): %d triangles in %.2fs",
+        "swept volume of %s frame %d +-%d (%s, grid %d, %d steps/frame): %d triangles in %.2fs",
         anim.source,
         frame,
+        window,
         method,
         grid_res,
         s,

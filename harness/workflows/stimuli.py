@@ -37,7 +37,7 @@ Example (``experiments/study_demo.toml``)::
     [presentation]
     scheme = "full"              # "full" (factorial) or "subset" (with conditions = [...])
     order = "latin"              # "latin" (Williams design) or "shuffle"
-    # no_repeat = true           # shuffle only: no condition twice in a row
+    # no_repeat = true           # no condition twice in a row (checked for "latin")
     # max_tries = 100            # shuffle only: rejection-sampling tries per block
 
     [styles.none]                # the style-file format (weights + ops), or file = "x.toml"
@@ -68,6 +68,39 @@ identity style (named ``ours``) or the scene's camera; ``intensity`` 1 and ``ste
 no op; an animation is always needed. Unknown factors, keys, levels and tables are errors
 (:class:`~harness.errors.InputError` naming the design file and the key).
 
+Styles: effects, swept volumes and what the intensity scales
+------------------------------------------------------------
+A ``[styles.NAME]`` table is a style file's table (``weights``, ``ops``, ``elongate``), so
+a condition can draw multiples and motion lines (``op = "multiples"`` / ``"lines"``) with
+or without the elongated in-between (``elongate = false``): they are drawn over the
+frame as in ``smear render`` (:mod:`harness.render.effects`), colored by the scene's
+``[effects]`` section. Two keys belong to the design only:
+
+``intensity``
+    What an ``intensity`` level multiplies in this style: ``"beta"`` (the default: a
+    ``scale`` op of that length appended after the style's ops, i.e. the smear length),
+    ``"OP.KEY"`` (the numeric key ``KEY``, written explicitly, of the style's one ``OP``
+    op, e.g. ``"multiples.span"``, ``"multiples.copies"``, ``"lines.length"``,
+    ``"lines.count"``; an integer key must stay an integer), a list of those (``"beta"``
+    included: ``["beta", "lines.length"]`` lengthens both), ``"window"``
+    (swept volumes, their default) or ``"none"`` (the level changes nothing: a control).
+    It may accompany ``file = "x.toml"``.
+``baseline = "swept"``
+    The condition shows the swept-volume baseline (:mod:`harness.baselines.swept`) instead
+    of a smeared mesh: every shown frame ``f`` is replaced by the swept volume of the
+    input over ``[f - window, f + window]`` (clamped to the clip, which is smeared and
+    swept before a loop extends it), like the ``swept`` panels of ``smear figures``. Keys:
+    ``window`` (integer frames each side, default 1: the paper's "one adjacent frame in
+    the past and future"), ``grid_res`` (cells along the longest side of the window's
+    bounding box, default 48: affordable, a fraction of a second per frame for the
+    built-ins), ``steps`` (sub-steps per frame, default the fewest that move by at most a
+    cell), ``rigid`` (default false: the marching-cubes path for every input, seconds per
+    frame where libigl's rigid ``swept_volume`` takes tens). No ``ops``/``weights``. The
+    surface is a new mesh, so it is drawn in the clay color (``[scene.material] color``)
+    even when the material is ``gltf``; the camera, lights and ground are those of the
+    unsmeared frames, as for every condition. Its intensity scales ``window`` (which must
+    stay a whole number of frames); a ``stepped`` factor other than 1 is an error.
+
 Frames
 ------
 Each animation is sampled at the video's ``fps`` (built-ins and glTF clips are evaluated at
@@ -93,7 +126,14 @@ A stimulus's id is the first 10 hex digits of ``HMAC-SHA256(key, condition)``, w
 condition as canonical JSON (``{"factor": level, ...}``, sorted keys) and a 32-byte key
 drawn from the design seed's ``blind`` stage. Ids are stable for the same design and seed,
 change with the seed, and say nothing about the condition without the key (which is never
-written; ``manifest.csv`` is the unblinding table).
+written; ``manifest.csv`` is the unblinding table). File names, order files and
+``run.log`` name stimuli by id only (jobs are labelled ``stim_<id>`` and run in the order
+of their ids, not the design's condition order; the swept-volume baseline's log lines,
+which would say what a job computes, are kept out of the log; job times are logged and
+differ between conditions, a side channel to keep in mind before showing the log). The
+job folders' ``manifest.json`` files hold the resolved job, condition included, like
+``manifest.csv``: keep them, with ``manifest.csv`` and ``design.json``, away from
+participants and from whoever rates blind.
 
 Orders
 ------
@@ -104,7 +144,10 @@ carry-over balanced, so the design has ``2n`` rows: the ``n`` rows and their mir
 the first ``n`` rows are still a Latin square (position balance over any ``n`` consecutive
 participants) and carry-over is balanced over ``2n`` participants. Participant ``p``
 (0-based) sees row ``(p + j) mod R`` in repetition block ``j`` (``R`` rows), so every block
-is a Latin square over the participants as well.
+is a Latin square over the participants as well. A Williams row never shows a condition
+twice in a row; with ``no_repeat`` the design is checked for the one place where it could
+happen, a block's last trial and the next block's first (only with 2 or 3 conditions and
+several repetitions), and refused there.
 
 ``shuffle``: participant ``p`` gets generator ``p`` spawned from the ``order`` stage (adding
 participants leaves the earlier orders unchanged); each repetition block is a uniform
@@ -133,6 +176,7 @@ participants are numbered from 0.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import glob
@@ -146,7 +190,7 @@ import math
 import os
 import shutil
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -212,6 +256,14 @@ _FACTOR_KEYS = {"name", "levels"}
 _PRESENTATION_KEYS = {"scheme", "conditions", "order", "no_repeat", "max_tries"}
 _ANIMATION_KEYS = {"source", "clip", "frames"}
 _SCENE_RENDER_FROM_VIDEO = {"width", "height", "spp", "seed"}
+#: Keys of a design's style table that are not the style file format's.
+_DESIGN_STYLE_KEYS = {"intensity"}
+#: Baselines a style table may show instead of a smear (``baseline = "swept"``).
+BASELINES = ("swept",)
+_SWEPT_KEYS = {"name", "baseline", "window", "grid_res", "steps", "rigid", "intensity"}
+#: Defaults of a swept-volume condition (see the module notes).
+SWEPT_DEFAULTS: dict[str, Any] = {"window": 1, "grid_res": 48, "rigid": False}
+MAX_SWEPT_WINDOW = 64
 
 
 # ----------------------------------------------------------------------------- the design
@@ -265,7 +317,9 @@ class Stimulus:
     condition : mapping factor -> level
         Only the design's factors.
     style : mapping
-        The resolved style table (its ops followed by the intensity and stepped ops).
+        The resolved style table (its ops followed by the intensity and stepped ops, or
+        the keys scaled by the intensity); a swept-volume condition's table has
+        ``baseline = "swept"``.
     style_name, animation_name, camera_name : str
         Level names (or defaults) of the style, animation and camera.
     intensity : float
@@ -274,6 +328,8 @@ class Stimulus:
         ``source`` as written, ``clip``, ``frames``.
     camera : mapping
         Every key of the scene's camera section.
+    intensity_scales : tuple of str
+        What the intensity level multiplied (the style's ``intensity`` targets).
     """
 
     index: int
@@ -289,6 +345,7 @@ class Stimulus:
     camera_name: str
     camera: Mapping[str, Any]
     stepped: int
+    intensity_scales: tuple[str, ...] = ("beta",)
 
     @property
     def video(self) -> str:
@@ -377,6 +434,8 @@ def parse_design(data: Mapping[str, Any], *, source: str, base_dir: str = ".") -
     presentation, levels_list = _parse_presentation(
         where, data.get("presentation", {}), factors, repetitions
     )
+    if presentation.no_repeat and presentation.order == "latin":
+        _check_latin_no_repeat(where, len(levels_list), participants, repetitions)
     stages = seed_stages(seed)
     key = stages["blind"].generate_state(8, dtype=np.uint32).astype("<u4").tobytes()
     render_seed = int(stages["render"].generate_state(1, dtype=np.uint32)[0] & 0x7FFFFFFF)
@@ -453,7 +512,9 @@ def _parse_video(where: str, table: Any) -> VideoSpec:
 def _parse_scene(where: str, table: Any) -> dict[str, Any]:
     from harness.render.scene import parse_scene
 
-    t = _check(where, table, {"camera", "light", "ground", "material", "render"}, "[scene]")
+    t = _check(
+        where, table, {"camera", "light", "ground", "material", "render", "effects"}, "[scene]"
+    )
     render = t.get("render", {})
     if isinstance(render, Mapping):
         for key in sorted(_SCENE_RENDER_FROM_VIDEO & set(render)):
@@ -474,6 +535,9 @@ def _parse_scene(where: str, table: Any) -> dict[str, Any]:
 
 
 def _parse_styles(where: str, table: Any, base_dir: str) -> dict[str, dict[str, Any]]:
+    """The ``[styles.NAME]`` tables: ``table`` (as resolved into ``design.json``), ``style``
+    (the style table a condition starts from), ``base_dir``, ``intensity`` (what a level
+    scales) and ``swept`` (whether it is the swept-volume baseline)."""
     from harness.styles import load_style, parse_style
 
     if not isinstance(table, Mapping):
@@ -483,21 +547,107 @@ def _parse_styles(where: str, table: Any, base_dir: str) -> dict[str, dict[str, 
         what = f"[styles.{sname}]"
         if not isinstance(t, Mapping):
             raise InputError(where, f"{what} must be a table")
+        if "name" in t and t["name"] != sname:
+            raise InputError(where, f"{what}: name must be {sname!r} (the table's name)")
+        if "baseline" in t:
+            style = _parse_swept_style(where, what, str(sname), t)
+            targets = _intensity_targets(where, what, t.get("intensity", "window"), None)
+            out[str(sname)] = {
+                "table": {**style, "intensity": list(targets)},
+                "style": style,
+                "base_dir": base_dir,
+                "intensity": targets,
+                "swept": True,
+            }
+            continue
         if "file" in t:
-            if set(t) - {"file"}:
+            if set(t) - {"file", *_DESIGN_STYLE_KEYS}:
                 raise InputError(where, f"{what}: a style file cannot be combined with other keys")
             spec = load_style(Path(base_dir) / Where(where, f"{what} ").get_str(t, "file"))
             style = {k: v for k, v in spec.raw.items() if k != "name"}
             sdir = spec.base_dir
         else:
-            style = {k: v for k, v in t.items() if k != "name"}
-            if "name" in t and t["name"] != sname:
-                raise InputError(where, f"{what}: name must be {sname!r} (the table's name)")
+            style = {k: v for k, v in t.items() if k not in ("name", *_DESIGN_STYLE_KEYS)}
             sdir = base_dir
         style = {"name": str(sname), **style}
         parse_style(style, source=f"{where} {what}", base_dir=sdir)  # validate now
-        out[str(sname)] = {"table": style, "base_dir": sdir}
+        targets = _intensity_targets(where, what, t.get("intensity", "beta"), style)
+        table_out = dict(style)
+        if "intensity" in t:
+            table_out["intensity"] = list(targets)
+        out[str(sname)] = {
+            "table": table_out,
+            "style": style,
+            "base_dir": sdir,
+            "intensity": targets,
+            "swept": False,
+        }
     return out
+
+
+def _parse_swept_style(where: str, what: str, sname: str, t: Mapping[str, Any]) -> dict[str, Any]:
+    """A swept-volume condition's table, defaults filled (see the module notes)."""
+    _check(where, t, _SWEPT_KEYS, f"{what} (baseline = 'swept': no ops or weights)")
+    w = Where(where, f"{what} ")
+    w.get_choice(t, "baseline", BASELINES)
+    style: dict[str, Any] = {
+        "name": sname,
+        "baseline": "swept",
+        "window": w.get_int(t, "window", SWEPT_DEFAULTS["window"], ge=1, le=MAX_SWEPT_WINDOW),
+        "grid_res": w.get_int(t, "grid_res", SWEPT_DEFAULTS["grid_res"], ge=8, le=512),
+        "rigid": w.get_bool(t, "rigid", SWEPT_DEFAULTS["rigid"]),
+    }
+    if "steps" in t:
+        style["steps"] = w.get_int(t, "steps", ge=1, le=10_000)
+    return style
+
+
+def _intensity_targets(
+    where: str, what: str, value: Any, style: Mapping[str, Any] | None
+) -> tuple[str, ...]:
+    """What an intensity level multiplies in a style (``style`` None: a swept volume)."""
+    raw = [value] if isinstance(value, str) else value
+    key = f"{what} intensity"
+    if not isinstance(raw, list) or not raw or not all(isinstance(v, str) for v in raw):
+        raise InputError(
+            where, f"{key} must be a string or a non-empty list of strings, got {value!r}"
+        )
+    if len(set(raw)) != len(raw):
+        raise InputError(where, f"{key}: {raw!r} names a target twice")
+    if len(raw) > 1 and {"none", "window"} & set(raw):
+        raise InputError(where, f"{key}: 'none' and 'window' stand alone, got {raw!r}")
+    ops = [] if style is None else list(style.get("ops", []))
+    for target in raw:
+        if target == "none":
+            continue
+        if style is None:
+            if target != "window":
+                raise InputError(
+                    where, f"{key}: a swept volume scales 'window' (or 'none'), got {target!r}"
+                )
+            continue
+        if target == "beta":
+            continue
+        op_name, dot, op_key = target.partition(".")
+        if not dot or not op_name or not op_key:
+            raise InputError(
+                where,
+                f"{key}: {target!r} is not 'beta', 'none' or 'OP.KEY' (e.g. 'multiples.span')",
+            )
+        found = [op for op in ops if isinstance(op, Mapping) and op.get("op") == op_name]
+        if len(found) != 1:
+            raise InputError(
+                where,
+                f"{key}: {target!r} needs exactly one {op_name!r} op in the style "
+                f"(it has {len(found)})",
+            )
+        if op_key == "op" or not _is_num(found[0].get(op_key)):
+            raise InputError(
+                where,
+                f"{key}: {target!r}: set {op_key} explicitly to a number in the {op_name} op "
+                "to scale it",
+            )
+    return tuple(raw)
 
 
 def _parse_animations(
@@ -637,8 +787,6 @@ def _parse_presentation(
     scheme = w.get_choice(t, "scheme", SCHEMES, "full")
     order = w.get_choice(t, "order", ORDERS, "latin")
     no_repeat = w.get_bool(t, "no_repeat", False)
-    if no_repeat and order != "shuffle":
-        raise InputError(where, "[presentation] no_repeat applies to order = 'shuffle' only")
     max_tries = w.get_int(t, "max_tries", 100, ge=1, le=1_000_000)
     by_name = {f.name: f for f in factors}
     if scheme == "full":
@@ -691,6 +839,24 @@ def _parse_presentation(
     return Presentation(scheme, order, no_repeat, max_tries), conditions
 
 
+def _check_latin_no_repeat(where: str, n: int, participants: int, repetitions: int) -> None:
+    """``no_repeat`` with ``order = "latin"``: a Williams row never shows a condition twice
+    in a row, so only a block's last trial and the next block's first can (rows ``r`` and
+    ``r + 1``; it happens for 2 and 3 conditions only)."""
+    rows = williams_rows(n)
+    for p in range(min(participants, len(rows))):  # participant p + R repeats p's rows
+        for j in range(repetitions - 1):
+            r = (p + j) % len(rows)
+            nxt = rows[(r + 1) % len(rows)]
+            if rows[r][-1] == nxt[0]:
+                raise InputError(
+                    where,
+                    f"[presentation] no_repeat: participant {p} sees condition {nxt[0]} twice "
+                    f"in a row (end of repetition {j}, start of {j + 1}) in the Williams "
+                    f"design of {n} conditions; use order = 'shuffle'",
+                )
+
+
 def _resolve_stimulus(
     where: str,
     index: int,
@@ -710,22 +876,41 @@ def _resolve_stimulus(
         style_name = next(iter(styles))
     else:
         style_name = "ours"
-    entry = styles.get(style_name, {"table": {"name": "ours"}, "base_dir": "."})
-    table = json.loads(json.dumps(entry["table"]))  # a deep copy
-    ops = list(table.get("ops", []))
+    default_entry = {
+        "style": {"name": "ours"},
+        "base_dir": ".",
+        "intensity": ("beta",),
+        "swept": False,
+    }
+    entry = styles.get(style_name, default_entry)
+    table = json.loads(json.dumps(entry["style"]))  # a deep copy
     intensity = float(cond.get("intensity", 1.0))
     stepped = int(cond.get("stepped", 1))
-    if "intensity" in factor_names:
-        ops.append({"op": "scale", "length": intensity})
-    if "stepped" in factor_names:
-        if any(op.get("op") == "stepped" for op in table.get("ops", [])):
-            raise InputError(
-                where, f"[styles.{style_name}] has a stepped op and the design a stepped factor"
-            )
-        ops.append({"op": "stepped", "every": stepped})
-    if ops:
-        table["ops"] = ops
-    parse_style(table, source=f"{where} (condition {index})", base_dir=entry["base_dir"])
+    targets = tuple(entry["intensity"])
+    what = f"[styles.{style_name}]"
+    if entry["swept"]:
+        if "intensity" in factor_names and targets == ("window",):
+            window = table["window"] * intensity
+            if window != round(window) or window < 1:
+                raise InputError(
+                    where,
+                    f"{what} window {table['window']} x intensity {intensity:g} = {window:g}: "
+                    "a swept window must be a whole number of frames >= 1",
+                )
+            table["window"] = round(window)
+        if stepped != 1:
+            raise InputError(where, f"{what}: a swept volume has no stepped timing")
+    else:
+        ops = list(table.get("ops", []))
+        if "intensity" in factor_names:
+            ops = _scale_ops(where, what, ops, targets, intensity)
+        if "stepped" in factor_names:
+            if any(op.get("op") == "stepped" for op in table.get("ops", [])):
+                raise InputError(where, f"{what} has a stepped op and the design a stepped factor")
+            ops.append({"op": "stepped", "every": stepped})
+        if ops:
+            table["ops"] = ops
+        parse_style(table, source=f"{where} (condition {index})", base_dir=entry["base_dir"])
     anim_name = cond.get("animation", next(iter(animations)) if animations else "")
     anim = animations[anim_name]
     if "camera" in cond:
@@ -749,7 +934,32 @@ def _resolve_stimulus(
         camera_name=camera_name,
         camera=camera,
         stepped=stepped,
+        intensity_scales=targets,
     )
+
+
+def _scale_ops(
+    where: str, what: str, ops: list[Any], targets: Sequence[str], intensity: float
+) -> list[Any]:
+    """A style's ops with an intensity level applied to each target (module notes)."""
+    ops = list(ops)
+    for target in targets:
+        if target == "beta":
+            ops.append({"op": "scale", "length": intensity})
+        elif target != "none":
+            op_name, _, op_key = target.partition(".")
+            i = next(j for j, op in enumerate(ops) if op.get("op") == op_name)
+            value = ops[i][op_key] * intensity
+            if isinstance(ops[i][op_key], int):
+                if value != round(value):
+                    raise InputError(
+                        where,
+                        f"{what} {op_name}.{op_key} = {ops[i][op_key]} x intensity "
+                        f"{intensity:g} = {value:g} is not an integer",
+                    )
+                value = round(value)
+            ops[i] = {**ops[i], op_key: value}
+    return ops
 
 
 # ----------------------------------------------------------------------------- blinding
@@ -959,21 +1169,17 @@ def stimulus_payloads(
 
 
 def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> None:
-    """Runner of one stimulus job: smear, render and encode ``stim_<id>.mp4`` and
-    ``stim_<id>.png`` into ``folder``, then its ``manifest.json``."""
+    """Runner of one stimulus job: smear (or sweep), render and encode ``stim_<id>.mp4``
+    and ``stim_<id>.png`` into ``folder``, then its ``manifest.json``."""
     from harness.io.load import load_animation, parse_frame_range, source_checksum
     from harness.render.images import write_png
-    from harness.render.mitsuba_backend import MitsubaRenderer
-    from harness.render.pipeline import build_parts
     from harness.render.scene import camera_path, parse_scene
     from harness.render.video import write_mp4
-    from harness.styles import build_style, parse_style
-    from smear import smear_animation
 
     out = Path(folder)
     label = job["label"]
     video = job["video"]
-    timings: dict[str, float] = {}
+    timings: dict[str, Any] = {}
     t = time.perf_counter()
     a = job["animation"]
     anim = load_animation(
@@ -983,31 +1189,22 @@ def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> Non
         frames=parse_frame_range(a["frames"]) if a.get("frames") else None,
     )
     timings["load"] = time.perf_counter() - t
-    t = time.perf_counter()
-    spec = parse_style(
-        job["style"]["table"], source=f"stimulus {label}", base_dir=job["style"]["base_dir"]
-    )
-    res = smear_animation(anim, weights=spec.weights, style=build_style(spec, anim))
-    timings["smear"] = time.perf_counter() - t
     n_out = int(video["n_frames"])
     try:
         idx = frame_indices(anim.n_frames, n_out, fit=video["fit"])
     except ValueError as err:
         raise InputError(anim.source, str(err)) from None
-    P = res.positions[idx]
     X_shown = anim.X[idx]
-    t = time.perf_counter()
     scene = parse_scene(job["scene"], source=f"stimulus {label}")
-    parts = build_parts(anim.F, anim.n_vertices, scene, anim=anim)
+    # framing, lights and ground from the unsmeared frames: the same for every condition
     cams = camera_path(X_shown, scene.camera, aspect=scene.render.width / scene.render.height)
-    renderer = MitsubaRenderer(spec=scene, parts=parts, extent=X_shown)
-    images: list[NDArray[np.float32]] = []
-    for k in range(n_out):
-        if k == 0 or not np.array_equal(P[k], P[k - 1]):
-            renderer.set_positions(P[k])
-        renderer.set_camera(cams[k])
-        images.append(renderer.render(frame=k))
-    timings["render"] = time.perf_counter() - t
+    table = job["style"]["table"]
+    if table.get("baseline") == "swept":
+        images, info, extra = _render_swept(anim, idx, X_shown, cams, scene, table, timings)
+    else:
+        images, info, extra = _render_smeared(
+            anim, idx, X_shown, cams, scene, job["style"], label, timings
+        )
     t = time.perf_counter()
     mp4, png = f"stim_{job['blind_id']}.mp4", f"stim_{job['blind_id']}.png"
     write_mp4(
@@ -1020,11 +1217,7 @@ def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> Non
         {
             "job": job,
             "render_seed": scene.render.seed,
-            "variant": renderer.choice.variant,
-            "variant_reason": renderer.choice.reason,
-            "spp_used": renderer.spp,
-            "denoised": renderer.denoised,
-            "denoiser": renderer.denoise_note,
+            **info,
             "input": {
                 "source": anim.source,
                 "sha256": source_checksum(anim),
@@ -1034,11 +1227,143 @@ def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> Non
             },
             "frames_shown": idx.tolist(),
             "poster_frame": n_out // 2,
+            **extra,
             "timings_s": timings,
             "outputs": {mp4: _sha256(out / mp4), png: _sha256(out / png)},
         }
     )
     write_json(out / "manifest.json", manifest)
+
+
+def _renderer_info(renderer: Any) -> dict[str, Any]:
+    return {
+        "variant": renderer.choice.variant,
+        "variant_reason": renderer.choice.reason,
+        "spp_used": renderer.spp,
+        "denoised": renderer.denoised,
+        "denoiser": renderer.denoise_note,
+    }
+
+
+def _render_smeared(
+    anim: Any,
+    idx: NDArray[np.int64],
+    X_shown: NDArray[np.float64],
+    cams: Sequence[Any],
+    scene: Any,
+    style: Mapping[str, Any],
+    label: str,
+    timings: dict[str, Any],
+) -> tuple[list[NDArray[np.float32]], dict[str, Any], dict[str, Any]]:
+    """Smear the clip with the style (elongation, multiples, lines) and render the shown
+    frames, the effects drawn over them (:mod:`harness.render.effects`)."""
+    from harness.render.effects import attach_effects, effect_frames
+    from harness.render.mitsuba_backend import MitsubaRenderer
+    from harness.render.pipeline import build_parts
+    from harness.styles import build_effects, build_style, parse_style
+    from smear import smear_animation
+
+    t = time.perf_counter()
+    spec = parse_style(style["table"], source=f"stimulus {label}", base_dir=style["base_dir"])
+    res = smear_animation(
+        anim, weights=spec.weights, style=build_style(spec, anim), effects=build_effects(spec)
+    )
+    timings["smear"] = time.perf_counter() - t
+    P = res.positions[idx]
+    fx = effect_frames(res.multiples, res.lines, idx)
+    t = time.perf_counter()
+    parts = build_parts(anim.F, anim.n_vertices, scene, anim=anim)
+    renderer = MitsubaRenderer(spec=scene, parts=parts, extent=X_shown)
+    attach_effects(renderer, scene, fx, painted=False)
+    images: list[NDArray[np.float32]] = []
+    for k in range(len(idx)):
+        if k == 0 or not np.array_equal(P[k], P[k - 1]):
+            renderer.set_positions(P[k])
+        renderer.set_camera(cams[k])
+        images.append(renderer.render(frame=k, effects=fx[k] if fx else None))
+    timings["render"] = time.perf_counter() - t
+    extra: dict[str, Any] = {}
+    if fx:
+        timings["effects"] = float(sum(tm.effects for tm in renderer.timings))
+        extra["effects"] = {
+            "drawn": list(spec.effects),
+            "elongate": spec.elongate,
+            "copies": 0 if res.multiples is None else int(res.multiples.positions.shape[1]),
+            "lines_per_frame": []
+            if res.lines is None
+            else np.diff(np.asarray(res.lines.frame_offsets))[idx].astype(int).tolist(),
+        }
+    return images, _renderer_info(renderer), extra
+
+
+def _render_swept(
+    anim: Any,
+    idx: NDArray[np.int64],
+    X_shown: NDArray[np.float64],
+    cams: Sequence[Any],
+    scene: Any,
+    table: Mapping[str, Any],
+    timings: dict[str, Any],
+) -> tuple[list[NDArray[np.float32]], dict[str, Any], dict[str, Any]]:
+    """Render the swept-volume baseline: each shown frame replaced by the swept volume of
+    the clip over ``[f - window, f + window]`` (one per distinct clip frame), in one clay
+    part, with the camera and lights of the unsmeared frames."""
+    from harness.baselines.swept import swept_baseline
+    from harness.render.mitsuba_backend import MitsubaRenderer, single_part
+
+    window = int(table["window"])
+    grid = int(table["grid_res"])
+    rigid = bool(table.get("rigid", False))
+    steps = table.get("steps")
+    sweeps: dict[int, Any] = {}
+    t = time.perf_counter()
+    with _quiet("harness.baselines.swept"):  # its log lines would name the condition
+        for f in dict.fromkeys(int(f) for f in idx):
+            sweeps[f] = swept_baseline(
+                anim,
+                f,
+                grid_res=grid,
+                steps=None if steps is None else int(steps),
+                rigid=rigid,
+                window=window,
+            )
+    timings["swept"] = time.perf_counter() - t
+    t = time.perf_counter()
+    images: list[NDArray[np.float32]] = []
+    renderer: Any = None
+    for k, f in enumerate(int(f) for f in idx):
+        sv = sweeps[f]
+        if k == 0 or f != int(idx[k - 1]):
+            # a new surface each frame: a new scene (lights and ground from X_shown)
+            part = single_part(sv.F, sv.V.shape[0], color=scene.material.color)
+            renderer = MitsubaRenderer(spec=scene, parts=[part], extent=X_shown)
+            renderer.set_positions(sv.V)
+        renderer.set_camera(cams[k])
+        images.append(renderer.render(frame=k))
+    timings["render"] = time.perf_counter() - t
+    extra = {
+        "swept": {
+            "window": window,
+            "grid_res": grid,
+            "method": sorted({sv.method for sv in sweeps.values()}),
+            "steps": {str(f): sv.steps for f, sv in sweeps.items()},
+            "faces": {str(f): int(sv.F.shape[0]) for f, sv in sweeps.items()},
+            "seconds_per_frame": {str(f): sv.seconds for f, sv in sweeps.items()},
+        }
+    }
+    return images, _renderer_info(renderer), extra
+
+
+@contextlib.contextmanager
+def _quiet(name: str) -> Iterator[None]:
+    """Silence a logger's INFO lines for a while (the run log must stay blinded)."""
+    logger = logging.getLogger(name)
+    level = logger.level
+    logger.setLevel(max(level, logging.WARNING))
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
 
 # ----------------------------------------------------------------------------- the run
@@ -1161,8 +1486,10 @@ def _generate_locked(
     """The work of :func:`generate_stimuli`, holding the lock of ``out``."""
     payloads = stimulus_payloads(design, quality=quality, denoise=denoise)
     t_jobs = time.perf_counter()
+    # jobs run (and are logged) in blinded-id order, not in the design's condition order,
+    # which would tell the conditions of the ids in run.log apart
     outcomes = run_payloads(
-        payloads,
+        sorted(payloads, key=lambda q: q["blind_id"]),
         out,
         workers=workers,
         scheduler=scheduler,
@@ -1258,6 +1585,7 @@ def _collect(
                 "condition": s.index,
                 "style": s.style_name,
                 "intensity": repr(s.intensity),
+                "intensity_scales": "+".join(s.intensity_scales),
                 "animation": s.animation_name,
                 "camera": s.camera_name,
                 "stepped": s.stepped,
