@@ -11,7 +11,6 @@ from smear.ribbon import forward_velocity, object_weights, prune_skeleton, ribbo
 
 def _one_bone(points: np.ndarray, head_path: np.ndarray, tail_path: np.ndarray):
     """Vertices rigidly following nothing (given per frame), one root bone."""
-    T = head_path.shape[0]
     n = points.shape[1]
     return dict(
         X=points,
@@ -20,7 +19,7 @@ def _one_bone(points: np.ndarray, head_path: np.ndarray, tail_path: np.ndarray):
         heads=head_path[:, None],
         tails=tail_path[:, None],
         parents=np.array([-1]),
-    ), T
+    ), head_path.shape[0]
 
 
 def test_forward_velocity_is_backward_at_the_last_frame() -> None:
@@ -33,7 +32,7 @@ def test_a_translating_bone_is_a_plane_through_its_axis() -> None:
     T = 3
     shift = np.arange(T, dtype=float)[:, None] * [1.0, 0.0, 0.0]
     P0 = np.array([[0.5, 0.5, 0.0], [-0.25, 0.2, 0.3], [1.0, 0.9, -0.2]])
-    kw, _ = _one_bone(P0[None] + shift[:, None], shift, shift + [0.0, 1.0, 0.0])
+    kw, _ = _one_bone(P0[None] + shift[:, None], shift, shift + np.array([0.0, 1.0, 0.0]))
     out = ribbon_weights(**kw)
     # u0 = u1 = x: omega = 0, d = x, n = x, delta = x-coordinate relative to the head,
     # c = 1 - (x . y)^2 = 1; one root bone without children: J_head = J_tail = m
@@ -47,7 +46,7 @@ def test_collinearity_uses_the_unnormalized_direction() -> None:
     v = np.array([1.0, 1.0, 0.0]) / np.sqrt(2)
     shift = np.arange(T, dtype=float)[:, None] * v
     P0 = np.array([[0.5, 0.5, 0.0], [-1.0, 0.2, 0.0]])
-    kw, _ = _one_bone(P0[None] + shift[:, None], shift, shift + [0.0, 1.0, 0.0])
+    kw, _ = _one_bone(P0[None] + shift[:, None], shift, shift + np.array([0.0, 1.0, 0.0]))
     out = ribbon_weights(**kw)
     np.testing.assert_allclose(out[0], 0.5 * P0[:, 0] / 1.0)
 
@@ -116,8 +115,8 @@ def test_pruned_bone_follows_its_ancestor() -> None:
     rng = np.random.default_rng(0)
     T, n = 4, 12
     hP = np.cumsum(rng.normal(size=(T, 3)), axis=0)
-    tP = hP + [0.0, 1.0, 0.0]
-    tC = tP + rng.normal(size=(T, 3)) * 0.3 + [0.0, 1.0, 0.0]
+    tP = hP + np.array([0.0, 1.0, 0.0])
+    tC = tP + rng.normal(size=(T, 3)) * 0.3 + np.array([0.0, 1.0, 0.0])
     X = rng.normal(size=(T, n, 3)) + hP[:, None]
     heads = np.stack([hP, tP], axis=1)
     tails = np.stack([tP, tC], axis=1)
@@ -147,20 +146,20 @@ def test_pruned_bone_follows_its_ancestor() -> None:
 def test_divide_by_zero_cases_give_finite_values(case: str) -> None:
     T = 3
     x = np.arange(T, dtype=float)[:, None] * [1.0, 0.0, 0.0]
-    hP, tP = x, x + [0.0, 1.0, 0.0]
-    hC, tC = tP, x + [0.0, 2.0, 0.0]
+    hP, tP = x, x + np.array([0.0, 1.0, 0.0])
+    hC, tC = tP, x + np.array([0.0, 2.0, 0.0])
     P0 = np.array([[0.3, 0.5, 0.0], [-0.2, 1.5, 0.1], [0.5, 1.0, 0.0]])
     move = x[:, None]
     if case == "tail_plane":
         P0[0] = [0.7, 1.0, 0.0]  # exactly in P's tail plane
     if case == "motion_along_bone":
         move = np.arange(T, dtype=float)[:, None, None] * [0.0, 1.0, 0.0]
-        hP, tP = move[:, 0], move[:, 0] + [0.0, 1.0, 0.0]
-        hC, tC = tP, move[:, 0] + [0.0, 2.0, 0.0]
+        hP, tP = move[:, 0], move[:, 0] + np.array([0.0, 1.0, 0.0])
+        hC, tC = tP, move[:, 0] + np.array([0.0, 2.0, 0.0])
     if case == "zero_length":
         tP = hP.copy()
     if case == "still_next_to_moving":
-        hC = tC = np.zeros((T, 3)) + [0.0, 1.0, 0.0]
+        hC = tC = np.zeros((T, 3)) + np.array([0.0, 1.0, 0.0])
     if case == "same_distance":
         P0[:, 0] = 0.0  # every vertex on the ribbon: every delta is 0
     X = P0[None] + move
@@ -186,7 +185,7 @@ def test_vertices_in_no_group_get_zero() -> None:
         skin_indices=np.array([[0], [0]]),
         skin_weights=np.array([[1.0], [0.0]]),
         heads=x[:, None],
-        tails=(x + [0, 1.0, 0])[:, None],
+        tails=(x + np.array([0, 1.0, 0]))[:, None],
         parents=np.array([-1]),
     )
     assert out[0, 1] == 0.0 and out[0, 0] == pytest.approx(1.0)
