@@ -70,9 +70,7 @@ def test_slerped_direction_at_the_middle_of_a_turning_bone() -> None:
 
 
 def test_joint_normalization_of_a_two_bone_chain() -> None:
-    # parent bone P (0 -> 1 on y) and child C (1 -> 2 on y); all moves along +x,
-    # except C's tail which also moves in z, so C's ribbon turns
-    T = 2
+    # parent bone P (0 -> 1 on y) and child C (1 -> 2 on y); everything moves along +x
     hP = np.array([[0.0, 0, 0], [1.0, 0, 0]])
     tP = np.array([[0.0, 1, 0], [1.0, 1, 0]])
     hC, tC = tP, np.array([[0.0, 2, 0], [1.0, 2, 0]])
