@@ -5,7 +5,9 @@ the KayKit Knight's ``2H_Melee_Attack_Spin`` clip from ``../shared/assets`` (ski
 a note, when the assets are absent).
 
 * ``weights`` is the whole pre-process of Sec. 2.1: Eqs. (1)-(3), skinning blend and the
-  temporal smoothing of Eq. (4), per frame.
+  temporal smoothing of Eq. (4), per frame; ``ribbon`` the same with the 2024 ribbon
+  weights (:mod:`smear.ribbon`), reported for the whole clip next to the plane weights and
+  as their ratio.
 * ``stylize+stretch`` is Eq. (5) with the named style followed by Eq. (6), per frame.
 * ``peak`` is the largest amount of memory numpy allocated during weights + stylize +
   stretch (``tracemalloc``), divided by the size of the positions array; the outputs
@@ -71,6 +73,8 @@ def bench_case(
     opt = WeightOptions()
     T = anim.n_frames
     t_weights = _best(lambda: compute_weights(anim, opt), repeat)
+    ribbon = WeightOptions(method="ribbon")
+    t_ribbon = _best(lambda: compute_weights(anim, ribbon), repeat)
     w = compute_weights(anim, opt)
     rows = []
     for style_name, style in BENCH_STYLES.items():
@@ -92,6 +96,9 @@ def bench_case(
                 "bones": anim.n_bones,
                 "load_s": load_s,
                 "weights_ms_per_frame": 1e3 * t_weights / T,
+                "weights_ms": 1e3 * t_weights,
+                "ribbon_weights_ms": 1e3 * t_ribbon,
+                "ribbon_over_plane": t_ribbon / t_weights,
                 "stylize_stretch_ms_per_frame": 1e3 * t_style / T,
                 "peak_mb": peak / 2**20,
                 "positions_mb": anim.X.nbytes / 2**20,
@@ -138,6 +145,20 @@ def format_report(rows: list[dict[str, Any]]) -> str:
     lines.append(
         "targets (2 cores, 31k vertices): weights <= 1 ms/frame, stylize+stretch <= 1 ms/frame, "
         "peak <= 3x positions"
+    )
+    lines.append("")
+    lines.append(f"{'case':<12} {'plane ms':>9} {'ribbon ms':>10} {'ribbon/plane':>13}")
+    seen = set()
+    for r in rows:
+        if "note" in r or r["case"] in seen:
+            continue
+        seen.add(r["case"])
+        lines.append(
+            f"{r['case']:<12} {r['weights_ms']:>9.1f} {r['ribbon_weights_ms']:>10.1f} "
+            f"{r['ribbon_over_plane']:>13.2f}"
+        )
+    lines.append(
+        "targets: Knight weights <= 20 ms with either method; ribbon <= 2x plane (cylinder)"
     )
     return "\n".join(lines)
 
