@@ -223,7 +223,8 @@ def ribbon_weights(
     inv_L = np.where(has_axis, 1.0 / Ls, 0.0)
     slerp_b = sin_o > SLERP_MIN_SIN
     inv_sin = np.where(slerp_b, 1.0 / np.where(slerp_b, sin_o, 1.0), 0.0)
-    frames_of = np.stack([U0, U1, A], axis=3)  # (T,B,3,3): columns U0, U1, a
+    rows_of = np.stack([U0, U1, A], axis=2)  # (T,B,3,3): rows U0, U1, a
+    XT = np.ascontiguousarray(X.transpose(0, 2, 1))  # (T,3,n): coordinates in rows
     ends = np.r_[starts[1:], gg.size]
     segments = [
         (int(g), slice(int(i), int(j)))
@@ -239,8 +240,9 @@ def ribbon_weights(
         for g, seg in segments:  # a loop over bones (the skeleton's size), each vectorized
             vb = vv[seg]
             # (p . U0, p . U1, p . a) - (h . U0, h . U1, h . a), one batched 3x3 product
-            R = np.matmul(X[sl, vb], frames_of[sl, g]) - hM[sl, g][:, None, :]
-            rU0, rU1, x = R[..., 0], R[..., 1], R[..., 2]
+            R = np.matmul(rows_of[sl, g], XT[sl][:, :, vb])  # (t,3,kb), rows contiguous
+            R -= hM[sl, g][:, :, None]
+            rU0, rU1, x = R[:, 0], R[:, 1], R[:, 2]
             # step 4: s = 1 - x / L (1/2 without an axis), w0 = smoothstep(clamp(s))
             il = inv_L[sl, g][:, None]
             w0 = np.where(il > 0, 1.0 - x * il, 0.5)
