@@ -419,7 +419,7 @@ def parse_design(data: Mapping[str, Any], *, source: str, base_dir: str = ".") -
     where = source
     top = Where(source)
     top.check_keys(data, _TOP, "the design")
-    name = top.get_str(data, "name", Path(source).stem)
+    name = top.get_name(data, "name", Path(source).stem)
     seed = top.get_int(data, "seed", 0, ge=0)
     if "participants" not in data:
         raise InputError(where, "participants is required (the number of participants)")
