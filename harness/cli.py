@@ -688,7 +688,8 @@ def figures(
     dt = time.perf_counter() - t0
     made = sum(not r.skipped for r in results)
     skipped = f", {len(results) - made} skipped" if made < len(results) else ""
-    click.echo(f"{made} figures{skipped} and a contact sheet in {out_dir} ({dt:.1f} s)")
+    sheet = " and a contact sheet" if made else ""
+    click.echo(f"{made} figures{skipped}{sheet} in {out_dir} ({dt:.1f} s)")
 
 
 @main.command("stimuli")

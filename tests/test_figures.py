@@ -23,7 +23,7 @@ from harness.workflows.figures import (
     secant_plane_quads,
 )
 
-EXPECTED = {"fig3", "fig4", "fig5", "fig6", "fig7", "stepped", "naive"}
+EXPECTED = {"fig3", "fig4", "fig5", "fig6", "fig7", "stepped", "naive", "effects", "effects_thrown"}
 
 
 def test_every_figure_config_loads_and_states_the_paper():

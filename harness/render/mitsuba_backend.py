@@ -518,6 +518,13 @@ class MitsubaRenderer:
     def _param_sets(self) -> list[Any]:
         return [self.params] + ([self._flat_params] if self._flat_scene is not None else [])
 
+    def update(self) -> None:
+        """Apply the pending position, color and camera changes to the scene (:meth:`render`
+        does it first; call it to use the scene otherwise, e.g. for an effects pass over an
+        image rendered by another renderer with the same subject)."""
+        for params in self._param_sets():
+            params.update()
+
     def set_positions(self, V: FloatArray) -> None:
         """Move every part to the global vertex positions ``V`` ``(n,3)``."""
         V = np.asarray(V, dtype=np.float64)
@@ -572,8 +579,7 @@ class MitsubaRenderer:
         timing = FrameTiming()
         fx_stats: dict[str, float] = {}
         t0 = time.perf_counter()
-        for params in self._param_sets():
-            params.update()
+        self.update()
         t1 = time.perf_counter()
         seed = int(r.seed) + (int(frame) if r.seed_policy == "frame" else 0)
         # spp every time: mi.render(spp=N) changes the sampler's count for later calls
