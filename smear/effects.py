@@ -164,7 +164,7 @@ class Lines:
     count: int = 200
     length: float = 3.0
     threshold: float = 0.1
-    width: float = 0.004
+    width: float = 0.01
     taper: float = 1.0
     seed: int = 0
     samples: int = 8

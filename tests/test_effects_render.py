@@ -189,3 +189,18 @@ def _cam(spec, r):
     from harness.render.scene import camera_path
 
     return camera_path(np.asarray(r.extent)[None], spec.camera)[0]
+
+
+def test_the_effects_pass_does_not_keep_its_renderer_alive(quad_renderer) -> None:
+    import weakref
+
+    from harness.render.mitsuba_backend import MitsubaRenderer
+
+    r0, V, spec = quad_renderer
+    r = MitsubaRenderer(spec=spec, parts=r0.parts, extent=r0.extent)
+    fx = EffectsFrame(ghost_positions=V[None], ghost_opacity=np.ones((1, 4)))
+    attach_effects(r, spec, [fx], painted=False)
+    assert r.effects_pass is not None
+    ref = weakref.ref(r)
+    del r
+    assert ref() is None  # freed at once, without waiting for the garbage collector

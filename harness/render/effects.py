@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from dataclasses import dataclass
 from typing import Any
 
@@ -241,7 +242,9 @@ class EffectsPass:
         line_color: tuple[float, float, float],
         line_lit: bool,
     ) -> None:
-        self.r = renderer
+        # a weak reference: the renderer owns this pass (renderer.effects_pass), and a
+        # cycle would keep both Mitsuba scenes alive until the garbage collector runs
+        self._renderer = weakref.ref(renderer)
         mi = renderer.mi
         self.mi = mi
         self.copies = int(copies)
@@ -282,6 +285,14 @@ class EffectsPass:
             self.line_params = mi.traverse(self.line_scene)
             extra.append(self.line_params)
         renderer.add_camera_params(extra)
+
+    @property
+    def r(self) -> Any:
+        """The renderer this pass draws for."""
+        r = self._renderer()
+        if r is None:  # pragma: no cover (the renderer owns the pass)
+            raise RuntimeError("the renderer of this effects pass is gone")
+        return r
 
     def _mesh(self, key: str, n_vertices: int, faces: IntArray) -> Any:
         from harness.render.mitsuba_backend import _buffer
