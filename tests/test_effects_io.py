@@ -179,7 +179,7 @@ def test_bench_effects_quick_reports_both_effects() -> None:
     from harness.workflows.bench_effects import bench_bake, format_effects_report
 
     b = bench_bake(quick=True, repeat=1)
-    for name in ("multiples", "lines"):
+    for name in ("multiples", "mult_alone", "lines"):
         r = b[name]
         assert r["compute_ms_per_frame"]["min"] > 0 and r["write_ms_per_frame"]["min"] > 0
         assert r["total_ms_per_frame"]["min"] == pytest.approx(
@@ -192,9 +192,10 @@ def test_bench_effects_quick_reports_both_effects() -> None:
         "preset": "default",
         **{
             k: {"seconds": {"min": 1.0, "median": 1.0}, "effects_stage_s": {"min": 0, "median": 0}}
-            for k in ("plain", "multiples", "lines")
+            for k in ("plain", "multiples", "mult_alone", "lines")
         },
     }
-    fake_render["multiples"]["ratio_median"] = fake_render["lines"]["ratio_median"] = 1.0
+    for k in ("multiples", "mult_alone", "lines"):
+        fake_render[k]["ratio_median"] = 1.0
     text = format_effects_report({"bake": b, "render": fake_render})
     assert "multiples" in text and "lines" in text

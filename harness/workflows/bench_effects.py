@@ -1,8 +1,9 @@
 """``smear bench --effects``: what multiples and motion lines add to a bake and to a render.
 
 * **bake**: on the built-in two-bone cylinder (about 31k vertices, 100 frames; 3k and 20
-  with ``quick``), the identity style's ``beta``; multiples (K = 4 copies) and motion lines
-  (200 seeds) computed from it (:func:`smear.effects.apply_effects`), and their files
+  with ``quick``), the identity style's ``beta``; multiples (K = 4 copies, from the
+  elongated surface and, ``mult_alone``, without elongation) and motion lines (200 seeds)
+  computed from it (:func:`smear.effects.apply_effects`), and their files
   written (``multiples.npz``, ``lines.npz``, uncompressed like ``smear.npz``) into a
   temporary folder. Reported per frame: compute, write and their sum, min and median of
   ``repeat`` runs.
@@ -37,7 +38,10 @@ from smear.effects import apply_effects
 #: ratio of a frame rendered with multiples to the plain frame.
 TARGETS = {"bake_ms_per_frame": 5.0, "render_ratio": 2.0}
 EFFECTS = {
+    # ghosts from the elongated surface: offsets up to 2 beta, many past the five-frame window
     "multiples": Effects(elongate=True, multiples=Multiples(copies=4)),
+    # ghosts alone (the study's multiples condition): offsets within beta
+    "mult_alone": Effects(elongate=False, multiples=Multiples(copies=4)),
     "lines": Effects(elongate=True, lines=Lines(count=200)),
 }
 
