@@ -67,6 +67,7 @@ import importlib.util
 import inspect
 import os
 import sys
+import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -455,6 +456,38 @@ def style_errors(spec: StyleSpec) -> Iterator[None]:
         yield
     except (StyleError, EffectError) as err:
         raise InputError(spec.source, str(err)) from None
+
+
+def apply_style_effects(
+    anim: AnimatedMesh, spec: StyleSpec, effects: Effects, res: Any, timings: dict[str, float]
+) -> Any:
+    """``res`` (a :class:`smear.SmearResult` without effects) with the style's multiples
+    and motion lines, each computed and timed on its own (``timings["multiples"]``,
+    ``timings["lines"]``); a failure names the style's file (:func:`style_errors`)."""
+    from dataclasses import replace
+
+    from smear import StyleContext
+    from smear.effects import apply_effects
+
+    ctx = StyleContext(
+        delta_bar=res.delta_bar,
+        X=anim.X,
+        fps=anim.fps,
+        velocity=spec.weights.velocity,
+        attributes=anim.attributes,
+    )
+    found: dict[str, Any] = {}
+    for k, other in (("multiples", "lines"), ("lines", "multiples")):
+        if getattr(effects, k) is None:
+            continue
+        t = time.perf_counter()
+        with style_errors(spec):
+            mult, lines = apply_effects(
+                anim.X, anim.F, res.beta, res.frames, replace(effects, **{other: None}), ctx=ctx
+            )
+        found[k] = mult if k == "multiples" else lines
+        timings[k] = time.perf_counter() - t
+    return res._replace(**found)
 
 
 #: Largest ``|beta|`` a bake stores: the PLY frames hold ``beta`` as float32.

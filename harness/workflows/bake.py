@@ -43,15 +43,15 @@ from harness.io.manifest import base_manifest, write_json
 from harness.io.ply import write_ply
 from harness.styles import (
     StyleSpec,
+    apply_style_effects,
     build_effects,
     build_style,
     check_beta,
     default_style_spec,
     style_errors,
 )
-from smear import AnimatedMesh, SmearResult, StyleContext, compute_weights, smear_animation
+from smear import AnimatedMesh, SmearResult, compute_weights, smear_animation
 from smear.camera import to_camera_space
-from smear.effects import apply_effects
 from smear.pipeline import result_to_world
 
 
@@ -180,34 +180,12 @@ def _bake_into(
             "positions (an input of absurd scale, or a style's factors too large)",
         )
     timings["stylize_stretch"] = time.perf_counter() - t0
-    multiples_res = lines_res = None
-    if effects.multiples is not None or effects.lines is not None:
-        ctx = StyleContext(
-            delta_bar=res.delta_bar,
-            X=anim.X,
-            fps=anim.fps,
-            velocity=spec.weights.velocity,
-            attributes=anim.attributes,
-        )
-        if effects.multiples is not None:
-            t0 = time.perf_counter()
-            with style_errors(spec):
-                multiples_res, _ = apply_effects(
-                    anim.X, anim.F, res.beta, res.frames, replace(effects, lines=None), ctx=ctx
-                )
-            timings["multiples"] = time.perf_counter() - t0
-        if effects.lines is not None:
-            t0 = time.perf_counter()
-            with style_errors(spec):
-                _, lines_res = apply_effects(
-                    anim.X, anim.F, res.beta, res.frames, replace(effects, multiples=None), ctx=ctx
-                )
-            timings["lines"] = time.perf_counter() - t0
-        res = res._replace(multiples=multiples_res, lines=lines_res)
+    if effects.any:
+        res = apply_style_effects(anim, spec, effects, res, timings)
     if camera is not None:  # back to world space, each frame with its camera
         res = result_to_world(res, camera)
-        multiples_res, lines_res = res.multiples, res.lines
         anim = world_anim
+    multiples_res, lines_res = res.multiples, res.lines
 
     t0 = time.perf_counter()
     delta_out = res.delta_bar[res.frames]

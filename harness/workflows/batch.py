@@ -176,7 +176,14 @@ def _run_job(job: Job, folder: Path) -> None:
         long_table,
         save_table,
     )
-    from harness.styles import build_effects, build_style, check_beta, parse_style, style_errors
+    from harness.styles import (
+        apply_style_effects,
+        build_effects,
+        build_style,
+        check_beta,
+        parse_style,
+        style_errors,
+    )
     from smear import compute_weights, smear_animation
     from smear.pipeline import result_to_world
 
@@ -223,8 +230,7 @@ def _run_job(job: Job, folder: Path) -> None:
         check_beta(spec, res.beta)
         timings["stylize"] = time.perf_counter() - t
         if effects.any:
-            with style_errors(spec):
-                res = _apply_effects(anim, spec, effects, res, timings)
+            res = apply_style_effects(anim, spec, effects, res, timings)
         if camera is not None:
             res = result_to_world(res, camera)
             anim = world_anim
@@ -332,32 +338,6 @@ def _run_job(job: Job, folder: Path) -> None:
         }
     )
     write_json(folder / "manifest.json", manifest)
-
-
-def _apply_effects(anim: Any, spec: Any, effects: Any, res: Any, timings: dict[str, float]) -> Any:
-    """``res`` with the style's multiples and motion lines, each one timed on its own
-    (``timings["multiples"]``, ``timings["lines"]``), as in a bake."""
-    from smear import StyleContext
-    from smear.effects import apply_effects
-
-    ctx = StyleContext(
-        delta_bar=res.delta_bar,
-        X=anim.X,
-        fps=anim.fps,
-        velocity=spec.weights.velocity,
-        attributes=anim.attributes,
-    )
-    found: dict[str, Any] = {}
-    for k, other in (("multiples", "lines"), ("lines", "multiples")):
-        if getattr(effects, k) is None:
-            continue
-        t = time.perf_counter()
-        mult, lines = apply_effects(
-            anim.X, anim.F, res.beta, res.frames, replace(effects, **{other: None}), ctx=ctx
-        )
-        found[k] = mult if k == "multiples" else lines
-        timings[k] = time.perf_counter() - t
-    return res._replace(**found)
 
 
 def _write_effects(folder: Path, res: Any, faces: Any) -> list[str]:
