@@ -67,6 +67,8 @@ EPS = 1e-9
 DIR_EPS = 1e-12
 #: Below this ``sin(omega)`` the direction is interpolated linearly (the add-on's value).
 SLERP_MIN_SIN = 0.1
+#: Fewest numbers per bone in a chunk of frames (under it, numpy's per-call cost dominates).
+MIN_BLOCK = 16384
 
 
 def forward_velocity(P: FloatArray) -> FloatArray:
@@ -138,7 +140,7 @@ def ribbon_weights(
     tails: FloatArray,
     parents: IntArray,
     pruned: BoolArray | None = None,
-    chunk_bytes: int = 1 << 24,
+    chunk_bytes: int = 1 << 22,
 ) -> FloatArray:
     """Ribbon displacement weights ``delta_hat_i(f)`` (see the module notes), ``(T,n)``.
 
@@ -154,7 +156,8 @@ def ribbon_weights(
         vertices follow the ancestor's ribbon, and a bone whose children are all pruned
         takes its own ``m`` as tail-joint value.
     chunk_bytes : int
-        Bound on the temporary ``(frames, pairs, 3)`` blocks.
+        Cache budget for the temporary ``(frames, pairs)`` blocks (a chunk still holds
+        enough frames for each bone's block to have about 16k numbers).
 
     Returns
     -------
@@ -224,54 +227,98 @@ def ribbon_weights(
     slerp_b = sin_o > SLERP_MIN_SIN
     inv_sin = np.where(slerp_b, 1.0 / np.where(slerp_b, sin_o, 1.0), 0.0)
     rows_of = np.stack([U0, U1, A], axis=2)  # (T,B,3,3): rows U0, U1, a
-    XT = np.ascontiguousarray(X.transpose(0, 2, 1))  # (T,3,n): coordinates in rows
     ends = np.r_[starts[1:], gg.size]
-    segments = [
-        (int(g), slice(int(i), int(j)))
-        for g, i, j in zip(bones_with_pairs, starts, ends, strict=True)
-    ]
-    step = max(1, int(chunk_bytes) // max(1, 8 * 12 * gg.size))
+    segments = []
+    for g, i, j in zip(bones_with_pairs, starts, ends, strict=True):
+        vb = vv[i:j]
+        # a bone whose vertices are one run of indices reads them as a slice (no copy)
+        run = slice(int(vb[0]), int(vb[-1]) + 1) if vb[-1] - vb[0] + 1 == vb.size else vb
+        segments.append((int(g), slice(int(i), int(j)), run))
+    # per-vertex sums of the pairs' terms: bones whose vertices are one run add a slice;
+    # the others' pairs are gathered in vertex order and summed per vertex
+    gathered = [(seg, run) for _, seg, run in segments if not isinstance(run, slice)]
+    if gathered:
+        gidx = np.concatenate([np.arange(seg.start, seg.stop) for seg, _ in gathered])
+        gv = vv[gidx]
+        vorder = gidx[np.argsort(gv, kind="stable")]
+        vstart = np.flatnonzero(np.r_[True, vv[vorder][1:] != vv[vorder][:-1]])
+        owners = vv[vorder][vstart]
+    P = gg.size
+    # Frames per chunk: the per-pair blocks stay in cache (``chunk_bytes``), but each
+    # bone's block holds at least MIN_BLOCK numbers so the per-bone overhead stays small.
+    per_bone = max(1, P // max(1, len(segments)))
+    step = max(1, int(chunk_bytes) // max(1, 8 * 12 * P), -(-MIN_BLOCK // per_bone))
     for t0 in range(0, T, step):
         t1 = min(T, t0 + step)
         nt = t1 - t0
         sl = slice(t0, t1)
+        Xc = X[sl]
         m = np.zeros((nt, B))
-        per_pair = []
-        for g, seg in segments:  # a loop over bones (the skeleton's size), each vectorized
-            vb = vv[seg]
+        terms = np.empty((nt, P))  # c_ig w_ig delta_ig, then divided by D_ig
+        w0s = np.empty((nt, P))
+        for g, seg, run in segments:  # a loop over bones (the skeleton's size), vectorized
+            Xg = Xc[:, run] if isinstance(run, slice) else np.take(Xc, run, axis=1)
             # (p . U0, p . U1, p . a) - (h . U0, h . U1, h . a), one batched 3x3 product
-            R = np.matmul(rows_of[sl, g], XT[sl][:, :, vb])  # (t,3,kb), rows contiguous
+            # (the transposed view goes to BLAS as is: no copy of the positions)
+            R = np.matmul(rows_of[sl, g], Xg.transpose(0, 2, 1))  # (t,3,kb), rows contiguous
             R -= hM[sl, g][:, :, None]
             rU0, rU1, x = R[:, 0], R[:, 1], R[:, 2]
             # step 4: s = 1 - x / L (1/2 without an axis), w0 = smoothstep(clamp(s))
-            il = inv_L[sl, g][:, None]
-            w0 = np.where(il > 0, 1.0 - x * il, 0.5)
+            il = inv_L[sl, g]
+            w0 = w0s[:, seg]
+            np.multiply(x, -il[:, None], out=w0)
+            w0 += 1.0
+            no_axis = il <= 0
+            if no_axis.any():
+                w0[no_axis] = 0.5
             np.clip(w0, 0.0, 1.0, out=w0)
             w0 *= w0 * (3.0 - 2.0 * w0)
             w1 = 1.0 - w0
             # step 5: coefficients of U0 and U1 in d (slerp where sin(omega) > 0.1)
-            c0, c1 = w0.copy(), w1.copy()
-            rows = np.flatnonzero(slerp_b[sl, g])
-            if rows.size:
-                om = omega[sl, g][rows, None]
-                isn = inv_sin[sl, g][rows, None]
-                c0[rows] = np.sin(w0[rows] * om) * isn
-                c1[rows] = np.sin(w1[rows] * om) * isn
+            sb = slerp_b[sl, g]
+            if sb.all():
+                om = omega[sl, g][:, None]
+                isn = inv_sin[sl, g][:, None]
+                c0 = np.sin(w0 * om)
+                c0 *= isn
+                c1 = np.sin(w1 * om)
+                c1 *= isn
+            elif sb.any():
+                # slerp rows: sin(w omega) / sin(omega) + 0; linear rows: sin(0) * 0 + w
+                om = np.where(sb, omega[sl, g], 0.0)[:, None]
+                isn = inv_sin[sl, g][:, None]  # 0 on the linear rows
+                lin = (~sb).astype(np.float64)[:, None]
+                c0 = np.sin(w0 * om)
+                c0 *= isn
+                c0 += w0 * lin
+                c1 = np.sin(w1 * om)
+                c1 *= isn
+                c1 += w1 * lin
+            else:
+                c0, c1 = w0, w1
             # steps 6-8 from scalars: d . a, |d|^2 and (p - h) . d
-            da = c0 * U0a[sl, g][:, None] + c1 * U1a[sl, g][:, None]
-            dd = (
-                c0 * c0 * q0[sl, g][:, None]
-                + c1 * c1 * q1[sl, g][:, None]
-                + 2.0 * c0 * c1 * U01[sl, g][:, None]
-            )
-            perp = np.sqrt(np.maximum(dd - da * da, 0.0))  # |d - (d . a) a|
-            num = c0 * rU0 + c1 * rU1 - da * x
+            da = c0 * U0a[sl, g][:, None]
+            da += c1 * U1a[sl, g][:, None]
+            da2 = da * da
+            coll = 1.0 - da2  # step 8 (d not re-normalized)
+            dd = c0 * c0
+            dd *= q0[sl, g][:, None]
+            cc = c1 * c1
+            cc *= q1[sl, g][:, None]
+            dd += cc
+            np.multiply(c0, c1, out=cc)
+            cc *= 2.0 * U01[sl, g][:, None]
+            dd += cc
+            dd -= da2
+            np.maximum(dd, 0.0, out=dd)
+            perp = np.sqrt(dd, out=dd)  # |d - (d . a) a|
+            num = c0 * rU0
+            num += c1 * rU1
+            num -= da * x
             delta = np.divide(num, perp, out=np.zeros_like(perp), where=perp > DIR_EPS)
-            coll = 1.0 - da * da  # step 8 (d not re-normalized)
             m[:, g] = np.abs(delta).max(axis=1)  # step 9
             coll *= ww[seg][None]
-            coll *= delta
-            per_pair.append((g, vb, w0, coll))
+            np.multiply(coll, delta, out=terms[:, seg])
         st = still[sl]
         active = (has_vertices[None] & ~st).astype(np.float64)
         S = m + (m * active) @ children.T  # sum collected at each bone's tail joint
@@ -282,10 +329,19 @@ def ribbon_weights(
             (n_kept_children > 0)[None], S / (n_children + 1.0)[None], m
         )  # all bones count as having a vertex group
         acc = out[sl]
-        for g, vb, w0, num in per_pair:
-            D = J_tail[:, g][:, None] + w0 * (J_head[:, g] - J_tail[:, g])[:, None]
-            ok = (D > tol) & ~st[:, g][:, None]
-            acc[:, vb] += np.divide(num, D, out=np.zeros_like(D), where=ok)
+        for g, seg, run in segments:
+            w0 = w0s[:, seg]
+            D = w0 * (J_head[:, g] - J_tail[:, g])[:, None]
+            D += J_tail[:, g][:, None]
+            ok = D > tol
+            ok &= ~st[:, g][:, None]
+            part = terms[:, seg]
+            np.divide(part, D, out=part, where=ok)
+            part[~ok] = 0.0
+            if isinstance(run, slice):
+                acc[:, run] += part
+        if gathered:
+            acc[:, owners] += np.add.reduceat(np.take(terms, vorder, axis=1), vstart, axis=1)
     return out
 
 

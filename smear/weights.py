@@ -214,7 +214,10 @@ def displacement_weights(
     bone_axis, collinearity : bool
         See :func:`secant_planes`.
     chunk_bytes : int
-        Bound on the temporary ``(frames, n, B)`` block.
+        Bound on the temporary ``(frames, n, B)`` block. When each vertex has only a few
+        of many bones (``4 P < n B`` for ``P`` weighted (vertex, bone) pairs), the same
+        equations run on the pairs alone (:func:`_sparse_weights`), in chunks of frames of
+        about ``16 chunk_bytes``.
 
     Returns
     -------
@@ -231,11 +234,28 @@ def displacement_weights(
         heads = tails = None
     else:
         n_bones = int(np.max(skin_indices)) + 1 if heads is None else int(np.shape(heads)[1])
-        groups = dense_groups(skin_indices, skin_weights, n_vertices=n, n_groups=n_bones)
         if heads is not None and np.shape(heads) != (T, n_bones, 3):
             raise ValueError(f"bone heads must be ({T},{n_bones},3), got {np.shape(heads)}")
         if tails is not None and np.shape(tails) != (T, n_bones, 3):
             raise ValueError(f"bone tails must have the shape of heads, got {np.shape(tails)}")
+        pairs = _pairs(skin_indices, skin_weights, n)
+        if pairs[0].size and int(pairs[1].max()) >= n_bones:
+            raise ValueError(f"skin indices reach bone {int(pairs[1].max())}, only {n_bones}")
+        if pairs[0].size and 4 * pairs[0].size < n * pairs[3].size:
+            # few bones per vertex among many bones: work on (vertex, bone) pairs only
+            out = _sparse_weights(
+                X,
+                pairs,
+                heads,
+                tails,
+                velocity=velocity,
+                bone_axis=bone_axis,
+                collinearity=collinearity,
+                chunk_bytes=chunk_bytes,
+            )
+            np.clip(out, -1.0, 1.0, out=out)  # only rounding can leave [-1, 1]
+            return out
+        groups = dense_groups(skin_indices, skin_weights, n_vertices=n, n_groups=n_bones)
     # Only groups that own vertices matter: drop the others (e.g. joints without weights).
     used = np.flatnonzero(groups.mask.any(axis=0))
     W = np.ascontiguousarray(groups.W[:, used])
@@ -276,6 +296,93 @@ def displacement_weights(
         D *= WT
         np.matmul(s[:, None, :], D, out=out[t0:t1, None, :])
     np.clip(out, -1.0, 1.0, out=out)  # only rounding can leave [-1, 1]
+    return out
+
+
+def _pairs(
+    indices: IntArray, weights: FloatArray | None, n: int
+) -> tuple[IntArray, IntArray, FloatArray, IntArray]:
+    """The (vertex, bone) pairs with a positive weight, sorted by bone then vertex, with
+    repeated entries of one pair summed (as :func:`dense_groups` does): ``(vertices,
+    bones, weights, starts)``, ``starts`` the first pair of each bone that has pairs."""
+    idx = np.asarray(indices, dtype=np.int64)
+    w = np.asarray(weights, dtype=np.float64)
+    if idx.ndim != 2 or idx.shape[0] != n or w.shape != idx.shape:
+        raise ValueError(f"skin indices {idx.shape} / weights {w.shape} do not match {n} vertices")
+    vv, slot = np.nonzero(w > 0)
+    key = idx[vv, slot] * n + vv
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    first = np.flatnonzero(np.r_[True, key[1:] != key[:-1]]) if key.size else key
+    ww = np.add.reduceat(w[vv[order], slot[order]], first) if key.size else np.zeros(0)
+    key = key[first]
+    gg, vv = np.divmod(key, n)
+    starts = np.flatnonzero(np.r_[True, gg[1:] != gg[:-1]]) if gg.size else gg
+    return vv, gg, ww, starts
+
+
+def _sparse_weights(
+    X: FloatArray,
+    pairs: tuple[IntArray, IntArray, FloatArray, IntArray],
+    heads: FloatArray | None,
+    tails: FloatArray | None,
+    *,
+    velocity: VelocityMethod,
+    bone_axis: bool,
+    collinearity: bool,
+    chunk_bytes: int,
+) -> FloatArray:
+    """:func:`displacement_weights` on (vertex, bone) pairs: the same Eqs. (1)-(3) and
+    blend, for skeletons where each vertex has a few of many bones. Pairs are sorted by
+    bone, so per-bone sums (centroids) and maxima (Eq. 3) are ``reduceat`` over runs."""
+    T, n, _ = X.shape
+    vv, gg, ww, starts = pairs
+    P = vv.size
+    used = gg[starts]
+    G = used.size
+    seg = np.repeat(np.arange(G), np.diff(np.r_[starts, P]))  # pair -> used group
+    cw = ww / np.add.reduceat(ww, starts)[seg]  # centroid weights, per group summing to 1
+    lo, hi = X[0].min(axis=0), X[0].max(axis=0)
+    scale = float(np.linalg.norm(hi - lo)) or 1.0
+    vorder = np.argsort(vv, kind="stable")
+    vstart = np.flatnonzero(np.r_[True, vv[vorder][1:] != vv[vorder][:-1]])
+    owners = vv[vorder][vstart]
+    XT = np.ascontiguousarray(X.transpose(0, 2, 1))  # (T,3,n): gathers along the last axis
+    step = max(1, chunk_bytes * 16 // max(1, 8 * 4 * P))
+    whole = step >= T
+    C = np.empty((T, 3, G))
+    XP = None
+    for t0 in range(0, T, step):
+        t1 = min(T, t0 + step)
+        Xp = np.take(XT[t0:t1], vv, axis=2)  # (t,3,P)
+        if whole:
+            XP = Xp
+        C[t0:t1] = np.add.reduceat(Xp * cw, starts, axis=2)  # weighted centroids
+    planes = secant_planes(
+        np.ascontiguousarray(C.transpose(0, 2, 1)),
+        heads=None if heads is None else np.asarray(heads)[:, used],
+        tails=None if tails is None else np.asarray(tails)[:, used],
+        velocity=velocity,
+        bone_axis=bone_axis,
+        collinearity=collinearity,
+        scale=scale,
+    )
+    NT = np.ascontiguousarray(planes.normals.transpose(2, 0, 1))  # (3,T,G)
+    out = np.zeros((T, n), dtype=np.float64)
+    for t0 in range(0, T, step):
+        t1 = min(T, t0 + step)
+        Xp = XP if XP is not None else np.take(XT[t0:t1], vv, axis=2)
+        D = Xp[:, 0] * np.take(NT[0, t0:t1], seg, axis=1)  # p_i . n_hat_g
+        D += Xp[:, 1] * np.take(NT[1, t0:t1], seg, axis=1)
+        D += Xp[:, 2] * np.take(NT[2, t0:t1], seg, axis=1)
+        D -= np.take(planes.offsets[t0:t1], seg, axis=1)  # Eq. (2)
+        peak = np.maximum.reduceat(np.abs(D), starts, axis=1)
+        s = np.divide(
+            planes.omega[t0:t1], peak, out=np.zeros_like(peak), where=peak > EPS * scale
+        )  # Eq. (3)
+        D *= ww
+        D *= np.take(s, seg, axis=1)
+        out[t0:t1, owners] = np.add.reduceat(np.take(D, vorder, axis=1), vstart, axis=1)
     return out
 
 

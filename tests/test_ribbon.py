@@ -197,3 +197,37 @@ def test_object_path_divides_by_the_largest_signed_value() -> None:
     np.testing.assert_allclose(object_weights(X)[1], delta / delta.max())
     still = np.repeat(P0[None], 3, axis=0)
     np.testing.assert_array_equal(object_weights(still), 0.0)
+
+
+def test_vertex_order_and_frame_chunks_do_not_change_the_weights(monkeypatch) -> None:
+    # A 3-bone chain whose vertices are grouped by bone (every bone's vertices one run of
+    # indices, summed as slices) and the same mesh shuffled (gathered and summed per
+    # vertex), each in one chunk of frames and in chunks of one frame: the same numbers.
+    rng = np.random.default_rng(5)
+    T, per = 9, 40
+    n = 3 * per
+    t = np.arange(T, dtype=float)
+    heads = np.zeros((T, 3, 3))
+    heads[:, 1, 1], heads[:, 2, 1] = 1.0, 2.0
+    heads[:, :, 0] = 0.3 * np.sin(0.5 * t)[:, None] * np.arange(3)  # bending sideways
+    heads[:, :, 2] = 0.2 * t[:, None]
+    tails = np.roll(heads, -1, axis=1)
+    tails[:, 2] = heads[:, 2] + [0.4, 1.0, 0.0]
+    bone = np.repeat(np.arange(3), per)
+    rest = rng.normal(scale=0.3, size=(n, 3))
+    X = heads[:, bone] + rest[None]
+    idx = np.stack([bone, np.minimum(bone + 1, 2)], axis=1)
+    w = np.stack([np.full(n, 0.7), np.full(n, 0.3)], axis=1)
+    kw = dict(heads=heads, tails=tails, parents=np.array([-1, 0, 1]))
+    ref = ribbon_weights(X, skin_indices=idx, skin_weights=w, **kw)
+    assert np.isfinite(ref).all() and np.abs(ref).max() > 0.1
+    monkeypatch.setattr("smear.ribbon.MIN_BLOCK", 1)  # chunk_bytes=1: one frame per chunk
+    np.testing.assert_allclose(
+        ribbon_weights(X, skin_indices=idx, skin_weights=w, **kw, chunk_bytes=1), ref, atol=1e-13
+    )
+    perm = rng.permutation(n)
+    for chunk in (1 << 22, 1):
+        shuffled = ribbon_weights(
+            X[:, perm], skin_indices=idx[perm], skin_weights=w[perm], **kw, chunk_bytes=chunk
+        )
+        np.testing.assert_allclose(shuffled, ref[:, perm], atol=1e-13)

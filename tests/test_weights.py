@@ -206,6 +206,33 @@ def test_matches_loop_reference_on_random_skinned_motion(bone_axis, collinearity
     assert np.abs(D).max() <= 1.0
 
 
+@pytest.mark.parametrize("bone_axis", [True, False])
+def test_many_bone_skeleton_pair_path_matches_loop_reference(bone_axis):
+    # 24 bones, at most 2 per vertex: the (vertex, bone) pair path is taken (4 P < n B).
+    # One vertex lists the same bone twice (weights summed), one has a zero-weight slot,
+    # two bones own no vertex, and vertices 0..9 no bone at all.
+    rng = np.random.default_rng(11)
+    n, T, B = 400, 6, 24
+    X = rng.normal(size=(n, 3))[None] + np.cumsum(rng.normal(size=(T, 1, 3)), 0)
+    X = X + 0.05 * rng.normal(size=(T, n, 3))
+    heads = rng.normal(size=(T, B, 3))
+    tails = heads + rng.normal(size=(T, B, 3))
+    idx = rng.integers(0, B - 2, size=(n, 2))
+    w = rng.random((n, 2)) + 0.1
+    w /= w.sum(1, keepdims=True)
+    idx[20, :] = 5  # the same bone twice
+    w[21, 1] = 0.0  # a zero-weight slot
+    w[:10] = 0.0  # no bone
+    kw = dict(skin_indices=idx, skin_weights=w, heads=heads, tails=tails, bone_axis=bone_axis)
+    D = displacement_weights(X, **kw)
+    ref = _reference_weights(X, idx, w, heads, tails, bone_axis, True)
+    np.testing.assert_allclose(D, ref, atol=1e-10)
+    np.testing.assert_array_equal(D[:, :10], 0.0)
+    # the same result when the frames are processed in chunks of two
+    chunked = displacement_weights(X, **kw, chunk_bytes=1 << 12)
+    np.testing.assert_allclose(D, chunked, atol=1e-12)
+
+
 def test_secant_planes_shapes_and_units():
     T, G = 4, 2
     C = np.zeros((T, G, 3))
