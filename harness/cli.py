@@ -158,6 +158,13 @@ def info(input_path: str, clip: str | None, fps: float | None) -> None:
         click.echo(line)
     if anim.attributes:
         click.echo(f"attributes {', '.join(sorted(anim.attributes))}")
+    if anim.cameras:
+        import math
+
+        click.echo(f"cameras   {len(anim.cameras)}")
+        for name, cam in anim.cameras.items():
+            lens = f"yfov {math.degrees(cam.yfov):.1f} deg" if cam.yfov else cam.projection
+            click.echo(f"  {name}  {lens}")
     if Path(input_path).suffix.lower() in (".gltf", ".glb"):
         from harness.io.gltf import list_clips
 
@@ -260,6 +267,12 @@ def _style_from_options(
 )
 @click.option("--no-ply", is_flag=True, help="Skip the per-frame PLY files.")
 @click.option("--ascii", "ascii_ply", is_flag=True, help="Write ASCII PLY.")
+@click.option(
+    "--export",
+    "export_formats",
+    metavar="FORMAT[,FORMAT...]",
+    help="Also export into OUT/export/: usd, gltf, pc2.",
+)
 def bake(
     input_path: str,
     out_dir: str,
@@ -280,12 +293,18 @@ def bake(
     scene_file: str | None,
     no_ply: bool,
     ascii_ply: bool,
+    export_formats: str | None,
 ) -> None:
     """Smear INPUT and write per-frame PLY meshes, smear.npz and manifest.json."""
     from harness.render.scene import load_scene
     from harness.workflows.bake import bake as run_bake
+    from harness.workflows.export import parse_formats
 
     check_output_dir(out_dir)
+    try:
+        exports = parse_formats(export_formats) if export_formats is not None else ()
+    except ValueError as err:
+        raise click.BadParameter(str(err), param_hint="--export") from None
     spec = _style_from_options(
         style_file,
         smoothing=smoothing,
@@ -314,6 +333,7 @@ def bake(
         "style_file": style_file,
         "write_ply": not no_ply,
         "ascii": ascii_ply,
+        "export": list(exports),
     }
     result = run_bake(
         anim,
@@ -325,6 +345,7 @@ def bake(
         load_seconds=load_s,
         extra=options,
         scene=load_scene(scene_file) if scene_file else None,
+        export=exports,
     )
     t = result.timings
     click.echo(
@@ -336,6 +357,37 @@ def bake(
             for k in ("multiples", "lines")
             if k in t
         )
+        + "".join(f", export {f} {t['export_' + f]:.2f} s" for f in exports)
+    )
+
+
+@main.command("export")
+@click.argument("source", metavar="BAKE_DIR")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["usd", "gltf", "pc2"]),
+    required=True,
+    help="usd (.usdc/.usda), gltf (.glb) or pc2 (+ .obj of frame 0).",
+)
+@click.option(
+    "--out",
+    "out_file",
+    type=click.Path(dir_okay=False),
+    help="Output file (default: BAKE_DIR/export/NAME.usdc, .glb or .pc2).",
+)
+@click.option("--original", is_flag=True, help="Export the bake's input animation instead.")
+def export(source: str, fmt: str, out_file: str | None, original: bool) -> None:
+    """Write a bake as an animation that Blender, Houdini, Maya or a web viewer opens."""
+    from harness.workflows.export import export_bake
+
+    summary = export_bake(source, fmt, out_file, original=original)
+    extra = f" + {Path(summary['sidecar']).name}" if summary.get("sidecar") else ""
+    click.echo(
+        f"exported {summary['frames']} frames x {summary.get('vertices', '?')} vertices, "
+        f"{summary.get('parts', 1)} parts into {summary['path']}{extra} "
+        f"({summary.get('bytes', 0) / 1e6:.1f} MB): read {summary['collect_seconds']:.2f} s, "
+        f"write {summary['write_seconds']:.2f} s"
     )
 
 
@@ -424,7 +476,11 @@ def _apply_look(
 @click.option("--beta", is_flag=True, help="Paint beta instead.")
 @click.option("--colormap", type=click.Choice(["gray", "diverging"]), help="Weight colors.")
 @click.option("--material", type=click.Choice(["clay", "gltf"]), help="Clay or the glTF's own.")
-@click.option("--camera", type=click.Choice(["fixed", "follow"]), help="Camera path.")
+@click.option(
+    "--camera",
+    type=click.Choice(["fixed", "follow", "gltf"]),
+    help="Camera path (gltf: the input's animated glTF camera).",
+)
 @click.option("--original", is_flag=True, help="Render a bake's input animation.")
 @click.option("--clip", help="glTF clip, when rendering an input file.")
 @_effects_flag
@@ -808,6 +864,12 @@ def demo(out_dir: str, quick: bool, quality: str | None, no_denoise: bool) -> No
     is_flag=True,
     help="Also time multiples and motion lines in a bake and in a render.",
 )
+@click.option(
+    "--export",
+    "with_export",
+    is_flag=True,
+    help="Also time smear export in each format (Knight spin, 31k cylinder).",
+)
 @click.option("--variant", help="Mitsuba variant for --render, --quality and --effects.")
 def bench(
     quick: bool,
@@ -819,6 +881,7 @@ def bench(
     with_batch: bool,
     with_baselines: bool,
     with_effects: bool,
+    with_export: bool,
     variant: str | None,
 ) -> None:
     """Time the weights pre-process and stylize+stretch; measure peak memory."""
@@ -852,6 +915,12 @@ def bench(
             quick=quick, repeat=1 if quick else repeat, variant=variant
         )
         click.echo(format_effects_report(effects_result))
+    export_rows = None
+    if with_export:
+        from harness.workflows.bench_export import format_export_report, run_export_bench
+
+        export_rows = run_export_bench(quick=quick, repeat=1 if quick else repeat)
+        click.echo(format_export_report(export_rows))
     batch_result = None
     if with_batch:
         from harness.workflows.bench import format_batch_report, run_batch_bench
@@ -873,6 +942,8 @@ def bench(
             data["baselines"] = baseline_rows
         if effects_result is not None:
             data["effects"] = effects_result
+        if export_rows is not None:
+            data["export"] = export_rows
         write_json(json_path, data)
 
 

@@ -7,7 +7,7 @@ the same offsets and trajectories (:mod:`smear.effects`). No file I/O, printing 
 renderer imports here.
 """
 
-from smear.animation import AnimatedMesh, AnimationError, Skeleton, SkinWeights
+from smear.animation import AnimatedMesh, AnimationError, Camera, Skeleton, SkinWeights
 from smear.effects import (
     EffectError,
     Effects,
@@ -58,6 +58,7 @@ from smear.weights import (
 __all__ = [
     "AnimatedMesh",
     "AnimationError",
+    "Camera",
     "Clamp",
     "Custom",
     "EffectError",

@@ -11,7 +11,7 @@ weights (unused slots have weight 0 and index 0).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Any
 
@@ -127,6 +127,102 @@ class SkinWeights:
         return np.asarray(self.weights.sum(axis=1), dtype=np.float64)
 
 
+#: Projections of :class:`Camera` (the glTF camera types).
+PROJECTIONS = ("perspective", "orthographic")
+
+
+def _positive(value: float | None, what: str, *, optional: bool = False) -> None:
+    if value is None and optional:
+        return
+    if value is None or isinstance(value, bool) or not (np.isfinite(value) and value > 0):
+        raise AnimationError(f"{what} must be a finite positive number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A camera of the scene, animated over ``T`` frames (a glTF camera node).
+
+    Attributes
+    ----------
+    world : (T,4,4) float64 array
+        Camera-to-world matrix at each frame: columns right, up, backward (the camera looks
+        along its local ``-z`` with ``+y`` up, as in glTF) and the origin. The glTF loader
+        removes any scale, so the rotation part is orthonormal; here it only has to be
+        invertible (:func:`smear.camera.to_camera_space` may express it in another frame).
+    projection : {"perspective", "orthographic"}
+    yfov : float
+        Vertical field of view in radians, in ``(0, pi)`` (``perspective``; 0 otherwise).
+    znear : float
+        Distance to the near clipping plane (``> 0`` for ``perspective``, ``>= 0`` else).
+    zfar : float or None
+        Distance to the far clipping plane (``> znear``); ``None``: infinite
+        (``perspective`` only).
+    aspect_ratio : float or None
+        Width over height the camera was made for (``None``: the viewport's).
+    xmag, ymag : float
+        Half width and half height of an ``orthographic`` view (non-zero; 0 otherwise).
+    """
+
+    world: FloatArray
+    projection: str = "perspective"
+    yfov: float = 0.0
+    znear: float = 0.0
+    zfar: float | None = None
+    aspect_ratio: float | None = None
+    xmag: float = 0.0
+    ymag: float = 0.0
+
+    def __post_init__(self) -> None:
+        M = np.asarray(self.world, dtype=np.float64)
+        if M.ndim != 3 or M.shape[1:] != (4, 4) or M.shape[0] == 0:
+            raise AnimationError(f"camera matrices have shape {M.shape}, expected (T,4,4)")
+        if not np.isfinite(M).all():
+            raise AnimationError("camera matrices contain NaN or infinite values")
+        if (np.abs(np.linalg.det(M[:, :3, :3])) < 1e-12).any():
+            raise AnimationError("camera matrices must be invertible")
+        if self.projection not in PROJECTIONS:
+            raise AnimationError(
+                f"camera projection must be one of {', '.join(PROJECTIONS)}, "
+                f"got {self.projection!r}"
+            )
+        numbers = {"yfov": self.yfov, "znear": self.znear, "xmag": self.xmag, "ymag": self.ymag}
+        for name, value in numbers.items():
+            if isinstance(value, bool) or not np.isfinite(value):
+                raise AnimationError(f"camera {name} must be a finite number, got {value!r}")
+        _positive(self.aspect_ratio, "camera aspect ratio", optional=True)
+        if self.projection == "perspective":
+            if not 0.0 < self.yfov < np.pi:
+                raise AnimationError(f"camera yfov must lie in (0, pi) radians, got {self.yfov}")
+            _positive(self.znear, "camera znear")
+        else:
+            if self.xmag == 0.0 or self.ymag == 0.0:
+                raise AnimationError("an orthographic camera needs non-zero xmag and ymag")
+            if self.znear < 0.0:
+                raise AnimationError(f"camera znear must be >= 0, got {self.znear}")
+            if self.zfar is None:
+                raise AnimationError("an orthographic camera needs a finite zfar")
+        if self.zfar is not None:
+            _positive(self.zfar, "camera zfar")
+            if not self.zfar > self.znear:
+                raise AnimationError(
+                    f"camera zfar ({self.zfar}) must be greater than znear ({self.znear})"
+                )
+        object.__setattr__(self, "world", _frozen(M))
+        for name in ("yfov", "znear", "xmag", "ymag"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+        for name in ("zfar", "aspect_ratio"):
+            value = getattr(self, name)
+            object.__setattr__(self, name, None if value is None else float(value))
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.world.shape[0])
+
+    def at_frames(self, idx: NDArray[np.integer[Any]] | slice) -> Camera:
+        """The same camera at the frames ``idx`` only."""
+        return replace(self, world=self.world[idx])
+
+
 @dataclass(frozen=True)
 class AnimatedMesh:
     """A triangle mesh of fixed connectivity animated over ``T`` frames.
@@ -159,6 +255,9 @@ class AnimatedMesh:
         The animation clip that was sampled.
     clips : tuple of str
         Every clip the source offers.
+    cameras : mapping str -> Camera
+        The source's cameras (glTF camera nodes of the default scene, in scene order, keyed
+        by node name), each with one world matrix per frame; empty when it has none.
     """
 
     X: FloatArray
@@ -174,6 +273,7 @@ class AnimatedMesh:
     source: str = "<memory>"
     clip: str | None = None
     clips: tuple[str, ...] = ()
+    cameras: Mapping[str, Camera] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         X = np.asarray(self.X, dtype=np.float64)
@@ -248,6 +348,17 @@ class AnimatedMesh:
                     f"{where}: vertex attribute {key!r} has {a.shape[:1]} rows, expected {n}"
                 )
             attrs[key] = _frozen(a)
+        cameras: dict[str, Camera] = {}
+        for key, cam in dict(self.cameras).items():
+            if not isinstance(key, str) or not key:
+                raise AnimationError(f"{where}: camera names must be non-empty strings")
+            if not isinstance(cam, Camera):
+                raise AnimationError(f"{where}: camera {key!r} is not a Camera")
+            if cam.n_frames != T:
+                raise AnimationError(
+                    f"{where}: camera {key!r} has {cam.n_frames} frames, mesh has {T}"
+                )
+            cameras[key] = cam
         object.__setattr__(self, "X", _frozen(X))
         object.__setattr__(self, "F", _frozen(F))
         object.__setattr__(self, "fps", float(self.fps))
@@ -256,6 +367,7 @@ class AnimatedMesh:
         object.__setattr__(self, "part_ids", _frozen(part_ids))
         object.__setattr__(self, "part_names", tuple(part_names))
         object.__setattr__(self, "attributes", MappingProxyType(attrs))
+        object.__setattr__(self, "cameras", MappingProxyType(cameras))
 
     @property
     def n_frames(self) -> int:

@@ -46,7 +46,8 @@ def transform_points(M: NDArray[np.floating], P: FloatArray) -> FloatArray:
 
 
 def to_camera_space(anim: AnimatedMesh, world: FloatArray) -> AnimatedMesh:
-    """``anim`` with positions, rest pose (first camera) and bones in the camera's frame."""
+    """``anim`` with positions, rest pose (first camera), bones and its own cameras
+    (``anim.cameras``) in the camera's frame."""
     C = _check(world, anim.n_frames)
     inv = np.asarray(np.linalg.inv(C), dtype=np.float64)
     changes: dict[str, object] = {
@@ -61,6 +62,11 @@ def to_camera_space(anim: AnimatedMesh, world: FloatArray) -> AnimatedMesh:
             tails=transform_points(inv, sk.tails),
             world=None if sk.world is None else np.matmul(inv[:, None], sk.world),
         )
+    if anim.cameras:
+        changes["cameras"] = {
+            name: dataclasses.replace(cam, world=np.matmul(inv, cam.world))
+            for name, cam in anim.cameras.items()
+        }
     return dataclasses.replace(anim, **changes)  # type: ignore[arg-type]
 
 

@@ -90,6 +90,20 @@ Rows are padded to a common ``k`` with index 0 and weight 0. Non-zero rows are r
 sum to exactly 1 (for posing too); rows that were off by more than 1e-3 are counted in one
 logged warning per file. Rows summing to 0 stay 0.
 
+Cameras
+-------
+Every node of the default scene that has a ``camera`` becomes one entry of
+``AnimatedMesh.cameras`` (scene order, keyed by the node's name, or ``node{i}``; a name
+that repeats becomes ``"{name} (nodes[{i}])"``). Its ``world`` is the node's world matrix
+at every frame with any scale (and shear) removed by the polar decomposition, so the
+rotation is orthonormal: columns right, up, backward (glTF cameras look along their local
+``-z`` with ``+y`` up) and the origin. A ``perspective`` camera needs ``yfov`` in
+``(0, pi)`` and ``znear > 0`` (``zfar > znear`` and ``aspectRatio > 0`` when given); an
+``orthographic`` one non-zero ``xmag`` and ``ymag``, ``znear >= 0`` and ``zfar > znear``.
+A camera index that does not exist, another ``type``, a missing, non-numeric or
+non-finite value, or a node transform that is degenerate or mirrored at some frame is an
+:class:`InputError` naming the file and the node.
+
 Vertex attributes
 -----------------
 ``attributes`` holds ``TEXCOORD_0`` (n,2), ``COLOR_0`` (n,4) and every custom attribute
@@ -120,7 +134,7 @@ from numpy.typing import NDArray
 
 from harness.budget import check_allocation, check_frames
 from harness.errors import InputError
-from smear.animation import AnimatedMesh, AnimationError, Skeleton, SkinWeights
+from smear.animation import AnimatedMesh, AnimationError, Camera, Skeleton, SkinWeights
 
 __all__ = ["ClipInfo", "list_clips", "load_gltf"]
 
@@ -1052,6 +1066,112 @@ def _morph_weights(
 
 
 # --------------------------------------------------------------------------------------
+# Cameras
+# --------------------------------------------------------------------------------------
+
+
+def _node_label(doc: _Document, i: int) -> str:
+    name = doc.items("nodes")[i].get("name")
+    return f"nodes[{i}]" + (f" ({_shown(name)})" if isinstance(name, str) and name else "")
+
+
+def _number(doc: _Document, table: Json, key: str, what: str, *, required: bool) -> float | None:
+    """``table[key]`` as a finite float (``None`` when absent and not ``required``)."""
+    if key not in table:
+        if required:
+            raise doc.fail(f"{what} has no '{key}'")
+        return None
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise doc.fail(f"{what} has a non-numeric '{key}': {_shown(value)}")
+    try:
+        x = float(value)
+    except OverflowError:  # a JSON integer past the float range
+        x = math.inf
+    if not math.isfinite(x):
+        raise doc.fail(f"{what} has a non-finite '{key}': {_shown(value)}")
+    return x
+
+
+def _camera_lens(doc: _Document, cam: Json, what: str) -> dict[str, Any]:
+    """The projection of one glTF camera object as :class:`Camera` keywords."""
+    kind = cam.get("type")
+    if kind not in ("perspective", "orthographic"):
+        raise doc.fail(f"{what} has type {_shown(kind)}; expected 'perspective' or 'orthographic'")
+    params = cam.get(kind)
+    if not isinstance(params, dict):
+        raise doc.fail(f"{what} has no '{kind}' object")
+    what = f"the {kind} camera of {what}"
+    znear = _number(doc, params, "znear", what, required=True)
+    assert znear is not None
+    zfar = _number(doc, params, "zfar", what, required=kind == "orthographic")
+    if zfar is not None and not zfar > znear:
+        raise doc.fail(f"{what} has zfar {zfar:g} not greater than znear {znear:g}")
+    if kind == "perspective":
+        yfov = _number(doc, params, "yfov", what, required=True)
+        assert yfov is not None
+        if not 0.0 < yfov < math.pi:
+            raise doc.fail(f"{what} has yfov {yfov:g}; expected radians in (0, pi)")
+        if not znear > 0.0:
+            raise doc.fail(f"{what} has znear {znear:g}; expected > 0")
+        aspect = _number(doc, params, "aspectRatio", what, required=False)
+        if aspect is not None and not aspect > 0.0:
+            raise doc.fail(f"{what} has aspectRatio {aspect:g}; expected > 0")
+        return {"yfov": yfov, "znear": znear, "zfar": zfar, "aspect_ratio": aspect}
+    xmag = _number(doc, params, "xmag", what, required=True)
+    ymag = _number(doc, params, "ymag", what, required=True)
+    if xmag == 0.0 or ymag == 0.0:
+        raise doc.fail(f"{what} has a zero xmag or ymag")
+    if znear < 0.0:
+        raise doc.fail(f"{what} has znear {znear:g}; expected >= 0")
+    return {"projection": "orthographic", "xmag": xmag, "ymag": ymag, "znear": znear, "zfar": zfar}
+
+
+def _rigid(doc: _Document, G: FloatArray, what: str) -> FloatArray:
+    """World matrices ``G`` ``(T,4,4)`` of a camera node without scale or shear: the
+    rotation of their polar decomposition, the translation kept."""
+    U, sv, Vt = np.linalg.svd(G[:, :3, :3])
+    degenerate = ~(sv[:, -1] > 1e-12 * np.maximum(sv[:, 0], 1e-300))
+    if degenerate.any():
+        k = int(np.flatnonzero(degenerate)[0])
+        raise doc.fail(f"camera node {what} has a degenerate (zero-scale) transform at frame {k}")
+    R = U @ Vt
+    mirrored = np.linalg.det(R) < 0
+    if mirrored.any():
+        k = int(np.flatnonzero(mirrored)[0])
+        raise doc.fail(f"camera node {what} has a mirrored (negative-scale) transform at frame {k}")
+    M = np.tile(np.eye(4), (G.shape[0], 1, 1))
+    M[:, :3, :3] = R
+    M[:, :3, 3] = G[:, :3, 3]
+    return M
+
+
+def _read_cameras(
+    doc: _Document, nodes: _Nodes, scene: list[int], G: FloatArray
+) -> dict[str, Camera]:
+    """The camera nodes of the default scene (``scene``, in order) with their world
+    matrices at every frame (``G`` ``(T,N,4,4)``)."""
+    gltf_nodes = doc.items("nodes")
+    out: dict[str, Camera] = {}
+    seen: set[int] = set()
+    for n in scene:
+        if "camera" not in gltf_nodes[n] or n in seen:
+            continue
+        seen.add(n)
+        what = _node_label(doc, n)
+        index = gltf_nodes[n]["camera"]
+        cam = doc.item("cameras", index, what)
+        lens = _camera_lens(doc, cam, f"cameras[{index}] (of {what})")
+        if not np.isfinite(G[:, n]).all():
+            raise doc.fail(f"camera node {what} has NaN or infinite world matrices")
+        name = nodes.names[n]
+        while name in out:  # glTF names need not be unique
+            name = f"{name} (nodes[{n}])"
+        out[name] = Camera(world=_rigid(doc, G[:, n], what), **lens)
+    return out
+
+
+# --------------------------------------------------------------------------------------
 # Mesh parts
 # --------------------------------------------------------------------------------------
 
@@ -1547,14 +1667,17 @@ def load_gltf(
     AnimatedMesh
         ``X : (T,n,3)`` sampled at ``times = start + arange(T)/fps`` over the clip's key
         range, ``F : (m,3)``, ``rest : (n,3)``, and, when the file has a skin, a
-        ``Skeleton`` with ``world : (T,B,4,4)`` and ``SkinWeights`` ``(n,k)``. See the
-        module docstring for the merge order, the tail rule and attribute filling.
+        ``Skeleton`` with ``world : (T,B,4,4)`` and ``SkinWeights`` ``(n,k)``, and
+        ``cameras`` (one :class:`~smear.animation.Camera` per camera node, world matrices
+        ``(T,4,4)``). See the module docstring for the merge order, the tail rule, cameras
+        and attribute filling.
 
     Raises
     ------
     InputError
         Missing or malformed file, truncated buffers, unsupported required extensions,
-        non-finite positions, no animation, unknown clip, or a clip shorter than one frame.
+        non-finite positions, no animation, unknown clip, a clip shorter than one frame, or
+        a malformed camera (naming its node).
 
     Examples
     --------
@@ -1683,4 +1806,5 @@ def _load(doc: _Document, clip: str | int | None, fps: float) -> AnimatedMesh:
         source=doc.source,
         clip=clip_name,
         clips=tuple(names),
+        cameras=_read_cameras(doc, nodes, scene, G),
     )

@@ -100,7 +100,7 @@ def _dispatch(src: str, *, clip: str | int | None, fps: float | None) -> Animate
 
 
 def select_frames(anim: AnimatedMesh, start: int | None, stop: int | None) -> AnimatedMesh:
-    """Keep frames ``start:stop`` of an animation (skeleton included)."""
+    """Keep frames ``start:stop`` of an animation (skeleton and cameras included)."""
     sl = slice(start, stop)
     idx = np.arange(anim.n_frames)[sl]
     if idx.size < 2:
@@ -117,7 +117,10 @@ def select_frames(anim: AnimatedMesh, start: int | None, stop: int | None) -> An
             tails=skel.tails[idx],
             world=None if skel.world is None else skel.world[idx],
         )
-    return dataclasses.replace(anim, X=anim.X[idx], times=anim.times[idx], skeleton=skel)
+    cameras = {name: cam.at_frames(idx) for name, cam in anim.cameras.items()}
+    return dataclasses.replace(
+        anim, X=anim.X[idx], times=anim.times[idx], skeleton=skel, cameras=cameras
+    )
 
 
 def parse_frame_range(text: str) -> tuple[int | None, int | None]:

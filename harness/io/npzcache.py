@@ -30,10 +30,18 @@ key                       shape         dtype    meaning (default when absent)
 ``joint_world``           (T,B,4,4)     float64  joint world transforms (optional, needs †)
 ``attr_<NAME>``           (n,...)       any      vertex attribute ``NAME`` (e.g.
                                                  ``attr_TEXCOORD_0``)
+``camera_names``          (C,)          str      names of the cameras ‡
+``camera_projection``     (C,)          str      ``perspective`` or ``orthographic`` ‡
+``camera_world``          (C,T,4,4)     float64  camera-to-world matrices per frame ‡
+``camera_params``         (C,6)         float64  ``yfov`` (radians), ``znear``, ``zfar``
+                                                 (0: infinite), ``aspect_ratio`` (0: none),
+                                                 ``xmag``, ``ymag`` ‡
 ========================  ============  =======  =========================================
 
-† The six skeleton keys come all together (a skinned mesh) or not at all. Other numeric
-dtypes are accepted on load and converted (float kinds to float64, integer kinds to int64).
+† The six skeleton keys come all together (a skinned mesh) or not at all; ‡ so do the four
+camera keys (:class:`~smear.animation.Camera`, e.g. from a glTF file; none: no cameras).
+Other numeric dtypes are accepted on load and converted (float kinds to float64, integer
+kinds to int64).
 
 Loading checks shapes, dtypes, index ranges and finiteness (frame times, from ``times`` or
 ``frames``, must be finite and strictly increasing; ``joint_parents`` must describe a
@@ -61,7 +69,7 @@ from numpy.typing import NDArray
 
 from harness.budget import check_allocation, check_frames
 from harness.errors import InputError
-from smear.animation import AnimatedMesh, AnimationError, Skeleton, SkinWeights
+from smear.animation import AnimatedMesh, AnimationError, Camera, Skeleton, SkinWeights
 
 __all__ = ["DEFAULT_FPS", "load_npz", "read_npz_arrays", "save_npz"]
 
@@ -78,7 +86,10 @@ SKELETON_KEYS = (
     "skin_weights",
 )
 OPTIONAL_KEYS = ("fps", "times", "frames", "rest", "part_ids", "part_names", "clip", "clips")
-KNOWN_KEYS = frozenset(("positions", "faces", *OPTIONAL_KEYS, *SKELETON_KEYS, "joint_world"))
+CAMERA_KEYS = ("camera_names", "camera_projection", "camera_world", "camera_params")
+KNOWN_KEYS = frozenset(
+    ("positions", "faces", *OPTIONAL_KEYS, *SKELETON_KEYS, "joint_world", *CAMERA_KEYS)
+)
 ATTR_PREFIX = "attr_"
 
 _KIND_NAMES = {"f": "floats", "i": "integers", "U": "strings"}
@@ -129,6 +140,20 @@ def save_npz(anim: AnimatedMesh, path: str | os.PathLike[str], *, compress: bool
         }
         if sk.world is not None:
             arrays["joint_world"] = sk.world
+    if anim.cameras:
+        cams = list(anim.cameras.values())
+        arrays |= {
+            "camera_names": np.array(list(anim.cameras), dtype=str),
+            "camera_projection": np.array([c.projection for c in cams], dtype=str),
+            "camera_world": np.stack([c.world for c in cams]),
+            "camera_params": np.array(
+                [
+                    [c.yfov, c.znear, c.zfar or 0.0, c.aspect_ratio or 0.0, c.xmag, c.ymag]
+                    for c in cams
+                ],
+                dtype=np.float64,
+            ),
+        }
     for name, value in anim.attributes.items():
         a = np.asarray(value)
         if a.dtype.hasobject:
@@ -235,6 +260,7 @@ def load_npz(path: str | os.PathLike[str]) -> AnimatedMesh:
     clips = tuple(get.strings("clips", None)) if "clips" in z else ()
 
     skeleton, skin = _load_skeleton(get, T, n)
+    cameras = _load_cameras(get, T)
 
     attributes: dict[str, NDArray[Any]] = {}
     for key in sorted(k for k in z if k.startswith(ATTR_PREFIX)):
@@ -261,6 +287,7 @@ def load_npz(path: str | os.PathLike[str]) -> AnimatedMesh:
             source=fname,
             clip=clip,
             clips=clips,
+            cameras=cameras,
         )
     except AnimationError as e:  # pragma: no cover - everything is checked above
         raise InputError(fname, str(e).removeprefix(f"{fname}: ")) from None
@@ -532,3 +559,43 @@ def _load_skeleton(get: _Getter, T: int, n: int) -> tuple[Skeleton | None, SkinW
     except AnimationError as e:  # pragma: no cover - everything is checked above
         raise InputError(fname, str(e)) from None
     return skeleton, skin
+
+
+def _load_cameras(get: _Getter, T: int) -> dict[str, Camera]:
+    fname, z = get.fname, get.arrays
+    present = [k for k in CAMERA_KEYS if k in z]
+    if not present:
+        return {}
+    if len(present) != len(CAMERA_KEYS):
+        missing = [k for k in CAMERA_KEYS if k not in z]
+        raise InputError(
+            fname,
+            f"incomplete cameras: has {', '.join(present)} but lacks {', '.join(missing)} "
+            "(the four camera keys come together or not at all)",
+        )
+    names = [str(s) for s in get.strings("camera_names", None)]
+    C = len(names)
+    if len(set(names)) != C or not all(names):
+        raise InputError(fname, "'camera_names' must be distinct non-empty names")
+    projection = [str(s) for s in get.strings("camera_projection", (C,))]
+    world = get.array("camera_world", "f", (C, T, 4, 4))
+    get.finite("camera_world", world)
+    params = get.array("camera_params", "f", (C, 6))
+    get.finite("camera_params", params)
+    out: dict[str, Camera] = {}
+    for i, name in enumerate(names):
+        yfov, znear, zfar, aspect, xmag, ymag = (float(v) for v in params[i])
+        try:
+            out[name] = Camera(
+                world=world[i],
+                projection=projection[i],
+                yfov=yfov,
+                znear=znear,
+                zfar=zfar or None,
+                aspect_ratio=aspect or None,
+                xmag=xmag,
+                ymag=ymag,
+            )
+        except AnimationError as e:
+            raise InputError(fname, f"camera {name!r}: {e}") from None
+    return out

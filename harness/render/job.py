@@ -277,6 +277,7 @@ def _render_into(
             progress=progress,
             on_frame=(exrs := ExrWriter(out / "frames", stem="frame")),
             effects=effect_frames(src.multiples, src.lines, idx),
+            camera_frames=idx,
         )
         files += exrs.files + write_images(res, out / "frames", stem="frame", exr=False)
         if video and idx.size > 1:

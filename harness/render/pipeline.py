@@ -139,6 +139,7 @@ def render_frames(
     turntable: int | None = None,
     on_frame: Callable[[int, FrameBuffers], None] | None = None,
     effects: Sequence[Any] | None = None,
+    camera_frames: Sequence[int] | NDArray[np.int64] | None = None,
 ) -> RenderResult:
     """Render every frame of ``positions`` ``(S,n,3)`` (or a turntable of its first frame).
 
@@ -161,6 +162,10 @@ def render_frames(
     effects : list of harness.render.effects.EffectsFrame, optional
         Multiples and motion lines of each frame (one per frame of ``positions``), drawn
         over it (:mod:`harness.render.effects`); the camera frames them too.
+    camera_frames : (S,) int array, optional
+        The frame of ``anim`` each frame of ``positions`` shows (default ``0..S-1``): with
+        ``[camera] path = "gltf"``, frame ``k`` is seen through the glTF camera of
+        ``anim`` at frame ``camera_frames[k]``.
     """
     from harness.render.checks import check_render_geometry
 
@@ -193,7 +198,7 @@ def render_frames(
         frames = [0] * turntable
     else:
         extent = E
-        cams = camera_path(E, spec.camera, aspect=aspect)
+        cams = camera_path(E, spec.camera, aspect=aspect, anim=anim, frame_index=camera_frames)
         frames = list(range(S))
     t0 = time.perf_counter()
     r = MitsubaRenderer(

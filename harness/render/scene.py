@@ -4,13 +4,18 @@ Example (every key optional; these are the studio defaults)::
 
     [camera]
     path = "fixed"          # "fixed" (frames the whole animation), "follow" (tracks the
-                            # subject at a constant size), or "orbit" (turntables)
+                            # subject at a constant size), "orbit" (turntables), or
+                            # "gltf" (the input's animated glTF camera: its position,
+                            # orientation and vertical fov at every frame; azimuth,
+                            # elevation, fov and margin do not apply then)
     azimuth = 35.0          # degrees around the up axis, 0 = looking along -Z
     elevation = 18.0        # degrees above the horizon, in [-89.9, 89.9]
     fov = 30.0              # vertical field of view, degrees, in [0.01, 179]
     margin = 1.15           # the subject's projected box fills 1/margin of the frame
                             # (width or height, whichever binds)
     up = "y"                # "y" or "z"
+    node = ""               # with path = "gltf": the camera node, by name (default: the
+                            # first camera node of the glTF scene)
 
     [light]                 # a key + fill + rim rig that turns with the camera
     key_intensity = 3.5     # irradiance of the key light at the subject (<= 1e6)
@@ -79,7 +84,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from harness.errors import InputError, read_toml
 from harness.validate import (
@@ -89,21 +94,24 @@ from harness.validate import (
     as_float,
     as_int,
     as_list,
+    as_str,
     check_keys,
     float_item,
 )
+from smear.animation import Camera
 
 FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
 class CameraSpec:
-    path: Literal["fixed", "follow", "orbit"] = "fixed"
+    path: Literal["fixed", "follow", "orbit", "gltf"] = "fixed"
     azimuth: float = 35.0
     elevation: float = 18.0
     fov: float = 30.0
     margin: float = 1.15
     up: Literal["y", "z"] = "y"
+    node: str = ""
 
 
 @dataclass(frozen=True)
@@ -199,7 +207,7 @@ _SECTIONS = {
 }
 _CHOICES = {
     ("effects", "lines_shading"): ("unlit", "lit"),
-    ("camera", "path"): ("fixed", "follow", "orbit"),
+    ("camera", "path"): ("fixed", "follow", "orbit", "gltf"),
     ("camera", "up"): ("y", "z"),
     ("material", "mode"): ("clay", "gltf", "weights", "beta"),
     ("material", "colormap"): ("gray", "diverging"),
@@ -279,6 +287,8 @@ def _read_section(name: str, base: Any, values: Mapping[str, Any], source: str) 
             out[key] = as_int(v, source, k, **rng)
         elif isinstance(default, float):
             out[key] = as_float(v, source, k, **rng)
+        elif isinstance(default, str):  # names
+            out[key] = as_str(v, source, k, nonempty=False)
         elif isinstance(default, tuple):  # colors
             out[key] = tuple(as_list(v, source, k, float_item(source, ge=0.0, le=1.0), length=3))
         else:  # pragma: no cover (every field has a rule)
@@ -343,22 +353,126 @@ def bounding_sphere(points: FloatArray) -> tuple[FloatArray, float]:
     return (lo + hi) / 2.0, max(float(np.linalg.norm(hi - lo)) / 2.0, 1e-9)
 
 
-def camera_path(frames: FloatArray, spec: CameraSpec, *, aspect: float = 1.0) -> list[CameraPose]:
+def camera_path(
+    frames: FloatArray,
+    spec: CameraSpec,
+    *,
+    aspect: float = 1.0,
+    anim: Any = None,
+    frame_index: ArrayLike | None = None,
+) -> list[CameraPose]:
     """One camera per frame of ``frames`` ``(T,n,3)``, framed exactly
     (:mod:`harness.render.framing`): the projected points fill ``1/margin`` of the frame on
     the binding axis.
 
     ``fixed`` frames every frame's points at once (one camera); ``follow`` keeps the
     orientation and the distance to each frame's centroid constant, so the subject keeps
-    its size on screen, and centers each frame's points.
+    its size on screen, and centers each frame's points; ``gltf`` is the camera node
+    ``spec.node`` of ``anim`` (an :class:`~smear.animation.AnimatedMesh`; default its first
+    camera) at the input frames ``frame_index`` ``(T,)`` that the rows of ``frames`` show
+    (default ``0..T-1``), not framed (:func:`gltf_camera_poses`).
+
+    Raises
+    ------
+    InputError
+        ``gltf`` without ``anim``, or as :func:`gltf_camera_poses`.
     """
     from harness.render.framing import fit_camera_spec, follow_cameras
 
     X = np.asarray(frames, dtype=np.float64)
+    if spec.path == "gltf":
+        idx = np.arange(X.shape[0]) if frame_index is None else frame_index
+        return gltf_camera_poses(anim, spec, frame_index=idx)
     if spec.path == "follow":
         return follow_cameras(X, spec, aspect=aspect)
     pose = fit_camera_spec(X, spec, aspect=aspect)
     return [pose] * X.shape[0]
+
+
+def gltf_camera(anim: Any, spec: CameraSpec) -> tuple[str, Camera]:
+    """``(name, camera)``: the camera node ``spec.node`` of ``anim`` (default: the first
+    camera node in scene order), for ``[camera] path = "gltf"``.
+
+    Raises
+    ------
+    InputError
+        No ``anim`` (the command has no input animation to take a camera from), an input
+        without cameras, or an unknown node name (the message lists the camera nodes).
+    """
+    if anim is None:
+        raise InputError(
+            "[camera] path",
+            '"gltf" takes the camera of the input animation, and this command has none '
+            '(use "fixed" or "follow")',
+        )
+    cameras: Mapping[str, Camera] = anim.cameras
+    if not cameras:
+        raise InputError(
+            anim.source,
+            '[camera] path = "gltf" needs a camera node in the input, and it has none '
+            "(only glTF files with a camera in their default scene have one)",
+        )
+    if not spec.node:
+        name = next(iter(cameras))
+        return name, cameras[name]
+    if spec.node not in cameras:
+        raise InputError(
+            anim.source,
+            f"[camera] node = {spec.node!r} is not a camera node of the input; camera "
+            f"nodes: {', '.join(repr(n) for n in cameras)}",
+        )
+    return spec.node, cameras[spec.node]
+
+
+def gltf_camera_poses(
+    anim: Any, spec: CameraSpec, *, frame_index: ArrayLike | None = None
+) -> list[CameraPose]:
+    """The glTF camera of ``anim`` (:func:`gltf_camera`) at the input frames
+    ``frame_index`` (default every frame) as poses: with its camera-to-world matrix ``M``,
+    ``origin = M[:3,3]``, ``target = origin - M[:3,2]`` (it looks along its local -z),
+    ``up = M[:3,1]`` and ``fov`` its ``yfov`` in degrees (vertical, as here). The glTF
+    camera's aspect ratio is not used: the render's width and height decide the
+    horizontal field of view.
+
+    Raises
+    ------
+    InputError
+        As :func:`gltf_camera`; an orthographic camera (renders are perspective); frame
+        indices outside the animation.
+    """
+    name, cam = gltf_camera(anim, spec)
+    if cam.projection != "perspective":
+        raise InputError(
+            anim.source,
+            f"camera node {name!r} is {cam.projection}; renders need a perspective camera "
+            "(an orthographic one can still drive --camera-space smears)",
+        )
+    T = cam.n_frames
+    idx = np.arange(T) if frame_index is None else np.asarray(frame_index).reshape(-1)
+    if idx.size and (idx.dtype.kind not in "iu" or idx.min() < 0 or idx.max() >= T):
+        raise InputError(
+            anim.source,
+            f"frames {idx.min()}..{idx.max()} asked of camera node {name!r}, which has {T}",
+        )
+    fov = math.degrees(cam.yfov)
+    return [pose_from_matrix(cam.world[int(f)], fov=fov) for f in idx]
+
+
+def pose_from_matrix(M: FloatArray, *, fov: float) -> CameraPose:
+    """The pose of a camera-to-world matrix ``M`` ``(4,4)`` (columns right, up, backward,
+    origin) with vertical field of view ``fov`` (degrees)."""
+    M = np.asarray(M, dtype=np.float64)
+    o = M[:3, 3]
+    return CameraPose(
+        origin=_triple(o),
+        target=_triple(o - M[:3, 2]),
+        up=_triple(M[:3, 1]),
+        fov=float(fov),
+    )
+
+
+def _triple(v: FloatArray) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
 
 
 def turntable_cameras(

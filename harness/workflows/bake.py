@@ -13,6 +13,9 @@ Output folder layout::
       lines.npz                   motion lines (styles with a ``lines`` op): points, width,
                                   opacity, line_offsets, frame_offsets, seeds
                                   (:mod:`harness.io.effects_npz`)
+      export/NAME.usdc .glb .pc2  with ``export``: the bake as USD, glTF 2.0 binary or a PC2
+                                  point cache (:mod:`harness.workflows.export`), written
+                                  after the manifest (which does not list them)
       manifest.json               resolved options and style, input checksum, versions,
                                   git commit, timings
 
@@ -76,6 +79,7 @@ def bake(
     load_seconds: float | None = None,
     extra: dict[str, Any] | None = None,
     scene: Any = None,
+    export: tuple[str, ...] = (),
 ) -> BakeResult:
     """Smear ``anim`` with ``style`` and write the results into ``out_dir``.
 
@@ -99,8 +103,11 @@ def bake(
     extra : dict, optional
         More fields for the manifest (e.g. the command-line options).
     scene : harness.render.scene.SceneSpec, optional
-        Whose camera (``fixed`` or ``follow``) a style with ``camera_space`` smears in
-        (default: the studio scene's).
+        Whose camera (``fixed``, ``follow``, or the input's glTF camera with ``gltf``) a
+        style with ``camera_space`` smears in (default: the studio scene's).
+    export : tuple of str
+        Interchange formats (``usd``, ``gltf``, ``pc2``) also written, into ``export/``
+        (:mod:`harness.workflows.export`); timed as ``export_<format>``.
 
     Returns
     -------
@@ -120,7 +127,12 @@ def bake(
             from harness.render.camera_space import scene_camera
 
             camera, path = scene_camera(anim, scene)
-            extra = {**(extra or {}), "camera_space": {"path": path}}
+            info = {"path": path}
+            if path == "gltf" and scene is not None:
+                from harness.render.scene import gltf_camera
+
+                info["node"] = gltf_camera(anim, scene.camera)[0]
+            extra = {**(extra or {}), "camera_space": info}
         res, timings, files = _bake_into(
             anim,
             stage,
@@ -132,11 +144,28 @@ def bake(
             load_seconds=load_seconds,
             extra=extra,
         )
+        if export:
+            from harness.io.export.source import export_data
+            from harness.workflows.export import default_path, export_bake
+
+            data = export_data(
+                anim,
+                positions=res.positions,
+                delta=res.delta_bar[res.frames],
+                beta=res.beta,
+                multiples=res.multiples,
+                lines=res.lines,
+            )
+            for fmt in export:
+                path = default_path(stage / "export", data.name, fmt)
+                summary = export_bake(stage, fmt, path, data=data)
+                timings[f"export_{fmt}"] = summary["write_seconds"]
+                files.append(f"export/{path.name}")
     return BakeResult(out_dir=out, result=res, timings=timings, files=(*files, "manifest.json"))
 
 
 #: The entries of a bake folder (replaced by a re-bake; anything else there is kept).
-BAKE_OUTPUTS = ("frames", "smear.npz", "multiples.npz", "lines.npz", "manifest.json")
+BAKE_OUTPUTS = ("frames", "smear.npz", "multiples.npz", "lines.npz", "export", "manifest.json")
 
 
 def _bake_into(

@@ -1197,7 +1197,13 @@ def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> Non
     X_shown = anim.X[idx]
     scene = parse_scene(job["scene"], source=f"stimulus {label}")
     # framing, lights and ground from the unsmeared frames: the same for every condition
-    cams = camera_path(X_shown, scene.camera, aspect=scene.render.width / scene.render.height)
+    cams = camera_path(
+        X_shown,
+        scene.camera,
+        aspect=scene.render.width / scene.render.height,
+        anim=anim,
+        frame_index=idx,
+    )
     table = job["style"]["table"]
     if table.get("baseline") == "swept":
         images, info, extra = _render_swept(anim, idx, X_shown, cams, scene, table, timings)
