@@ -272,26 +272,33 @@ def ribbon_weights(
             if no_axis.any():
                 w0[no_axis] = 0.5
             np.clip(w0, 0.0, 1.0, out=w0)
-            w0 *= w0 * (3.0 - 2.0 * w0)
-            w1 = 1.0 - w0
+            w1 = w0 * -2.0  # smoothstep in place: w0 <- w0^2 (3 - 2 w0)
+            w1 += 3.0
+            w1 *= w0
+            w0 *= w1
+            np.subtract(1.0, w0, out=w1)
             # step 5: coefficients of U0 and U1 in d (slerp where sin(omega) > 0.1)
             sb = slerp_b[sl, g]
             if sb.all():
                 om = omega[sl, g][:, None]
                 isn = inv_sin[sl, g][:, None]
-                c0 = np.sin(w0 * om)
+                c0 = np.multiply(w0, om)
+                np.sin(c0, out=c0)
                 c0 *= isn
-                c1 = np.sin(w1 * om)
+                c1 = np.multiply(w1, om)
+                np.sin(c1, out=c1)
                 c1 *= isn
             elif sb.any():
                 # slerp rows: sin(w omega) / sin(omega) + 0; linear rows: sin(0) * 0 + w
                 om = np.where(sb, omega[sl, g], 0.0)[:, None]
                 isn = inv_sin[sl, g][:, None]  # 0 on the linear rows
                 lin = (~sb).astype(np.float64)[:, None]
-                c0 = np.sin(w0 * om)
+                c0 = np.multiply(w0, om)
+                np.sin(c0, out=c0)
                 c0 *= isn
                 c0 += w0 * lin
-                c1 = np.sin(w1 * om)
+                c1 = np.multiply(w1, om)
+                np.sin(c1, out=c1)
                 c1 *= isn
                 c1 += w1 * lin
             else:
@@ -301,10 +308,14 @@ def ribbon_weights(
             da += c1 * U1a[sl, g][:, None]
             da2 = da * da
             coll = 1.0 - da2  # step 8 (d not re-normalized)
+            # |d|^2 = q0 c0^2 + q1 c1^2 + 2 (U0 . U1) c0 c1 (q = 1 for a moving joint)
+            moving = bool(q0[sl, g].all() and q1[sl, g].all())
             dd = c0 * c0
-            dd *= q0[sl, g][:, None]
+            if not moving:
+                dd *= q0[sl, g][:, None]
             cc = c1 * c1
-            cc *= q1[sl, g][:, None]
+            if not moving:
+                cc *= q1[sl, g][:, None]
             dd += cc
             np.multiply(c0, c1, out=cc)
             cc *= 2.0 * U01[sl, g][:, None]
@@ -315,8 +326,13 @@ def ribbon_weights(
             num = c0 * rU0
             num += c1 * rU1
             num -= da * x
-            delta = np.divide(num, perp, out=np.zeros_like(perp), where=perp > DIR_EPS)
-            m[:, g] = np.abs(delta).max(axis=1)  # step 9
+            flat = perp <= DIR_EPS
+            with np.errstate(divide="ignore", invalid="ignore"):  # flat pairs are set below
+                np.divide(num, perp, out=num)
+            if flat.any():
+                num[flat] = 0.0  # d along the axis: no ribbon normal, delta = 0
+            delta = num
+            m[:, g] = np.abs(delta, out=cc).max(axis=1)  # step 9
             coll *= ww[seg][None]
             np.multiply(coll, delta, out=terms[:, seg])
         st = still[sl]
