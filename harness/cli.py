@@ -870,6 +870,12 @@ def demo(out_dir: str, quick: bool, quality: str | None, no_denoise: bool) -> No
     is_flag=True,
     help="Also time smear export in each format (Knight spin, 31k cylinder).",
 )
+@click.option(
+    "--commands",
+    "with_commands",
+    is_flag=True,
+    help="Also time whole commands: start-up, a cylinder bake, a batch re-run.",
+)
 @click.option("--variant", help="Mitsuba variant for --render, --quality and --effects.")
 def bench(
     quick: bool,
@@ -882,6 +888,7 @@ def bench(
     with_baselines: bool,
     with_effects: bool,
     with_export: bool,
+    with_commands: bool,
     variant: str | None,
 ) -> None:
     """Time the weights pre-process and stylize+stretch; measure peak memory."""
@@ -921,6 +928,12 @@ def bench(
 
         export_rows = run_export_bench(quick=quick, repeat=1 if quick else repeat)
         click.echo(format_export_report(export_rows))
+    e2e_result = None
+    if with_commands:
+        from harness.workflows.bench_e2e import format_e2e_report, run_e2e_bench
+
+        e2e_result = run_e2e_bench(quick=quick, repeat=1 if quick else repeat)
+        click.echo(format_e2e_report(e2e_result))
     batch_result = None
     if with_batch:
         from harness.workflows.bench import format_batch_report, run_batch_bench
@@ -944,6 +957,8 @@ def bench(
             data["effects"] = effects_result
         if export_rows is not None:
             data["export"] = export_rows
+        if e2e_result is not None:
+            data["e2e"] = e2e_result
         write_json(json_path, data)
 
 

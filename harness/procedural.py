@@ -213,9 +213,16 @@ def _linear_blend_skinning(rest: FloatArray, skinning: FloatArray, skin: SkinWei
     X = np.zeros((skinning.shape[0], n, 3), dtype=np.float64)
     for b in range(B):
         rows = np.flatnonzero(W[:, b])  # only the vertices bone b influences
-        posed = np.matmul(rest[rows], skinning[:, b, :3, :3].transpose(0, 2, 1))
+        if rows.size == 0:
+            continue
+        # one run of vertices (the usual case) is a slice: no gather, no scattered add
+        sel = (
+            slice(int(rows[0]), int(rows[-1]) + 1) if rows[-1] - rows[0] + 1 == rows.size else rows
+        )
+        posed = np.matmul(rest[sel], skinning[:, b, :3, :3].transpose(0, 2, 1))
         posed += skinning[:, b, None, :3, 3]
-        X[:, rows] += W[None, rows, b, None] * posed
+        posed *= W[sel, b][None, :, None]
+        X[:, sel] += posed
     return X
 
 

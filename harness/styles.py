@@ -509,6 +509,8 @@ def check_beta(spec: StyleSpec, beta: np.ndarray) -> None:
         beyond the float32 range +-3.4e+38 ..."``.
     """
     b = np.asarray(beta)
+    if b.size == 0 or (float(b.max()) <= BETA_MAX and float(b.min()) >= -BETA_MAX):
+        return  # two reductions, no temporary (NaN is not refused here)
     big = np.abs(b) > BETA_MAX
     if not big.any():
         return

@@ -74,17 +74,22 @@ def test_failed_rebake_keeps_the_previous_bake(tmp_path, anim, monkeypatch):
     before = _snapshot(out)
     assert len([k for k in before if k.startswith("frames/")]) == 6
 
-    real = bake_module.write_ply
+    import harness.io.ply as ply_module
+
+    real = os.writev
     calls = {"n": 0}
 
-    def failing_write_ply(path, *args, **kwargs):
+    def failing_writev(fd, buffers):
+        # frames 1.. are one writev each (frame 0 goes through write_ply): the 3rd call is
+        # frame_0003.ply; half a file, then a full disk
         calls["n"] += 1
-        if calls["n"] == 4:  # half a file, then a full disk
-            Path(path).write_bytes(b"ply\nformat binary_lit")
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
-        return real(path, *args, **kwargs)
+        if calls["n"] == 3:
+            os.write(fd, b"ply\nformat binary_lit")
+            path = os.readlink(f"/proc/self/fd/{fd}")
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), path)
+        return real(fd, buffers)
 
-    monkeypatch.setattr(bake_module, "write_ply", failing_write_ply)
+    monkeypatch.setattr(ply_module.os, "writev", failing_writev)
     with pytest.raises(InputError) as err:
         bake(anim, out, style=None)
     assert str(err.value).startswith(f"{out}: no space left on device")
@@ -97,7 +102,7 @@ def test_failed_first_bake_leaves_no_folder(tmp_path, anim, monkeypatch):
     def boom(*args, **kwargs):
         raise RuntimeError("writer crashed")
 
-    monkeypatch.setattr(bake_module, "write_ply", boom)
+    monkeypatch.setattr(bake_module, "write_ply_sequence", boom)
     out = tmp_path / "fresh"
     with pytest.raises(RuntimeError, match="writer crashed"):
         bake(anim, out)

@@ -143,6 +143,35 @@ def test_run_resume_and_force(tmp_path):
     assert [o.status for o in third] == ["done"] * 6
 
 
+def test_rerun_with_no_changed_result_keeps_tables_and_plots(tmp_path, monkeypatch):
+    import harness.metrics as metrics
+
+    cfg = load_run_config(_config(tmp_path))
+    out = tmp_path / "out"
+    run_batch(cfg, out, workers=0)
+    plots = {p.name: p.stat().st_mtime_ns for p in (out / "plots").glob("*.png")}
+    table = (out / "metrics.parquet").stat().st_mtime_ns
+    drawn = []
+    real = metrics.plot_metrics
+    monkeypatch.setattr(metrics, "plot_metrics", lambda *a, **k: drawn.append(1) or real(*a, **k))
+    run_batch(cfg, out, workers=0)  # nothing to do
+    assert drawn == []
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "plots").glob("*.png")} == plots
+    assert (out / "metrics.parquet").stat().st_mtime_ns == table
+    # one job redone: everything is rebuilt, and its new rows are in the table
+    victim = cfg.jobs[0].job_id
+    import shutil
+
+    shutil.rmtree(out / "jobs" / victim)
+    run_batch(cfg, out, workers=0)
+    assert drawn == [1]
+    assert victim in set(pd.read_parquet(out / "metrics.parquet")["job_id"])
+    # a lost plot folder is drawn again even though no result changed
+    shutil.rmtree(out / "plots")
+    run_batch(cfg, out, workers=0)
+    assert drawn == [1, 1] and list((out / "plots").glob("*.png"))
+
+
 def test_failing_job_is_isolated(tmp_path):
     (tmp_path / "bad.py").write_text("def explode(beta, ctx):\n    raise RuntimeError('kaboom')\n")
     text = (

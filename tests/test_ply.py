@@ -275,3 +275,46 @@ def test_read_point_cloud_has_no_faces(tmp_path: Path) -> None:
     xyz = np.ones(3, dtype=[("x", "f8"), ("y", "f8"), ("z", "f8")])
     got = read_ply(_ply_with(tmp_path, xyz, None))
     assert got.V.shape == (3, 3) and got.F.shape == (0, 3)
+
+
+# --- write_ply_sequence -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("with_props", [True, False])
+def test_sequence_writes_the_bytes_of_write_ply(tmp_path: Path, with_props: bool) -> None:
+    from harness.io.ply import write_ply_sequence
+
+    rng = np.random.default_rng(4)
+    V, F = grid_mesh(7)
+    T = 4
+    X = V[None] + rng.normal(scale=0.1, size=(T, *V.shape))
+    props = {"delta": rng.random((T, len(V))), "beta": rng.normal(size=(T, len(V)))}
+    kw = {"vertex_properties": props} if with_props else {}
+    paths = [tmp_path / f"seq_{t}.ply" for t in range(T)]
+    calls = []
+    write_ply_sequence(paths, X, F, **kw, on_frame=lambda: calls.append(1))
+    assert len(calls) == T
+    for t in range(T):
+        one = tmp_path / f"one_{t}.ply"
+        write_ply(
+            one,
+            X[t],
+            F,
+            vertex_properties={k: a[t] for k, a in props.items()} if with_props else None,
+        )
+        assert paths[t].read_bytes() == one.read_bytes()
+
+
+def test_sequence_refuses_a_non_finite_frame_naming_its_file(tmp_path: Path) -> None:
+    from harness.io.ply import write_ply_sequence
+
+    V, F = grid_mesh(5)
+    X = np.stack([V, V, V])
+    X[2, 3, 1] = np.nan
+    paths = [tmp_path / f"f{t}.ply" for t in range(3)]
+    with pytest.raises(InputError, match=r"f2\.ply.*vertex 3"):
+        write_ply_sequence(paths, X, F)
+    props = {"delta": np.zeros((3, len(V)))}
+    props["delta"][1, 0] = np.inf
+    with pytest.raises(InputError, match=r"f1\.ply.*'delta'.*vertex 0"):
+        write_ply_sequence(paths, np.stack([V, V, V]), F, vertex_properties=props)

@@ -42,7 +42,7 @@ from plyfile import PlyData, PlyElement, PlyParseError
 
 from harness.errors import InputError
 
-__all__ = ["PlyMesh", "fan_triangulate", "read_ply", "write_ply"]
+__all__ = ["PlyMesh", "fan_triangulate", "read_ply", "write_ply", "write_ply_sequence"]
 
 log = logging.getLogger(__name__)
 
@@ -166,6 +166,97 @@ def write_ply(
         fh.write(face.tobytes())
 
 
+def write_ply_sequence(
+    paths: list[str | os.PathLike[str]],
+    X: ArrayLike,
+    F: ArrayLike,
+    *,
+    vertex_properties: Mapping[str, ArrayLike] | None = None,
+    on_frame: Any = None,
+) -> None:
+    """Binary PLY files of every frame of an animation, as :func:`write_ply` writes them
+    (the same bytes), with the work that does not change between frames done once.
+
+    The faces are checked and encoded once, the header built once; the positions and
+    the properties are checked for all frames at once; each file is then one ``writev``
+    of the header, the frame's vertex records and the shared face records.
+
+    Parameters
+    ----------
+    paths : list of T paths
+    X : (T,n,3) float array
+    F : (m,3) int array
+    vertex_properties : mapping str -> (T,n) float array, optional
+    on_frame : callable, optional
+        Called with no argument after each file (a progress bar's ``update``).
+
+    Raises
+    ------
+    ValueError, InputError
+        As :func:`write_ply`, naming the file of the frame with the problem.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    if X.ndim != 3 or X.shape[2] != 3 or X.shape[0] != len(paths):
+        raise ValueError(f"X has shape {X.shape}, expected ({len(paths)},n,3)")
+    if not paths:
+        return
+    T, n, _ = X.shape
+    props = {k: np.asarray(v) for k, v in (vertex_properties or {}).items()}
+    for name, a in props.items():
+        if a.shape != (T, n):
+            raise ValueError(f"vertex property {name!r} has shape {a.shape}, expected ({T},{n})")
+    # One frame through write_ply's checks and encoding: the header and face bytes.
+    first = paths[0]
+    write_ply(first, X[0], F, vertex_properties={k: a[0] for k, a in props.items()})
+    with open(first, "rb") as fh:
+        head = fh.read(4096)
+    end = head.index(b"end_header\n") + len(b"end_header\n")
+    header = head[:end]
+    Fi = np.asarray(F)
+    m = 0 if Fi.size == 0 else Fi.shape[0]
+    face = np.empty(m, dtype=[("count", "u1"), ("vertex_indices", "<i4", (3,))])
+    face["count"] = 3
+    if m:
+        face["vertex_indices"] = Fi
+    face_bytes = face.tobytes()
+    finite = np.isfinite(X).all(axis=(1, 2))
+    f32 = {}
+    for name, a in props.items():
+        try:
+            f32[name] = _as_float32(first, name, a.reshape(-1)).reshape(T, n)
+        except InputError:  # name the frame's own file and vertex
+            for t in range(T):
+                _as_float32(paths[t], name, a[t])
+            raise
+    vdtype = np.dtype([("x", "<f8"), ("y", "<f8"), ("z", "<f8")] + [(k, "<f4") for k in props])
+    vert = np.empty(n, dtype=vdtype)
+    if on_frame is not None:
+        on_frame()
+    for t in range(1, T):
+        if not finite[t]:
+            write_ply(paths[t], X[t], F)  # raises, naming the file and the vertex
+        if props:
+            vert["x"], vert["y"], vert["z"] = X[t, :, 0], X[t, :, 1], X[t, :, 2]
+            for k, a in f32.items():
+                vert[k] = a[t]
+            body = vert.view(np.uint8)
+        else:  # the vertex records are the positions' own bytes
+            body = np.ascontiguousarray(X[t], dtype="<f8").view(np.uint8).reshape(-1)
+        fd = os.open(paths[t], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        try:
+            bufs = [header, memoryview(body), face_bytes]
+            total = len(header) + body.nbytes + len(face_bytes)
+            done = os.writev(fd, bufs)
+            if done < total:  # a short write: finish the rest plainly
+                rest = b"".join(bytes(b) for b in bufs)[done:]
+                while rest:
+                    rest = rest[os.write(fd, rest) :]
+        finally:
+            os.close(fd)
+        if on_frame is not None:
+            on_frame()
+
+
 _FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
@@ -174,6 +265,10 @@ def _as_float32(path: str | os.PathLike[str], name: str, a: NDArray[Any]) -> NDA
     cast would turn into infinities) are an :class:`InputError` naming the file and the
     property, never written silently."""
     f = np.asarray(a, dtype=np.float64)
+    if f.size:
+        lo, hi = float(f.min()), float(f.max())  # NaN makes both NaN: the checks below
+        if -_FLOAT32_MAX <= lo and hi <= _FLOAT32_MAX:
+            return f.astype(np.float32)
     bad = ~np.isfinite(f)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])

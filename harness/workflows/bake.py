@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -43,7 +44,7 @@ from harness.io.atomic import staged_output
 from harness.io.effects_npz import LINES_FILE, MULTIPLES_FILE, lines_arrays, multiples_arrays
 from harness.io.load import source_checksum
 from harness.io.manifest import base_manifest, write_json
-from harness.io.ply import write_ply
+from harness.io.ply import write_ply, write_ply_sequence
 from harness.styles import (
     StyleSpec,
     apply_style_effects,
@@ -180,7 +181,45 @@ def _bake_into(
     extra: dict[str, Any] | None,
     camera: NDArray[np.float64] | None = None,
 ) -> tuple[SmearResult, dict[str, float], list[str]]:
-    """The work of :func:`bake`, written into the (staging) folder ``out``."""
+    """The work of :func:`bake`, written into the (staging) folder ``out``.
+
+    A writer thread overlaps what does not need the main one: the input's checksum while
+    the weights are computed, ``smear.npz`` while the PLY files are written (hashing,
+    CRCs and file writes release the GIL)."""
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bake-writer") as writer:
+        return _bake_work(
+            anim,
+            out,
+            writer,
+            spec=spec,
+            write_frames=write_frames,
+            binary=binary,
+            progress=progress,
+            load_seconds=load_seconds,
+            extra=extra,
+            camera=camera,
+        )
+
+
+def _write_npz(path: Path, arrays: dict[str, Any]) -> None:
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+def _bake_work(
+    anim: AnimatedMesh,
+    out: Path,
+    writer: ThreadPoolExecutor,
+    *,
+    spec: StyleSpec,
+    write_frames: bool,
+    binary: bool,
+    progress: bool,
+    load_seconds: float | None,
+    extra: dict[str, Any] | None,
+    camera: NDArray[np.float64] | None = None,
+) -> tuple[SmearResult, dict[str, float], list[str]]:
+    checksum = writer.submit(source_checksum, anim)
     timings: dict[str, float] = {}
     if load_seconds is not None:
         timings["load"] = load_seconds
@@ -217,39 +256,52 @@ def _bake_into(
     multiples_res, lines_res = res.multiples, res.lines
 
     t0 = time.perf_counter()
-    delta_out = res.delta_bar[res.frames]
+    identity = bool(np.array_equal(res.frames, np.arange(res.delta_bar.shape[0])))
+    delta_out = res.delta_bar if identity else res.delta_bar[res.frames]
+    npz_arrays = {
+        "positions": res.positions,
+        "faces": anim.F,
+        "weights": delta_out,
+        "beta": res.beta,
+        "delta_hat": res.delta_hat if identity else res.delta_hat[res.frames],
+        "frames": res.frames,
+        "times": anim.times,
+        "fps": np.float64(anim.fps),
+    }
+    # smear.npz is written by the writer thread while this one writes the PLY files
+    npz_done = writer.submit(_write_npz, out / "smear.npz", npz_arrays)
     files: list[str] = []
     if write_frames:
         frame_dir = out / "frames"
         frame_dir.mkdir(exist_ok=True)
-        for f in tqdm(
-            range(anim.n_frames),
-            desc="writing frames",
-            unit="frame",
-            disable=not progress,
-            leave=False,
-        ):
-            name = f"frame_{f:04d}.ply"
-            write_ply(
-                frame_dir / name,
-                res.positions[f],
-                anim.F,
-                vertex_properties={"delta": delta_out[f], "beta": res.beta[f]},
-                binary=binary,
-            )
-            files.append(f"frames/{name}")
-    with open(out / "smear.npz", "wb") as fh:
-        np.savez(
-            fh,
-            positions=res.positions,
-            faces=anim.F,
-            weights=delta_out,
-            beta=res.beta,
-            delta_hat=res.delta_hat[res.frames],
-            frames=res.frames,
-            times=anim.times,
-            fps=np.float64(anim.fps),
-        )
+        names = [f"frame_{f:04d}.ply" for f in range(anim.n_frames)]
+        props = {"delta": delta_out, "beta": res.beta}
+        if binary:
+            with tqdm(
+                total=len(names),
+                desc="writing frames",
+                unit="frame",
+                disable=not progress,
+                leave=False,
+            ) as bar:
+                write_ply_sequence(
+                    [frame_dir / name for name in names],
+                    res.positions,
+                    anim.F,
+                    vertex_properties=props,
+                    on_frame=bar.update,
+                )
+        else:
+            for f, name in enumerate(tqdm(names, desc="writing frames", disable=not progress)):
+                write_ply(
+                    frame_dir / name,
+                    res.positions[f],
+                    anim.F,
+                    vertex_properties={k: a[f] for k, a in props.items()},
+                    binary=False,
+                )
+        files.extend(f"frames/{name}" for name in names)
+    npz_done.result()  # the writer thread's smear.npz (its errors are raised here)
     files.append("smear.npz")
     timings["write"] = time.perf_counter() - t0
     effect_stats: dict[str, Any] = {}
@@ -287,7 +339,7 @@ def _bake_into(
         {
             "input": {
                 "source": anim.source,
-                "sha256": source_checksum(anim),
+                "sha256": checksum.result(),
                 "clip": anim.clip,
                 "fps": anim.fps,
                 "frames": anim.n_frames,
@@ -303,9 +355,7 @@ def _bake_into(
             "stats": {
                 "delta_bar_range": [float(res.delta_bar.min()), float(res.delta_bar.max())],
                 "beta_range": [float(res.beta.min()), float(res.beta.max())],
-                "max_displacement": float(
-                    np.linalg.norm(res.positions - anim.X[res.frames], axis=2).max()
-                ),
+                "max_displacement": _max_displacement(res.positions, anim.X, res.frames),
             },
         }
     )
@@ -313,3 +363,15 @@ def _bake_into(
         manifest["options"] = extra
     write_json(out / "manifest.json", manifest)
     return res, timings, files
+
+
+def _max_displacement(P: NDArray[np.float64], X: NDArray[np.float64], frames: Any) -> float:
+    """Largest distance between a smeared vertex and its input position (chunks of frames,
+    no full-size temporary)."""
+    best = 0.0
+    T = P.shape[0]
+    step = max(1, (1 << 22) // max(1, 24 * P.shape[1]))
+    for t0 in range(0, T, step):
+        d = P[t0 : t0 + step] - X[np.asarray(frames)[t0 : t0 + step]]
+        best = max(best, float(np.einsum("tnc,tnc->tn", d, d).max(initial=0.0)))
+    return float(np.sqrt(best))

@@ -17,6 +17,8 @@ Run folder::
     OUT/metrics.parquet/.csv     every finished job's metrics together
     OUT/summary.csv              per input x style x metric: mean, min, max, std
     OUT/plots/*.png              each metric over frames, one line per style
+    OUT/combined.json            fingerprint of the job results the tables and plots were
+                                 built from: a re-run where no job result changed keeps them
 
 A job is done when ``jobs/<job_id>/manifest.json`` exists. Job folders are written under a
 temporary name (``jobs/.<job_id>.tmp-<pid>``) and renamed when complete, so a killed run
@@ -37,6 +39,7 @@ a first worker, then ends with an error saying so.
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import os
 import shutil
@@ -918,11 +921,13 @@ def combine_results(config: RunConfig, out: Path, outcomes: Iterable[JobOutcome]
             }
         )
     write_text(out / "jobs.csv", pd.DataFrame(rows).to_csv(index=False))
-    tables = [
-        read_table(out / "jobs" / j.job_id / "metrics.parquet")
-        for j in config.jobs
-        if job_done(out, j.job_id)
-    ]
+    done = [j for j in config.jobs if job_done(out, j.job_id)]
+    stamp = _results_fingerprint(out, done)
+    record = out / COMBINED_FILE
+    if _combined_up_to_date(out, record, stamp):
+        log.info("tables and plots up to date (no job result changed): not rebuilt")
+        return
+    tables = [read_table(out / "jobs" / j.job_id / "metrics.parquet") for j in done]
     if not tables:
         return
     df = pd.concat(tables, ignore_index=True)
@@ -931,6 +936,34 @@ def combine_results(config: RunConfig, out: Path, outcomes: Iterable[JobOutcome]
     summary = summary_table(per_frame)
     write_text(out / "summary.csv", summary.to_csv(index=False))
     plot_metrics(per_frame, out / "plots")
+    write_text(record, json.dumps({"fingerprint": stamp, "jobs": len(done)}, indent=1) + "\n")
+
+
+#: Fingerprint of the job results the run folder's tables and plots were built from.
+COMBINED_FILE = "combined.json"
+
+
+def _results_fingerprint(out: Path, done: list[Any]) -> str:
+    """A hash of which jobs are done and of their metrics files (name, size, modification
+    time): it changes whenever a job result is added, redone or removed."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for j in done:
+        st = (out / "jobs" / j.job_id / "metrics.parquet").stat()
+        h.update(f"{j.job_id}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()
+
+
+def _combined_up_to_date(out: Path, record: Path, stamp: str) -> bool:
+    """Whether the tables and plots exist and were built from these job results."""
+    needed = [out / "metrics.parquet", out / "summary.csv", out / "plots"]
+    if not (record.is_file() and all(p.exists() for p in needed)):
+        return False
+    try:
+        return bool(json.loads(record.read_text()).get("fingerprint") == stamp)
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def _log_to_file(path: Path) -> None:
