@@ -339,12 +339,32 @@ def tiny_runs(tmp_path_factory):
     return design, first, second, resumed
 
 
+def _reused(root: Path) -> dict[str, bool]:
+    return {
+        p.parent.name: bool(json.loads(p.read_text())["scene_reused"])
+        for p in (root / "jobs").glob("*/manifest.json")
+    }
+
+
 def test_runs_are_identical(tiny_runs):
     _, first, second, _ = tiny_runs
     a, b = _digests(first.out_dir), _digests(second.out_dir)
     assert a == b
+    # one process reuses its scene for the later stimuli of the clip
+    assert sum(_reused(first.out_dir).values()) == 3
     assert len([k for k in a if k.startswith("stimuli/")]) == 2 * 4
     assert {"manifest.csv", "design.json"} <= set(a)
+
+
+def test_a_reused_scene_renders_the_bytes_of_a_fresh_one(tiny_runs, tmp_path, monkeypatch):
+    import harness.workflows.stimuli as stimuli
+
+    design, first, _, _ = tiny_runs
+    monkeypatch.setattr(stimuli, "_RENDERER_CACHE", 0)
+    monkeypatch.setattr(stimuli, "_RENDERERS", {})
+    fresh = generate_stimuli(design, tmp_path / "fresh", workers=0)
+    assert not any(_reused(fresh.out_dir).values())
+    assert _digests(fresh.out_dir) == _digests(first.out_dir)
 
 
 def test_resume_skips_every_job(tiny_runs):

@@ -8,7 +8,10 @@ fresh subprocess (so that its peak memory is the render's own):
 * a 24-frame sequence with the same scene built once: seconds of every frame, of its pure
   render + aux + denoise work, the ratio of later frames to that pure time (set-up amortized
   when close to 1) and the whole sequence against 24 single-frame renders;
-* the process's peak resident memory (``ru_maxrss``).
+* the process's peak resident memory (``ru_maxrss``);
+* stimulus throughput: a 6-frame sequence at the stimuli's default 1280x720 (``default``
+  preset), in a second subprocess: frames per second of the whole sequence (set-up and
+  first frame included) and of the frames after the first.
 """
 
 from __future__ import annotations
@@ -78,15 +81,30 @@ def _measure(width: int, height: int, spp: int, frames: int, variant: str | None
     }
 
 
-def run_render_bench(*, quick: bool = False, variant: str | None = None) -> dict[str, Any]:
-    """Run the measurement in a subprocess and return its numbers."""
-    args = ["64", "64", "4", "3"] if quick else ["512", "512", "16", "24"]
+def _subprocess(args: list[str], variant: str | None) -> dict[str, Any]:
     cmd = [sys.executable, "-m", "harness.workflows.bench_render", *args, variant or "auto"]
     out = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if out.returncode != 0:
         raise RuntimeError(f"render benchmark failed:\n{out.stderr[-4000:]}")
     line = [ln for ln in out.stdout.splitlines() if ln.startswith("{")][-1]
     return dict(json.loads(line))
+
+
+def run_render_bench(*, quick: bool = False, variant: str | None = None) -> dict[str, Any]:
+    """Run the measurements in subprocesses and return their numbers."""
+    r = _subprocess(["64", "64", "4", "3"] if quick else ["512", "512", "16", "24"], variant)
+    stim = _subprocess(["64", "36", "4", "3"] if quick else ["1280", "720", "16", "6"], variant)
+    frames = stim["sequence_frame_s"]
+    r["stimulus"] = {
+        "resolution": stim["resolution"],
+        "spp": stim["spp"],
+        "frames": len(frames),
+        "setup_s": stim["sequence_setup_s"],
+        "frame_s": frames,
+        "fps_whole": len(frames) / stim["sequence_total_s"],
+        "fps_later": (len(frames) - 1) / sum(frames[1:]) if len(frames) > 1 else None,
+    }
+    return r
 
 
 def format_render_report(r: dict[str, Any]) -> str:
@@ -100,6 +118,17 @@ def format_render_report(r: dict[str, Any]) -> str:
         f"({r['sequence_over_singles']:.2f}x {r['sequence_frames']} single-frame renders); "
         f"frames after the first cost {r['later_over_pure']:.3f}x their pure render + denoise time",
         f"  peak memory:   {r['peak_rss_mb']:.0f} MB (resident)",
+    ]
+    st = r.get("stimulus")
+    if st:
+        sw, sh = st["resolution"]
+        later = "" if st["fps_later"] is None else f", {st['fps_later']:.2f} after the first"
+        lines.append(
+            f"  stimuli ({sw}x{sh}, {st['spp']} spp, {st['frames']} frames): "
+            f"{st['fps_whole']:.2f} frames/s for the whole sequence (set-up "
+            f"{st['setup_s']:.2f} s){later}"
+        )
+    lines += [
         "targets: one frame <= 1.5 s, later frames <= 1.1x pure render, sequence <= 24x single, "
         "peak <= 500 MB",
     ]

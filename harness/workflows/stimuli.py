@@ -1251,6 +1251,28 @@ def _renderer_info(renderer: Any) -> dict[str, Any]:
     }
 
 
+#: This worker's Mitsuba scenes of the latest stimuli, by :func:`_renderer_key`: the
+#: smeared conditions of one clip share the scene (same mesh, materials, lights and ground,
+#: which come from the unsmeared frames), so a later stimulus only moves the vertices and
+#: the camera (no scene build, no kernel compilation). Least recently used first.
+_RENDERERS: dict[str, Any] = {}
+_RENDERER_CACHE = 2
+
+
+def _renderer_key(anim: Any, X_shown: NDArray[np.float64], scene: Any) -> str:
+    """What a stimulus's renderer is built from: the clip's mesh and materials (its source
+    file's checksum, faces), the shown unsmeared frames (lights and ground), the scene."""
+    from harness.io.load import source_checksum
+
+    h = hashlib.sha256()
+    h.update(source_checksum(anim).encode())
+    h.update(str(anim.clip).encode())
+    h.update(np.ascontiguousarray(anim.F).tobytes())
+    h.update(np.ascontiguousarray(X_shown).tobytes())
+    h.update(json.dumps(dataclasses.asdict(scene), sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
 def _render_smeared(
     anim: Any,
     idx: NDArray[np.int64],
@@ -1278,8 +1300,18 @@ def _render_smeared(
     P = res.positions[idx]
     fx = effect_frames(res.multiples, res.lines, idx)
     t = time.perf_counter()
-    parts = build_parts(anim.F, anim.n_vertices, scene, anim=anim)
-    renderer = MitsubaRenderer(spec=scene, parts=parts, extent=X_shown)
+    key = _renderer_key(anim, X_shown, scene)
+    renderer = _RENDERERS.pop(key, None)
+    reused = renderer is not None
+    if renderer is None:
+        parts = build_parts(anim.F, anim.n_vertices, scene, anim=anim)
+        renderer = MitsubaRenderer(spec=scene, parts=parts, extent=X_shown)
+    else:  # this worker's scene of an earlier stimulus of the same clip and scene
+        renderer.effects_pass = None
+        renderer.timings.clear()
+    _RENDERERS[key] = renderer
+    while len(_RENDERERS) > _RENDERER_CACHE:
+        _RENDERERS.pop(next(iter(_RENDERERS)))  # the least recently used
     attach_effects(renderer, scene, fx, painted=False)
     images: list[NDArray[np.float32]] = []
     for k in range(len(idx)):
@@ -1299,7 +1331,7 @@ def _render_smeared(
             if res.lines is None
             else np.diff(np.asarray(res.lines.frame_offsets))[idx].astype(int).tolist(),
         }
-    return images, _renderer_info(renderer), extra
+    return images, {**_renderer_info(renderer), "scene_reused": reused}, extra
 
 
 def _render_swept(
