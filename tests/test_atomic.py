@@ -8,7 +8,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -337,14 +336,18 @@ def test_bad_out_paths_end_in_one_line(tmp_path, make_out, problem, command):
         ("plain.txt/grid.png", "plain.txt is a file, not a folder"),
     ],
 )
-def test_compare_refuses_bad_out_before_rendering(tmp_path, name, problem):
+def test_compare_refuses_bad_out_before_rendering(tmp_path, name, problem, monkeypatch):
+    import harness.render.mitsuba_backend as backend
+
+    def no_render(*args, **kwargs):
+        raise AssertionError("a renderer was built before the output was checked")
+
+    monkeypatch.setattr(backend.MitsubaRenderer, "__init__", no_render)
     (tmp_path / "plain.txt").write_text("a file")
     out = str(tmp_path / name)
-    t0 = time.perf_counter()
     code, _, stderr = _run(["compare", "builtin:thrown", "--out", out])
-    assert code == 2
+    assert code == 2  # refused before any rendering (no renderer was built)
     assert problem in _one_error_line(stderr, out)
-    assert time.perf_counter() - t0 < 20  # refused before any rendering
 
 
 def test_check_output_file_refuses_a_folder(tmp_path):

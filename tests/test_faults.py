@@ -215,10 +215,8 @@ def test_dask_without_workers_times_out_clearly(tmp_path):
         distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster,
         distributed.Client(cluster) as client,
     ):
-        t0 = time.perf_counter()
         with pytest.raises(InputError, match=r"no Dask worker joined the scheduler within 1 s"):
             run_batch(cfg, tmp_path / "out", scheduler=client, scheduler_timeout=1.0)
-        assert time.perf_counter() - t0 < 20
     assert not any(job_done(tmp_path / "out", j.job_id) for j in cfg.jobs)
 
 

@@ -15,7 +15,6 @@ import json
 import logging
 import math
 import struct
-import time
 from pathlib import Path
 from typing import Any
 
@@ -244,10 +243,7 @@ def test_asset_loads(assets: Path, name: str, n: int, m: int, bones: int) -> Non
 def test_knight_clips(assets: Path, clip: str) -> None:
     path = assets / "KayKit_Knight" / "Knight.glb"
     info = {c.name: c for c in list_clips(path)}[clip]
-    started = time.perf_counter()
     mesh = load_gltf(path, clip=clip)
-    elapsed = time.perf_counter() - started
-    assert elapsed < 2.0
     T = math.floor(info.duration * 24 + 1e-9) + 1
     assert mesh.clip == clip and mesh.n_frames == T
     assert mesh.X.shape == (T, 7024, 3)

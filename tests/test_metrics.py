@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import igl
@@ -212,16 +211,17 @@ def test_self_intersections_edge_cases() -> None:
 
 
 @pytest.mark.slow
-def test_self_intersection_timing_100k() -> None:
+def test_self_intersections_of_a_jittered_100k_torus() -> None:
+    # (its time is a `smear bench --baselines` figure, not asserted here)
     V, F = torus(250, 200)
+    assert M.self_intersections(V, F) == 0  # the clean torus
     V = V + np.random.default_rng(0).normal(scale=0.005, size=V.shape)
     assert len(F) == 100_000
-    t0 = time.perf_counter()
     n = M.self_intersections(V, F)
-    elapsed = time.perf_counter() - t0
-    print(f"self_intersections: {len(F)} triangles, {n} pairs, {elapsed:.3f} s")
     assert n > 1000
-    assert elapsed <= 4.0
+    # the count is the same whichever way the faces are ordered
+    perm = np.random.default_rng(1).permutation(len(F))
+    assert M.self_intersections(V, F[perm]) == n
 
 
 # --------------------------------------------------------------------------------------

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import time
 from pathlib import Path
 
 import igl
@@ -153,17 +152,19 @@ def test_polygons_triangulated_like_libigl_obj(tmp_path: Path) -> None:
         assert got.F.shape == (1 * 2 + 1 + 3, 3)
 
 
-def test_write_speed_31k_vertices(tmp_path: Path) -> None:
-    """Vectorised binary writing: a 31k-vertex, 62k-face frame in well under 50 ms."""
+def test_a_31k_vertex_frame_is_written_in_the_declared_layout(tmp_path: Path) -> None:
+    # (writing speed is a `smear bench --commands` figure, not asserted here)
     V, F = grid_mesh(177)
     assert len(V) == 31329 and len(F) == 61952
     props = {"delta": V[:, 0].copy(), "beta": V[:, 1].copy()}
-    best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        write_ply(tmp_path / "big.ply", V, F, vertex_properties=props)
-        best = min(best, time.perf_counter() - t0)
-    assert best < 0.05, f"write_ply took {best * 1e3:.1f} ms"
+    write_ply(tmp_path / "big.ply", V, F, vertex_properties=props)
+    data = (tmp_path / "big.ply").read_bytes()
+    body = data[data.index(b"end_header\n") + len(b"end_header\n") :]
+    assert len(body) == len(V) * (3 * 8 + 2 * 4) + len(F) * (1 + 3 * 4)
+    back = read_ply(tmp_path / "big.ply")
+    np.testing.assert_array_equal(back.V, V)
+    np.testing.assert_array_equal(back.F, F)
+    np.testing.assert_array_equal(back.properties["beta"], V[:, 1].astype(np.float32))
 
 
 # --- bad arguments to write_ply ---------------------------------------------------------

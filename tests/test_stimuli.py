@@ -415,3 +415,23 @@ def test_order_files_are_blinded(tiny_runs):
     design = json.loads((out / "design.json").read_text())
     assert design["video"]["n_frames"] == 6 and design["video"]["fit"] == "loop"
     assert len(design["presentation"]["conditions"]) == 4
+
+
+def test_no_file_but_the_unblinding_ones_names_a_condition(tiny_runs):
+    # The unblinding material (documented in harness/workflows/stimuli.py): manifest.csv,
+    # design.json and the job folders' manifest.json. Every other file the command writes
+    # (run.log, the run's manifest.json, orders, videos, posters) must not hold the style
+    # levels' names, which tell the conditions apart in this design.
+    _, first, _, _ = tiny_runs
+    out = first.out_dir
+    key = {out / "manifest.csv", out / "design.json"} | set(out.glob("jobs/*/manifest.json"))
+    checked = [p for p in sorted(out.rglob("*")) if p.is_file() and p not in key]
+    names = {p.relative_to(out).as_posix() for p in checked}
+    assert {"run.log", "manifest.json"} <= names
+    assert any(n.startswith("orders/") for n in names) and any(n.endswith(".mp4") for n in names)
+    for p in checked:
+        data = p.read_bytes()
+        for token in (b"plain", b"smeared"):
+            assert token not in data, f"{p.relative_to(out)} names the condition {token!r}"
+    # and the key files do name them (the check above looks for the right words)
+    assert b"smeared" in (out / "manifest.csv").read_bytes()

@@ -7,6 +7,7 @@ to prove that ``/etc/passwd`` and friends are refused.
 from __future__ import annotations
 
 import base64
+import contextlib
 import ctypes
 import json
 import math
@@ -15,6 +16,7 @@ import struct
 import subprocess
 import sys
 import time
+import tracemalloc
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -51,6 +53,23 @@ def _no_memory_override(monkeypatch: pytest.MonkeyPatch) -> Any:
     budget.set_memory_limit(None)
     yield
     budget.set_memory_limit(None)
+
+
+class _Peak:
+    mb = 0.0
+
+
+@contextlib.contextmanager
+def _peak_mb():
+    """Peak memory numpy and Python allocate in the block, in MB (``tracemalloc``): a
+    machine-independent check that nothing huge is built (unlike a time limit)."""
+    tracemalloc.start()
+    peak = _Peak()
+    try:
+        yield peak
+    finally:
+        peak.mb = tracemalloc.get_traced_memory()[1] / 1e6
+        tracemalloc.stop()
 
 
 def _limit(monkeypatch: pytest.MonkeyPatch, size: str) -> None:
@@ -279,10 +298,9 @@ def test_gltf_long_clip_refused_before_allocating(
 ) -> None:
     _limit(monkeypatch, "1G")
     path = _gltf(tmp_path / "long.gltf", duration=1e7)
-    t0 = time.perf_counter()
-    with pytest.raises(InputError) as err:
+    with _peak_mb() as peak, pytest.raises(InputError) as err:
         load_gltf(path)
-    assert time.perf_counter() - t0 < 5
+    assert peak.mb < 50  # refused before allocating 240M frames
     assert err.value.path == str(path)
     assert "clip 'go'" in err.value.problem and "240000001 frames x 3 vertices" in str(err.value)
     assert "the limit is 1 GB" in err.value.problem
@@ -332,15 +350,15 @@ def test_part_id_of_1e9_builds_no_names(tmp_path: Path) -> None:
     X = np.zeros((2, 4, 3))
     X[1] += 1
     ids = np.array([0, 0, 1, 10**9])
-    t0 = time.perf_counter()
-    with pytest.raises(AnimationError, match=r"part ids in \[0, 1000000000\] without part names"):
-        AnimatedMesh(
-            X=X, F=np.array([[0, 1, 2]]), fps=24, times=np.arange(2.0), rest=X[0], part_ids=ids
-        )
     np.savez(tmp_path / "p.npz", positions=X, faces=np.array([[0, 1, 2]]), part_ids=ids)
-    with pytest.raises(InputError, match="must lie in"):
-        load_npz(tmp_path / "p.npz")
-    assert time.perf_counter() - t0 < 2
+    with _peak_mb() as peak:  # no list of 10^9 names (tens of GB) is built
+        with pytest.raises(AnimationError, match=r"part ids in \[0, 1000000000\] without part"):
+            AnimatedMesh(
+                X=X, F=np.array([[0, 1, 2]]), fps=24, times=np.arange(2.0), rest=X[0], part_ids=ids
+            )
+        with pytest.raises(InputError, match="must lie in"):
+            load_npz(tmp_path / "p.npz")
+    assert peak.mb < 50
     named = AnimatedMesh(
         X=X,
         F=np.array([[0, 1, 2]]),
@@ -364,9 +382,9 @@ def test_huge_smoothing_window_is_exact_and_fast() -> None:
                     ref[f] += w[k + j] * D[min(max(f + j, 0), T - 1)]
             np.testing.assert_allclose(temporal_smoothing(D, k=k), ref, rtol=0, atol=1e-14)
     D = rng.uniform(-1, 1, (60, 2000))
-    t0 = time.perf_counter()
-    out = temporal_smoothing(D, k=100_000_000)
-    assert time.perf_counter() - t0 < 5
+    with _peak_mb() as peak:  # a closed form: no 2e8-tap kernel (1.6 GB) is built
+        out = temporal_smoothing(D, k=100_000_000)
+    assert peak.mb < 20 * D.nbytes / 1e6
     assert np.isfinite(out).all() and np.abs(out).max() <= 1.0
     # far wider than the clip: nearly every offset is clamped onto an end frame, so every
     # output frame tends to the mean of the first and the last frame
