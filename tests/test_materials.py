@@ -223,9 +223,27 @@ def test_knight_vertex_base_colors(knight: Any) -> None:
     assert np.isfinite(colors).all()
     assert colors.min() >= 0.0 and colors.max() <= 1.0
     assert np.unique(colors[:, :3].round(4), axis=0).shape[0] > 20  # not all equal
-    # identical to the reference lookup at the vertex UVs
+    # against an independent lookup: the glTF's own PNG decoded by Pillow, the sRGB curve
+    # of the glTF spec, and a bilinear, repeat-wrapped lookup written out per vertex
     uv = anim.attributes["TEXCOORD_0"]
-    np.testing.assert_array_equal(colors, sample_texture(materials[0], uv))
+    import pygltflib
+
+    doc = pygltflib.GLTF2().load(str(_asset("KayKit_Knight/Knight.glb")))
+    view = doc.bufferViews[doc.images[0].bufferView]
+    blob = doc.binary_blob()[view.byteOffset or 0 : (view.byteOffset or 0) + view.byteLength]
+    srgb = np.asarray(Image.open(io.BytesIO(blob)).convert("RGB"), dtype=np.float64) / 255.0
+    lin = np.where(srgb <= 0.04045, srgb / 12.92, ((srgb + 0.055) / 1.055) ** 2.4)
+    H, W = lin.shape[:2]
+    factor = np.asarray(materials[0].base_color, dtype=np.float64)[:3]
+    for i in np.random.default_rng(0).choice(n, 40, replace=False):
+        x, y = uv[i, 0] * W - 0.5, uv[i, 1] * H - 0.5
+        x0, y0 = int(np.floor(x)), int(np.floor(y))
+        fx, fy = x - x0, y - y0
+        ref = np.zeros(3)
+        for dy, wy in ((0, 1 - fy), (1, fy)):
+            for dx, wx in ((0, 1 - fx), (1, fx)):
+                ref += wx * wy * lin[(y0 + dy) % H, (x0 + dx) % W]
+        np.testing.assert_allclose(colors[i, :3], factor * ref, atol=2e-3)
     with pytest.raises(ValueError, match="one material per part"):
         vertex_base_colors(anim, materials[:-1])
 

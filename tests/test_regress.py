@@ -377,6 +377,14 @@ def test_real_suite_matches_its_goldens(tmp_path):
     }
     assert report.exit_code == 0, f"regressions: {bad}; report {report.html}"
     assert {c["status"] for c in s["cases"]} <= {"pass", "skipped"}
+    # a run where everything is skipped checks nothing: the built-in cases always run, and
+    # with ../shared present the asset cases too
+    passed = {c["name"] for c in s["cases"] if c["status"] == "pass"}
+    assert any(not n.startswith(("knight", "riggedfigure")) for n in passed), s["cases"]
+    from harness.io.assets import shared_assets_dir
+
+    if (shared_assets_dir() / "KayKit_Knight" / "Knight.glb").is_file():
+        assert all(c["status"] == "pass" for c in s["cases"]), bad
 
 
 def test_regress_cli_exit_codes(tmp_path):

@@ -212,12 +212,16 @@ def test_golden_image(capsule, tmp_path, update_golden):
         meta.write_text(json.dumps({"variant": choice.variant, "spp": 16, "seed": 0}) + "\n")
         pytest.skip("golden regenerated")
     info = json.loads(meta.read_text())
-    if info["variant"] != choice.variant:
-        pytest.skip(
-            f"golden made with {info['variant']}, this machine renders with {choice.variant}"
-        )
     ref = read_image(golden)
     diff = compare_images(img, ref, threshold=2.0 / 255.0)
+    if info["variant"] != choice.variant:
+        # Another variant (a GPU, or scalar_rgb) traces other samples: no bit match, but the
+        # same scene within sampling noise, compared instead of skipped. A moved light,
+        # camera, material or mesh moves the mean error far beyond this.
+        assert diff.mean_abs <= 0.02, (
+            f"{choice.variant} render differs from the {info['variant']} golden ({diff})"
+        )
+        return
     # The same numbers through OpenImageIO's own comparison (ImageBufAlgo.compare).
     import OpenImageIO as oiio
 
@@ -330,14 +334,32 @@ def test_textured_quad_matches_texture():
 # ----------------------------------------------------------------------------- sequences, CLI
 
 
-def test_sequence_reuses_scene_and_kernel(capsule):
+def test_sequence_reuses_scene_and_kernel(capsule, monkeypatch):
+    import drjit as dr
+    import mitsuba as mi
+
     anim, res = capsule
-    out = render_frames(res.positions[10:16], anim.F, spec=TINY)
+    loads = []
+    real_load = mi.load_dict
+    monkeypatch.setattr(mi, "load_dict", lambda *a, **k: loads.append(1) or real_load(*a, **k))
+    render_frames(res.positions[10:12], anim.F, spec=TINY)  # warm: kernels compiled
+    builds_for_two = len(loads)
+    loads.clear()
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    dr.kernel_history()  # clear
+    try:
+        out = render_frames(res.positions[10:16], anim.F, spec=TINY)
+        history = dr.kernel_history()
+    finally:
+        dr.set_flag(dr.JitFlag.KernelHistory, False)
     assert len(out.images) == 6
-    # frames differ (the mesh moves) but the scene was built once
+    # frames differ (the mesh moves) but the scene was built once: six frames load as many
+    # Mitsuba objects as two did
     assert image_digest(out.images[0]) != image_digest(out.images[5])
-    t = out.timings
-    assert len(t["frames"]) == 6 and t["setup"] > 0
+    assert len(loads) == builds_for_two
+    # and every kernel of the six frames came from the cache (none compiled again)
+    launched = [k for k in history if k.get("type") == dr.KernelType.JIT]
+    assert launched and all(k.get("cache_hit") or k.get("cache_disk") for k in launched)
 
 
 def test_render_cli_bake_dir_sequence_turntable_mp4(tmp_path):
@@ -415,5 +437,10 @@ def test_render_cli_errors(tmp_path):
             "1",
         ],
     )
-    if r.exit_code == 2:
+    from harness.render.variant import cuda_usable
+
+    if cuda_usable():
+        assert r.exit_code == 0, r.output
+    else:  # this machine: no GPU answers, so the forced variant is refused in one line
+        assert r.exit_code == 2, r.output
         assert "needs an NVIDIA GPU" in r.stderr
