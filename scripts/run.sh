@@ -52,7 +52,7 @@ case "$mode" in
     .venv/bin/mypy
     report=$(mktemp)
     set +e
-    .venv/bin/python -m pytest -q --junitxml="$report" "$@"
+    .venv/bin/python -m pytest -q -m "slow or not slow" --junitxml="$report" "$@"
     status=$?
     set -e
     # Exit non-zero when tests failed, and also when none ran (all skipped or none found).

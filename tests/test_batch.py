@@ -116,6 +116,7 @@ def test_config_errors_name_key_and_file(tmp_path, text, message):
     assert str(p) in str(err.value) and message in str(err.value)
 
 
+@pytest.mark.slow
 def test_run_resume_and_force(tmp_path):
     cfg = load_run_config(_config(tmp_path))
     out = tmp_path / "out"
@@ -143,6 +144,7 @@ def test_run_resume_and_force(tmp_path):
     assert [o.status for o in third] == ["done"] * 6
 
 
+@pytest.mark.slow
 def test_rerun_with_no_changed_result_keeps_tables_and_plots(tmp_path, monkeypatch):
     import harness.metrics as metrics
 
@@ -172,6 +174,7 @@ def test_rerun_with_no_changed_result_keeps_tables_and_plots(tmp_path, monkeypat
     assert drawn == [1, 1] and list((out / "plots").glob("*.png"))
 
 
+@pytest.mark.slow
 def test_failing_job_is_isolated(tmp_path):
     (tmp_path / "bad.py").write_text("def explode(beta, ctx):\n    raise RuntimeError('kaboom')\n")
     text = (
@@ -196,6 +199,7 @@ def test_failing_job_is_isolated(tmp_path):
     assert not list((out / "jobs").glob(".*tmp*"))  # no half-written folder left
 
 
+@pytest.mark.slow
 def test_a_job_whose_beta_overflows_float32_fails_with_the_style_named(tmp_path):
     text = SMALL + "[[styles]]\nname = 'huge'\n[[styles.ops]]\nop = 'scale'\nlength = 1e39\n"
     p = _config(tmp_path, text)
@@ -215,6 +219,7 @@ def _per_frame(df: pd.DataFrame) -> pd.DataFrame:
     return rows.sort_values(["job_id", "frame", "metric"]).reset_index(drop=True)
 
 
+@pytest.mark.slow
 def test_dask_path_equals_local(tmp_path):
     distributed = pytest.importorskip("distributed")
     cfg = load_run_config(_config(tmp_path))
@@ -233,6 +238,7 @@ def test_dask_path_equals_local(tmp_path):
     pd.testing.assert_frame_equal(_per_frame(a), _per_frame(b))
 
 
+@pytest.mark.slow
 def test_local_workers_equal_serial(tmp_path):
     cfg = load_run_config(_config(tmp_path))
     run_batch(cfg, tmp_path / "one", workers=0)
@@ -242,6 +248,7 @@ def test_local_workers_equal_serial(tmp_path):
     pd.testing.assert_frame_equal(_per_frame(a), _per_frame(b))
 
 
+@pytest.mark.slow
 def test_sigkill_halfway_then_resume(tmp_path):
     """Kill a run with SIGKILL after some jobs finished; the restart redoes no finished job
     and loses none."""

@@ -85,6 +85,7 @@ def _alive(pid: int) -> bool:
     return stat.rpartition(")")[2].split()[0] != "Z"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("func", ["segv", "null_read"])
 def test_segfaulting_job_is_recorded_and_the_run_goes_on(tmp_path, func):
     cfg_path = _config(tmp_path, func)

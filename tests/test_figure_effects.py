@@ -49,6 +49,7 @@ def test_effects_configs():
     assert load_figure(FIGURE_DIR / "effects.toml").input == str(knight_path())
 
 
+@pytest.mark.slow
 def test_effects_figure_quick(tmp_path):
     """``--only effects`` renders the group; the effect panels differ from the original
     where the effects are, on the trailing side, and nowhere else."""

@@ -51,6 +51,10 @@ import fuzz_inputs as fz
 
 from harness.cli import main
 
+# the whole module is slow (run in CI, deselected by a plain `pytest`)
+pytestmark = pytest.mark.slow
+
+
 TIMEOUT_S = int(os.environ.get("SMEAR_FUZZ_TIMEOUT", "60"))
 MEM_GB = float(os.environ.get("SMEAR_FUZZ_MEM_GB", "2"))
 REPORT = os.environ.get("SMEAR_FUZZ_REPORT")

@@ -214,6 +214,7 @@ def test_primitive_without_material_gets_gltf_default() -> None:
     assert (d.metallic, d.roughness, d.double_sided, d.alpha_mode) == (1.0, 1.0, False, "OPAQUE")
 
 
+@pytest.mark.slow
 @pytest.mark.assets
 def test_knight_vertex_base_colors(knight: Any) -> None:
     anim, materials = knight

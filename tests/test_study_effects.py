@@ -17,6 +17,9 @@ from harness.errors import InputError
 from harness.render.video import video_info
 from harness.workflows.stimuli import generate_stimuli, load_design, participant_orders
 
+# the whole module is slow (run in CI, deselected by a plain `pytest`)
+pytestmark = pytest.mark.slow
+
 REPO = Path(__file__).resolve().parents[1]
 DESIGN = REPO / "experiments" / "study_effects.toml"
 STYLES = ("none", "elongated", "multiples", "lines", "swept")
