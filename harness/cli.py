@@ -753,6 +753,11 @@ def figures(
 @click.option("--out", "out_dir", required=True, type=click.Path(), help="Study folder.")
 @_worker_options
 @click.option("--force", is_flag=True, help="Render every stimulus again.")
+@click.option(
+    "--experiment",
+    is_flag=True,
+    help="Also write the browser experiment (OUT/experiment/index.html?participant=N).",
+)
 @_look_options
 def stimuli_cmd(
     design_file: str,
@@ -761,6 +766,7 @@ def stimuli_cmd(
     scheduler: str | None,
     scheduler_timeout: float,
     force: bool,
+    experiment: bool,
     quality: str | None,
     no_denoise: bool,
 ) -> None:
@@ -784,6 +790,31 @@ def stimuli_cmd(
         labels = ", ".join(o.label for o in result.failed)
         click.echo(f"error: {len(result.failed)} stimulus job(s) failed: {labels}", err=True)
         sys.exit(1)
+    if experiment:
+        from harness.workflows.experiment import write_experiment
+
+        folder = write_experiment(out_dir)
+        click.echo(f"experiment in {folder}: open {(folder / 'index.html').as_uri()}?participant=1")
+
+
+@main.command("analyze")
+@click.argument("study_dir", metavar="STUDY_DIR", type=click.Path(file_okay=False))
+@click.argument(
+    "responses", metavar="RESPONSES...", nargs=-1, required=True, type=click.Path(dir_okay=False)
+)
+@click.option(
+    "--out", "out_dir", type=click.Path(), help="Analysis folder (default STUDY_DIR/analysis)."
+)
+def analyze_cmd(study_dir: str, responses: tuple[str, ...], out_dir: str | None) -> None:
+    """Join response CSVs with the unblinding key: tables, Bradley-Terry, a plot."""
+    from harness.workflows.analyze import analyze
+
+    r = analyze(study_dir, [Path(p) for p in responses], out=out_dir)
+    unfinished = f", unfinished: {', '.join(r['incomplete'])}" if r["incomplete"] else ""
+    click.echo(
+        f"{r['responses']} responses of {len(r['participants'])} participants "
+        f"({r['task']}{unfinished}); tables and analysis.png in {r['out_dir']}"
+    )
 
 
 @main.command()

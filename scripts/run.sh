@@ -41,12 +41,17 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --upgrade pip >/dev/null
 .venv/bin/python -m pip install -q -e '.[test]'
+# jsPsych for the browser experiment (smear stimuli --experiment), from the npm registry
+command -v npm >/dev/null 2>&1 || apt_install npm || true
+bash scripts/fetch_jspsych.sh || echo "note: could not vendor jsPsych (needs npm); the browser experiment and its tests are skipped" >&2
 
 case "$mode" in
   demo)
     exec .venv/bin/smear demo "$@"
     ;;
   test)
+    # headless Chromium drives the experiment page in the tests (skipped without it)
+    command -v chromium >/dev/null 2>&1 || apt_install chromium || echo "note: no chromium; the headless experiment tests are skipped" >&2
     .venv/bin/ruff check .
     .venv/bin/ruff format --check .
     .venv/bin/mypy

@@ -21,6 +21,9 @@ Conventions
   palette for the whole clip, built from all frames, with the default sierra2_4a error
   diffusion dither. GIF frame delays are whole centiseconds; ffmpeg spreads the rounding
   over frames so that the mean rate is ``fps`` (12 fps gives delays of 8, 8, 9, ... cs).
+* **Lossless** (:func:`write_lossless`): the 8-bit sRGB frames exactly, as RGB H.264
+  (libx264rgb, ``-qp 0``) in Matroska, for a later composition (:func:`read_frames` gives
+  them back bit for bit); not for viewers (few players decode RGB H.264).
 * **Determinism**: identical frames and options give byte-identical files. ffmpeg runs
   with ``-fflags +bitexact -flags:v +bitexact -map_metadata -1`` (no version strings or
   creation times in the container), bit-exact swscale conversion, one filter thread and a
@@ -40,7 +43,7 @@ import re
 import secrets
 import subprocess
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from fractions import Fraction
 from pathlib import Path
 from typing import IO, NamedTuple
@@ -52,7 +55,15 @@ from numpy.typing import ArrayLike, NDArray
 from harness.errors import InputError
 from harness.render.images import to_srgb8
 
-__all__ = ["X264_PRESETS", "VideoInfo", "video_info", "write_gif", "write_mp4"]
+__all__ = [
+    "X264_PRESETS",
+    "VideoInfo",
+    "read_frames",
+    "video_info",
+    "write_gif",
+    "write_lossless",
+    "write_mp4",
+]
 
 log = logging.getLogger(__name__)
 
@@ -344,6 +355,125 @@ def write_gif(
     return _encode(
         path, frames, rate=rate, background=background, out_args=out_args, even=False, kind="gif"
     )
+
+
+def write_lossless(
+    path: PathLike,
+    frames: Iterable[ArrayLike],
+    *,
+    fps: float | Fraction = 24,
+    background: Sequence[float] = (1.0, 1.0, 1.0),
+) -> int:
+    """Write frames losslessly: the 8-bit sRGB values :func:`write_mp4` would encode,
+    exactly, as RGB H.264 (libx264rgb, ``-qp 0``, ultrafast, one thread) in Matroska.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        Output file (``.mkv``); its folder must exist.
+    frames : iterable of (H,W,C) float arrays (linear, C in {1,3,4}) or (H,W,3) uint8 (sRGB)
+        All must share H and W (odd sizes are kept: no padding).
+    fps : float or Fraction
+        Frame rate, > 0.
+    background : (3,) floats
+        Linear RGB that RGBA frames are composited over (as in :func:`write_mp4`).
+
+    Returns
+    -------
+    int
+        Number of frames written.
+
+    Notes
+    -----
+    :func:`read_frames` decodes the file to the same ``(H,W,3)`` uint8 frames, bit for bit.
+    Identical frames give identical bytes (the bit-exact flags of the module notes).
+    """
+    rate = _frame_rate(fps)
+    out_args = [
+        "-c:v",
+        "libx264rgb",
+        "-qp",
+        "0",
+        "-preset",
+        "ultrafast",
+        "-threads",
+        "1",
+        "-pix_fmt",
+        "rgb24",
+        "-f",
+        "matroska",
+    ]
+    return _encode(
+        path, frames, rate=rate, background=background, out_args=out_args, even=False, kind="mkv"
+    )
+
+
+def read_frames(path: PathLike, *, width: int, height: int) -> Iterator[NDArray[np.uint8]]:
+    """Decode the frames of a video's first stream, one at a time, as 8-bit sRGB.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        A video ffmpeg can decode; a :func:`write_lossless` file gives its frames exactly
+        (other formats are converted to RGB by ffmpeg's default scaler).
+    width, height : int
+        The coded picture size (frames of another size are an error only where the bytes
+        do not divide into frames: check the count where it matters).
+
+    Yields
+    ------
+    (height, width, 3) uint8 array
+        Read-only (a view of ffmpeg's output).
+
+    Raises
+    ------
+    InputError
+        The file does not exist.
+    RuntimeError
+        ffmpeg failed, or the stream ended inside a frame.
+    """
+    name = os.fspath(path)
+    if not os.path.isfile(name):
+        raise InputError(name, "no such file")
+    if width < 1 or height < 1:
+        raise ValueError(f"width and height must be >= 1, got {width}x{height}")
+    cmd = [
+        ffmpeg_exe(),
+        "-hide_banner",
+        "-loglevel",
+        "error",
+        "-nostdin",
+        "-i",
+        name,
+        "-map",
+        "0:v:0",
+        "-fps_mode",
+        "passthrough",
+        "-f",
+        "rawvideo",
+        "-pix_fmt",
+        "rgb24",
+        "pipe:1",
+    ]
+    size = width * height * 3
+    with tempfile.TemporaryFile() as err:
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err)
+        assert proc.stdout is not None
+        try:
+            while buf := proc.stdout.read(size):
+                if len(buf) != size:
+                    raise RuntimeError(
+                        f"{name}: the stream ended inside a frame (is it {width}x{height}?)"
+                    )
+                yield np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 3)
+            rc = proc.wait()
+            if rc != 0:
+                raise RuntimeError(f"{name}: ffmpeg failed (exit {rc}): {_tail(err)}")
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            proc.stdout.close()
+            proc.wait()
 
 
 # --------------------------------------------------------------------------- probing

@@ -1,4 +1,4 @@
-"""``smear bench --commands``: whole commands, as a user runs them (new processes, start-up included).
+"""``smear bench --commands``: whole commands as a user runs them, in new processes.
 
 * ``smear --help`` and ``smear info builtin:capsule_bend``: start-up (issue 13: <= 0.3 s);
 * ``smear bake builtin:cylinder --out TMP`` (31k vertices, 100 frames, PLY files written):

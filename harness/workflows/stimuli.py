@@ -39,6 +39,8 @@ Example (``experiments/study_demo.toml``)::
     order = "latin"              # "latin" (Williams design) or "shuffle"
     # no_repeat = true           # no condition twice in a row (checked for "latin")
     # max_tries = 100            # shuffle only: rejection-sampling tries per block
+    # task = "rating"            # or "2afc" / "sequential": paired comparisons (below)
+    # question = "..."           # what the page asks; loop = true; rating = {min, max, labels}
 
     [styles.none]                # the style-file format (weights + ops), or file = "x.toml"
     ops = [{ op = "scale", length = 0.0 }]
@@ -156,6 +158,17 @@ the previous block's last is redrawn (rejection sampling, so blocks stay uniform
 valid ones) up to ``max_tries`` times; the one impossible case (one condition shown more
 than once) is an error when the design is read.
 
+Tasks: ratings and paired comparisons
+-------------------------------------
+``[presentation] task`` says what a trial shows: ``"rating"`` (the default: one stimulus,
+rated; everything above) or a paired comparison, ``"2afc"`` (two stimuli side by side,
+composed into one video or as two files) or ``"sequential"`` (one after the other). A pair
+task compares the levels of one factor (``compare``) with the other factors equal: every
+pair, or each level against a ``reference``, shown both ways round equally often, in a
+Latin square over the ordered pairs or shuffled, with catch trials. Its keys, orders,
+blinded pair ids and outputs are described in :mod:`harness.workflows.pairs`; the stimuli
+are rendered exactly as for a rating study.
+
 Outputs
 -------
 ::
@@ -164,14 +177,22 @@ Outputs
     OUT/manifest.csv                  one row per stimulus: id, files, every factor's level,
                                       the resolved parameters, sha256 of the MP4 and PNG
     OUT/orders/participant_<p>.csv    participant, trial, blind_id, repetition, video, poster
+                                      (pair tasks: participant, trial, id, kind, left, right,
+                                      repetition, expected)
+    OUT/trials.json                   every participant's trials for a browser experiment
+                                      (schema in :mod:`harness.workflows.pairs`)
     OUT/design.json                   the resolved design (defaults filled, conditions listed)
     OUT/manifest.json                 seeds, versions, design checksum, variants, timings
     OUT/jobs/<id>-<hash>/             one job per stimulus (the videos and its manifest.json)
     OUT/run.log, OUT/failed/          the batch runner's log and failures
+    OUT/pairs/, OUT/pairs.csv         pair tasks: composed side-by-side videos, the pairs' key
 
-Everything but the ``manifest.json`` files and ``run.log`` (which hold times and command
-lines) is byte-identical for the same design, seed and machine. Trials, repetitions and
-participants are numbered from 0.
+The unblinding key is ``manifest.csv`` (with ``pairs.csv`` for a pair task); ``design.json``
+and the jobs' ``manifest.json`` files name the conditions too. Every other file names
+stimuli and pairs by blinded id only. Everything but the ``manifest.json`` files and
+``run.log`` (which hold times and command lines) is byte-identical for the same design,
+seed and machine. Trials, repetitions and participants are numbered from 0 (in
+``trials.json`` from 1, as a page shows them).
 """
 
 from __future__ import annotations
@@ -211,6 +232,22 @@ from harness.validate import (
     source_frame_count,
 )
 from harness.workflows.batch import JobOutcome, job_done, run_payloads
+from harness.workflows.pairs import (
+    TASK_KEYS,
+    PairItem,
+    PairTrial,
+    TaskSpec,
+    check_pair_orders,
+    key_rows,
+    lossless_name,
+    order_rows,
+    pair_orders,
+    pair_payloads,
+    parse_task,
+    resolve_pairs,
+    trials_document,
+    used_catch_items,
+)
 
 log = logging.getLogger(__name__)
 
@@ -383,6 +420,14 @@ class StudyDesign:
     render_seed: int
     source: str
     resolved: Mapping[str, Any] = field(default_factory=dict)
+    #: What a trial shows and asks (:mod:`harness.workflows.pairs`); rating by default.
+    task: TaskSpec = field(default_factory=TaskSpec)
+    #: Pair tasks: the unordered pairs ``(a, b)`` of stimulus indices, the ``2P`` ordered
+    #: presentations (pair ``x`` as ``(a, b)``, then as ``(b, a)`` at ``x + P``) and the
+    #: catch items a catch trial may show.
+    pairs: tuple[tuple[int, int], ...] = ()
+    presentations: tuple[PairItem, ...] = ()
+    catch_items: tuple[PairItem, ...] = ()
 
 
 def _check(where: str, table: Any, allowed: set[str], what: str) -> Mapping[str, Any]:
@@ -431,16 +476,34 @@ def parse_design(data: Mapping[str, Any], *, source: str, base_dir: str = ".") -
     animations = _parse_animations(where, data.get("animations", {}), base_dir, video)
     cameras = _parse_cameras(where, data.get("cameras", {}), scene["camera"])
     factors = _parse_factors(where, data.get("factors", []), styles, animations, cameras)
-    presentation, levels_list = _parse_presentation(
-        where, data.get("presentation", {}), factors, repetitions
-    )
-    if presentation.no_repeat and presentation.order == "latin":
-        _check_latin_no_repeat(where, len(levels_list), participants, repetitions)
+    presentation, levels_list = _parse_presentation(where, data.get("presentation", {}), factors)
+    task = parse_task(where, data.get("presentation", {}), factors)
+    if presentation.no_repeat and not task.paired:  # pair tasks: check_pair_orders below
+        if len(levels_list) == 1 and repetitions > 1:
+            raise InputError(
+                where,
+                "[presentation] no_repeat is impossible: one condition shown "
+                f"{repetitions} times is always shown twice in a row",
+            )
+        if presentation.order == "latin":
+            _check_latin_no_repeat(where, len(levels_list), participants, repetitions)
     stages = seed_stages(seed)
     key = stages["blind"].generate_state(8, dtype=np.uint32).astype("<u4").tobytes()
     render_seed = int(stages["render"].generate_state(1, dtype=np.uint32)[0] & 0x7FFFFFFF)
     ids = [blind_id(key, cond) for cond in levels_list]
-    if len(set(ids)) != len(ids):  # pragma: no cover (a 40-bit collision)
+    pair_set, pair_ids = None, []
+    if task.paired:
+        pair_set = resolve_pairs(where, task, factors, levels_list, key)
+        check_pair_orders(
+            where,
+            len(pair_set.pairs),
+            order=presentation.order,
+            no_repeat=presentation.no_repeat,
+            participants=participants,
+            repetitions=repetitions,
+        )
+        pair_ids = [it.id for it in (*pair_set.presentations, *pair_set.catch_items)]
+    if len(set(ids + pair_ids)) != len(ids) + len(pair_ids):  # pragma: no cover (40 bits)
         raise InputError(where, "two conditions got the same blinded id; change the seed")
     factor_names = [f.name for f in factors]
     stimuli = []
@@ -465,6 +528,13 @@ def parse_design(data: Mapping[str, Any], *, source: str, base_dir: str = ".") -
         "render_seed": render_seed,
         "seed_stages": list(SEED_STAGES),
     }
+    if task.given:  # a design without task keys keeps the design.json of before
+        resolved["task"] = task.to_dict()
+    if pair_set is not None:
+        resolved["task"]["pairs"] = [
+            {"pair": q, "a": levels_list[a], "b": levels_list[b]}
+            for q, (a, b) in enumerate(pair_set.pairs)
+        ]
     return StudyDesign(
         name=name,
         seed=seed,
@@ -478,6 +548,10 @@ def parse_design(data: Mapping[str, Any], *, source: str, base_dir: str = ".") -
         render_seed=render_seed,
         source=source,
         resolved=resolved,
+        task=task,
+        pairs=() if pair_set is None else pair_set.pairs,
+        presentations=() if pair_set is None else pair_set.presentations,
+        catch_items=() if pair_set is None else pair_set.catch_items,
     )
 
 
@@ -780,9 +854,9 @@ def _check_level(where: str, what: str, fname: str, level: Any, tables: Mapping[
 
 
 def _parse_presentation(
-    where: str, table: Any, factors: Sequence[Factor], repetitions: int
+    where: str, table: Any, factors: Sequence[Factor]
 ) -> tuple[Presentation, list[dict[str, Any]]]:
-    t = _check(where, table, _PRESENTATION_KEYS, "[presentation]")
+    t = _check(where, table, _PRESENTATION_KEYS | TASK_KEYS, "[presentation]")
     w = Where(where, "[presentation] ")
     scheme = w.get_choice(t, "scheme", SCHEMES, "full")
     order = w.get_choice(t, "order", ORDERS, "latin")
@@ -830,12 +904,6 @@ def _parse_presentation(
             if cond in conditions:
                 raise InputError(where, f"{what} repeats an earlier condition")
             conditions.append(cond)
-    if no_repeat and len(conditions) == 1 and repetitions > 1:
-        raise InputError(
-            where,
-            "[presentation] no_repeat is impossible: one condition shown "
-            f"{repetitions} times is always shown twice in a row",
-        )
     return Presentation(scheme, order, no_repeat, max_tries), conditions
 
 
@@ -1014,10 +1082,16 @@ def shuffle_order(
     rng: np.random.Generator,
     no_repeat: bool = False,
     max_tries: int = 100,
+    groups: Sequence[int] | None = None,
 ) -> list[tuple[int, int]]:
     """One participant's ``(condition, repetition)`` per trial: each repetition block a
     random permutation of ``0..n-1``; with ``no_repeat`` a block starting with the previous
     block's last condition is redrawn (rejection, at most ``max_tries`` draws).
+
+    ``groups`` (one number per item) makes items of the same group count as a repeat
+    (the two presentations of a pair, :mod:`harness.workflows.pairs`): with ``no_repeat`` a
+    block is then also redrawn while two items of a group are adjacent inside it. Without
+    it, each item is its own group (the draws are the same).
 
     Raises
     ------
@@ -1025,14 +1099,16 @@ def shuffle_order(
         When no valid order exists (``n == 1`` shown more than once with ``no_repeat``) or
         none was drawn in ``max_tries`` tries.
     """
-    if no_repeat and n == 1 and repetitions > 1:
+    key = list(range(n)) if groups is None else [int(g) for g in groups]
+    if no_repeat and len(set(key)) == 1 and n * repetitions > 1:
         raise ValueError("no_repeat is impossible with one condition shown more than once")
     out: list[tuple[int, int]] = []
     prev: int | None = None
     for j in range(repetitions):
         for _ in range(max_tries):
             perm = [int(c) for c in rng.permutation(n)]
-            if not (no_repeat and prev is not None and perm[0] == prev):
+            seq = perm if prev is None else [prev, *perm]
+            if not (no_repeat and any(key[a] == key[b] for a, b in itertools.pairwise(seq))):
                 break
         else:
             raise ValueError(f"no_repeat: no valid block {j} in {max_tries} tries; raise max_tries")
@@ -1118,7 +1194,8 @@ def stimulus_payloads(
 
     The job id is ``<blind id>-<hash>``, the hash covering everything the job renders
     (so an edited design re-renders exactly the stimuli it changes); the label is the
-    blinded file stem, so logs do not reveal conditions either.
+    blinded file stem, so logs do not reveal conditions either. A side-by-side pair
+    design's jobs also keep their frames losslessly (``"lossless": true``).
     """
     video = design.video.to_dict()
     out = []
@@ -1151,6 +1228,8 @@ def stimulus_payloads(
             "scene": scene,
             "video": video,
         }
+        if design.task.layout == "side_by_side":  # the frames, kept for the compositions
+            payload["lossless"] = True
         identity = json.loads(json.dumps(payload))
         identity["style"].pop("base_dir")
         identity["animation"]["path"] = _source_digest(s.animation_path)
@@ -1174,7 +1253,7 @@ def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> Non
     from harness.io.load import load_animation, parse_frame_range, source_checksum
     from harness.render.images import write_png
     from harness.render.scene import camera_path, parse_scene
-    from harness.render.video import write_mp4
+    from harness.render.video import write_lossless, write_mp4
 
     out = Path(folder)
     label = job["label"]
@@ -1217,6 +1296,10 @@ def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> Non
         out / mp4, images, fps=float(video["fps"]), crf=float(video["crf"]), preset=video["preset"]
     )
     write_png(out / png, images[n_out // 2], background=(1.0, 1.0, 1.0))
+    outputs = [mp4, png]
+    if job.get("lossless"):
+        outputs.append(lossless_name(job["blind_id"]))
+        write_lossless(out / outputs[-1], images, fps=float(video["fps"]))
     timings["encode"] = time.perf_counter() - t
     manifest = base_manifest("stimulus")
     manifest.update(
@@ -1235,7 +1318,7 @@ def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> Non
             "poster_frame": n_out // 2,
             **extra,
             "timings_s": timings,
-            "outputs": {mp4: _sha256(out / mp4), png: _sha256(out / png)},
+            "outputs": {name: _sha256(out / name) for name in outputs},
         }
     )
     write_json(out / "manifest.json", manifest)
@@ -1409,30 +1492,58 @@ def _quiet(name: str) -> Iterator[None]:
 
 @dataclass
 class StimuliResult:
-    """What :func:`generate_stimuli` made."""
+    """What :func:`generate_stimuli` made.
+
+    ``orders`` are the rating trials (over the stimuli: for a pair task, the order a rating
+    study of its stimuli would have); ``pair_trials`` the trials of a pair task, and
+    ``pair_outcomes`` its composition jobs (side by side).
+    """
 
     out_dir: Path
     design: StudyDesign
     outcomes: list[JobOutcome]
     orders: list[list[Trial]]
     seconds: float
+    pair_trials: list[list[PairTrial]] = field(default_factory=list)
+    pair_outcomes: list[JobOutcome] = field(default_factory=list)
 
     @property
     def failed(self) -> list[JobOutcome]:
-        return [o for o in self.outcomes if o.status == "failed"]
+        return [o for o in (*self.outcomes, *self.pair_outcomes) if o.status == "failed"]
 
     def summary(self) -> str:
         """A few lines for the command line."""
+        d = self.design
         done = sum(o.status == "done" for o in self.outcomes)
         skipped = sum(o.status == "skipped" for o in self.outcomes)
-        lines = [
-            f"study {self.design.name}: {len(self.design.stimuli)} stimuli "
-            f"({done} rendered, {skipped} already done, {len(self.failed)} failed), "
-            f"{self.design.participants} participants x "
-            f"{len(self.design.stimuli) * self.design.repetitions} trials, "
-            f"{self.seconds:.1f} s",
-            f"stimuli in {self.out_dir / 'stimuli'}, key in {self.out_dir / 'manifest.csv'}",
-        ]
+        failed = sum(o.status == "failed" for o in self.outcomes)
+        head = (
+            f"study {d.name}: {len(d.stimuli)} stimuli "
+            f"({done} rendered, {skipped} already done, {failed} failed), "
+        )
+        if d.task.paired:
+            n_trials = len(self.pair_trials[0]) if self.pair_trials else 0
+            lines = [
+                head + f"{d.task.task}: {len(d.pairs)} pairs shown both ways, "
+                f"{d.participants} participants x {n_trials} trials "
+                f"({d.task.catch} catch per repetition), {self.seconds:.1f} s"
+            ]
+            if self.pair_outcomes:
+                made = sum(o.status == "done" for o in self.pair_outcomes)
+                kept = sum(o.status == "skipped" for o in self.pair_outcomes)
+                lines.append(
+                    f"{len(self.pair_outcomes)} side-by-side videos ({made} composed, "
+                    f"{kept} already done) in {self.out_dir / 'pairs'}"
+                )
+            key = f"{self.out_dir / 'manifest.csv'} and {self.out_dir / 'pairs.csv'}"
+        else:
+            lines = [
+                head + f"{d.participants} participants x {len(d.stimuli) * d.repetitions} "
+                f"trials, {self.seconds:.1f} s"
+            ]
+            key = str(self.out_dir / "manifest.csv")
+        lines.append(f"stimuli in {self.out_dir / 'stimuli'}, key in {key}")
+        lines.append(f"trial list in {self.out_dir / 'trials.json'}")
         lines += [f"FAILED {o.label} ({o.job_id}): {o.error}" for o in self.failed]
         return "\n".join(lines)
 
@@ -1452,7 +1563,8 @@ def generate_stimuli(
     """Render every stimulus of a design (resumable) and write the study folder.
 
     ``quality`` and ``denoise`` override the design's sampling and denoising (see
-    :func:`stimulus_payloads`).
+    :func:`stimulus_payloads`). A side-by-side pair design then composes its pair videos
+    (resumable jobs too, :mod:`harness.workflows.pairs`).
 
     Parameters
     ----------
@@ -1486,6 +1598,7 @@ def generate_stimuli(
     t0 = time.perf_counter()
     design = load_design(design_path)
     orders = participant_orders(design)  # before rendering: bad orders fail fast
+    pair_trials = pair_orders(design) if design.task.paired else []
     out = check_output_dir(out_dir)
     with output_lock(out, command="stimuli"):
         cleanup_leftovers(out)
@@ -1494,6 +1607,7 @@ def generate_stimuli(
             design_path,
             design,
             orders,
+            pair_trials,
             out,
             t0=t0,
             workers=workers,
@@ -1510,6 +1624,7 @@ def _generate_locked(
     design_path: str | os.PathLike[str],
     design: StudyDesign,
     orders: list[list[Trial]],
+    pair_trials: list[list[PairTrial]],
     out: Path,
     *,
     t0: float,
@@ -1524,26 +1639,40 @@ def _generate_locked(
     """The work of :func:`generate_stimuli`, holding the lock of ``out``."""
     payloads = stimulus_payloads(design, quality=quality, denoise=denoise)
     t_jobs = time.perf_counter()
+    run = {
+        "workers": workers,
+        "scheduler": scheduler,
+        "scheduler_timeout": scheduler_timeout,
+        "force": force,
+        "progress": progress,
+        "name": design.name,
+    }
     # jobs run (and are logged) in blinded-id order, not in the design's condition order,
     # which would tell the conditions of the ids in run.log apart
-    outcomes = run_payloads(
-        sorted(payloads, key=lambda q: q["blind_id"]),
-        out,
-        workers=workers,
-        scheduler=scheduler,
-        scheduler_timeout=scheduler_timeout,
-        force=force,
-        progress=progress,
-        name=design.name,
-    )
+    outcomes = run_payloads(sorted(payloads, key=lambda q: q["blind_id"]), out, **run)
     jobs_s = time.perf_counter() - t_jobs
     rows, variants = _collect(design, payloads, out)
     _write_text(out / "manifest.csv", _csv_text(rows))
-    _write_orders(out / "orders", orders, design)
+    pair_outcomes: list[JobOutcome] = []
+    if design.task.paired:
+        t_pairs = time.perf_counter()
+        pair_outcomes = _make_pairs(design, payloads, pair_trials, out, run)
+        pairs_s = time.perf_counter() - t_pairs
+        _write_pair_orders(out / "orders", pair_trials, design)
+    else:
+        _write_orders(out / "orders", orders, design)
+        shutil.rmtree(out / "pairs", ignore_errors=True)  # of an earlier pair design
+        (out / "pairs.csv").unlink(missing_ok=True)
     _write_text(out / "design.json", dumps_json(design.resolved, indent=2) + "\n")
+    document = trials_document(design, rating_orders=orders, pair_trials=pair_trials)
+    _write_text(out / "trials.json", dumps_json(document, indent=1) + "\n")
     manifest = base_manifest("stimuli")
     stages = seed_stages(design.seed)
     design_file = Path(design_path)
+    timings = {"jobs": jobs_s} | ({"pairs": pairs_s} if design.task.paired else {})
+    outputs = ["stimuli/", "manifest.csv", "orders/", "design.json", "trials.json"]
+    if design.task.paired:
+        outputs += ["pairs.csv"] + (["pairs/"] if pair_outcomes else [])
     manifest.update(
         {
             "design": {
@@ -1563,16 +1692,24 @@ def _generate_locked(
                 "id_hex_digits": BLIND_ID_LENGTH,
             },
             "order": dataclasses.asdict(design.presentation),
+            # no level names here: this file is not part of the unblinding key
+            "task": {
+                "task": design.task.task,
+                "layout": design.task.layout,
+                "pairs": len(design.pairs),
+                "catch": design.task.catch,
+                "catch_kind": design.task.catch_kind if design.task.catch else None,
+            },
             "stimuli": len(design.stimuli),
             "participants": design.participants,
             "repetitions": design.repetitions,
             "variants": sorted(variants),
             "jobs": [
                 {"job_id": o.job_id, "status": o.status, "seconds": o.seconds, "error": o.error}
-                for o in outcomes
+                for o in (*outcomes, *pair_outcomes)
             ],
-            "timings_s": {"jobs": jobs_s, "total": time.perf_counter() - t0},
-            "outputs": ["stimuli/", "manifest.csv", "orders/", "design.json"],
+            "timings_s": timings | {"total": time.perf_counter() - t0},
+            "outputs": outputs,
         }
     )
     write_json(out / "manifest.json", manifest)
@@ -1582,9 +1719,77 @@ def _generate_locked(
         outcomes=outcomes,
         orders=orders,
         seconds=time.perf_counter() - t0,
+        pair_trials=pair_trials,
+        pair_outcomes=pair_outcomes,
     )
     log.debug("%s", result.summary())
     return result
+
+
+def _make_pairs(
+    design: StudyDesign,
+    payloads: list[dict[str, Any]],
+    pair_trials: list[list[PairTrial]],
+    out: Path,
+    run: Mapping[str, Any],
+) -> list[JobOutcome]:
+    """Compose the side-by-side videos (jobs), link them into ``pairs/``, write
+    ``pairs.csv``; returns the composition outcomes (none for separate files)."""
+    items = [*design.presentations, *used_catch_items(pair_trials)]
+    stim_jobs = {p["blind_id"]: p["job_id"] for p in payloads}
+    done = {p["blind_id"] for p in payloads if job_done(out, p["job_id"])}
+    files: dict[str, dict[str, Any]] = {}
+    outcomes: list[JobOutcome] = []
+    pair_dir = out / "pairs"
+    if design.task.layout != "side_by_side":
+        shutil.rmtree(pair_dir, ignore_errors=True)
+        for it in items:
+            ok = {design.stimuli[it.left].blind_id, design.stimuli[it.right].blind_id} <= done
+            files[it.id] = {
+                "video": "",
+                "poster": "",
+                "mp4_sha256": "",
+                "png_sha256": "",
+                "job_id": "",
+                "status": "done" if ok else "failed",
+            }
+        _write_text(out / "pairs.csv", _csv_text(key_rows(design, items, files)))
+        return outcomes
+    jobs = pair_payloads(design, stim_jobs, items)
+    ready: list[dict[str, Any]] = []
+    blocked: list[dict[str, Any]] = []
+    for job in jobs:
+        ids = {job["left"]["blind_id"], job["right"]["blind_id"]}
+        (ready if ids <= done else blocked).append(job)
+    outcomes = run_payloads(sorted(ready, key=lambda q: q["pair_id"]), out, **run)
+    outcomes += [
+        JobOutcome(j["job_id"], j["label"], "failed", 0.0, "a stimulus of the pair failed")
+        for j in blocked
+    ]
+    pair_dir.mkdir(exist_ok=True)
+    wanted = {n for it in items for n in (it.video, it.poster)}
+    for f in pair_dir.glob("pair_*"):  # stale pairs of an earlier design
+        if f.name not in wanted:
+            f.unlink()
+    for it, job in zip(items, jobs, strict=True):
+        ok = job_done(out, job["job_id"])
+        sums = {}
+        for name in (it.video, it.poster):
+            dest = pair_dir / name
+            dest.unlink(missing_ok=True)
+            if ok:
+                _link_or_copy(out / "jobs" / job["job_id"] / name, dest)
+                sums[name] = _sha256(dest)
+        files[it.id] = {
+            "video": it.video,
+            "poster": it.poster,
+            "mp4_sha256": sums.get(it.video, ""),
+            "png_sha256": sums.get(it.poster, ""),
+            "job_id": job["job_id"],
+            "status": "done" if ok else "failed",
+        }
+    _write_text(out / "pairs.csv", _csv_text(key_rows(design, items, files)))
+    return outcomes
 
 
 def _collect(
@@ -1664,6 +1869,16 @@ def _write_orders(folder: Path, orders: list[list[Trial]], design: StudyDesign) 
             }
             for t in trials
         ]
+        _write_text(folder / f"participant_{p:0{width}d}.csv", _csv_text(rows))
+
+
+def _write_pair_orders(folder: Path, trials: list[list[PairTrial]], design: StudyDesign) -> None:
+    folder.mkdir(exist_ok=True)
+    for f in folder.glob("participant_*.csv"):
+        f.unlink()
+    width = max(3, len(str(design.participants - 1)))
+    for p, ptrials in enumerate(trials):
+        rows = order_rows(design, ptrials)
         _write_text(folder / f"participant_{p:0{width}d}.csv", _csv_text(rows))
 
 
