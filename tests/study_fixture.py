@@ -186,23 +186,9 @@ def write_responses(
 ) -> Path:
     """A responses CSV as the page saves it (every value quoted, CRLF). ``choose(trial)``
     gives the response ("left"/"right", "first"/"second" or a rating)."""
-    cols = [
-        "participant",
-        "design",
-        "task",
-        "trial",
-        "id",
-        "kind",
-        "layout",
-        "left",
-        "right",
-        "response",
-        "chosen",
-        "key",
-        "rt_ms",
-        "onset_ms",
-        "expected",
-    ]
+    from harness.workflows.experiment import RESPONSE_COLUMNS
+
+    cols = list(RESPONSE_COLUMNS)
     rows = []
     for t in data["participants"][pid]:
         resp = choose(t)

@@ -6,29 +6,14 @@
  * (index.html?participant=N); a missing or unknown one gets a message listing the valid
  * ones. The session: load the participant's videos, instructions, the trials (a fixation
  * cross between them), then the responses are saved as responses_participant_<N>.csv
- * (a browser download; blinded ids only) with the columns of COLUMNS.
+ * (a browser download; blinded ids only) with the columns of study.columns.
  */
 /* global initJsPsych, jsPsychHtmlKeyboardResponse, jsPsychSmearPreload, jsPsychSmearVideo */
 (function () {
   "use strict";
 
-  const COLUMNS = [
-    "participant",
-    "design",
-    "task",
-    "trial",
-    "id",
-    "kind",
-    "layout",
-    "left",
-    "right",
-    "response",
-    "chosen",
-    "key",
-    "rt_ms",
-    "onset_ms",
-    "expected",
-  ];
+  // the CSV's columns come with the study (RESPONSE_COLUMNS in harness/workflows/experiment.py)
+  const COLUMNS = (window.SMEAR_STUDY || {}).columns || [];
 
   function message(title, lines, links) {
     const box = document.createElement("div");

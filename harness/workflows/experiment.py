@@ -222,6 +222,7 @@ def _page_data(trials: TrialList, prefix: str, *, iti_ms: int, gap_ms: int) -> d
         "rating": dict(trials.rating) if trials.rating else None,
         "participants": participants,
         "config": {"iti_ms": iti_ms, "gap_ms": gap_ms},
+        "columns": list(RESPONSE_COLUMNS),  # the page saves these, in this order
     }
 
 
