@@ -903,6 +903,8 @@ def pair_payloads(
     The job id is ``<pair id>-<hash>``, the hash covering the two stimulus jobs (whose ids
     cover everything they render), the gap and the encoding.
     """
+    from harness.workflows.stimuli import job_entry
+
     t, v = design.task, design.video
     out = []
     for it in items:
@@ -923,17 +925,7 @@ def pair_payloads(
             },
             "composer": COMPOSER_VERSION,
         }
-        digest = hashlib.sha256(
-            json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()
-        ).hexdigest()
-        out.append(
-            {
-                "job_id": f"{it.id}-{digest[:8]}",
-                "label": f"pair_{it.id}",
-                "runner": PAIR_RUNNER,
-                **payload,
-            }
-        )
+        out.append(job_entry(it.id, f"pair_{it.id}", PAIR_RUNNER, payload, payload))
     return out
 
 

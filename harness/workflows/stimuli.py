@@ -1233,18 +1233,19 @@ def stimulus_payloads(
         identity = json.loads(json.dumps(payload))
         identity["style"].pop("base_dir")
         identity["animation"]["path"] = _source_digest(s.animation_path)
-        digest = hashlib.sha256(
-            json.dumps(identity, sort_keys=True, separators=(",", ":")).encode()
-        ).hexdigest()
-        out.append(
-            {
-                "job_id": f"{s.blind_id}-{digest[:8]}",
-                "label": f"stim_{s.blind_id}",
-                "runner": RUNNER,
-                **payload,
-            }
-        )
+        out.append(job_entry(s.blind_id, f"stim_{s.blind_id}", RUNNER, payload, identity))
     return out
+
+
+def job_entry(
+    blind_id: str, label: str, runner: str, payload: dict[str, Any], identity: Any
+) -> dict[str, Any]:
+    """A batch job for ``payload``: id ``<blind id>-<hash of identity>`` (what the job
+    computes, so a changed design redoes exactly the jobs it changes), label and runner."""
+    digest = hashlib.sha256(
+        json.dumps(identity, sort_keys=True, separators=(",", ":")).encode()
+    ).hexdigest()
+    return {"job_id": f"{blind_id}-{digest[:8]}", "label": label, "runner": runner, **payload}
 
 
 def run_stimulus_job(job: dict[str, Any], folder: str | os.PathLike[str]) -> None:
