@@ -2528,7 +2528,12 @@ RUN_SCHEMA: dict[str, Any] = {
         "name": Key("str"),
     },
     "baselines": {"naive": BOOL, "ablations": BOOL},
-    "swept": {"frames": Key("ilist", 0, 3), "grid_res": _k_int(1), "steps": _k_int(1)},
+    "swept": {
+        "frames": Key("ilist", 0, 3),
+        "grid_res": _k_int(1),
+        "steps": _k_int(1),
+        "method": Key("enum", choices=("sdf", "igl")),
+    },
     "metrics": {"intersections": BOOL, "every": _k_int(1), "enabled": BOOL},
     "render": {
         "frames": Key("ilist", 0, 3),
@@ -3204,6 +3209,7 @@ RUN_FIXED: list[tuple[str, Callable[[dict[str, Any]], None], str]] = [
     ("swept grid_res = 0", _set_swept("grid_res", 0), REJECT),
     ("swept grid_res = 1000000", _set_swept("grid_res", 1_000_000), ANY),
     ("swept frames = [999]", _set_swept("frames", [999]), REJECT),
+    ("swept method = 'fast'", _set_swept("method", "fast"), REJECT),
     (
         "inputs frames past the end",
         lambda d: d["inputs"][0].__setitem__("frames", "100:120"),

@@ -75,6 +75,25 @@ def test_baselines_add_styles_and_swept_jobs(tmp_path):
         "no_collinearity",
         "swept",
     ]
+    assert per_input[-1].swept["method"] == "sdf"  # the default, resolved into the job
+
+
+def test_swept_method_is_validated_and_changes_the_job_id(tmp_path):
+    from harness.baselines.swept import METHODS
+    from harness.workflows.runconfig import SWEPT_METHODS
+
+    assert SWEPT_METHODS == METHODS
+    base = SMALL + "[baselines]\nswept = { frames = [3], grid_res = 24%s }\n"
+    ids = {}
+    for method in ("", ", method = 'sdf'", ", method = 'igl'"):
+        cfg = load_run_config(_config(tmp_path, base % method, f"m{len(ids)}.toml"))
+        swept = [j for j in cfg.jobs if j.kind == "swept"]
+        ids[method] = [j.job_id for j in swept]
+        assert {j.swept["method"] for j in swept} == {"igl" if "igl" in method else "sdf"}
+    assert ids[""] == ids[", method = 'sdf'"] != ids[", method = 'igl'"]
+    p = _config(tmp_path, base % ", method = 'fast'", "bad.toml")
+    with pytest.raises(InputError, match=r'swept\.method must be one of "sdf", "igl", got "fast"'):
+        load_run_config(p)
 
 
 @pytest.mark.parametrize(

@@ -255,7 +255,7 @@ def test_every_condition_renders_and_effects_differ_from_none(tiny_run):
     assert jobs["multiples"]["effects"]["elongate"] is False
     assert sum(jobs["lines"]["effects"]["lines_per_frame"]) > 0
     sw = jobs["swept"]["swept"]
-    assert sw["window"] == 2 and sw["grid_res"] == 16 and sw["method"] == ["deforming"]
+    assert sw["window"] == 2 and sw["grid_res"] == 16 and sw["method"] == ["sdf"]
     assert len(sw["seconds_per_frame"]) == 4 and "swept" in jobs["swept"]["timings_s"]
     assert "effects" not in jobs["none"] and "swept" not in jobs["none"]
 

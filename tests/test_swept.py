@@ -9,17 +9,20 @@ faces); the tolerance below doubles that.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import igl
 import numpy as np
 import pytest
 
+import harness.baselines.swept as swept_module
 from harness.baselines.swept import (
+    METHODS,
+    MIN_RUN,
     SweptResult,
     default_steps,
     grid_cell,
+    resolve_method,
     rigid_transform,
     rigidity_residual,
     subframe_poses,
@@ -197,14 +200,20 @@ def test_translating_cube_sweeps_the_analytic_box(cube, method, grid_res):
 # --------------------------------------------------------------------------- rigid vs deforming
 
 
-def test_spinning_bar_is_rigid_and_both_paths_agree(spinning_bar):
+def test_spinning_bar_is_rigid_and_both_methods_agree(spinning_bar):
     f = FRAME
-    res = swept_baseline(spinning_bar, f, grid_res=32)
+    res = swept_baseline(spinning_bar, f, grid_res=32, method="igl")
     assert isinstance(res, SweptResult)
-    assert res.method == "rigid" and res.grid_res == 32 and res.seconds > 0
+    assert res.method == "igl" and res.grid_res == 32 and res.seconds > 0
     h = grid_cell(spinning_bar.X, f, grid_res=32)
     assert res.steps == default_steps(spinning_bar.X, f, cell=h)
+    sdf = swept_baseline(spinning_bar, f, grid_res=32)  # the default
+    assert sdf.method == "sdf" and sdf.steps == res.steps
     V2, F2 = swept_volume_deforming(spinning_bar.X, spinning_bar.F, f, grid_res=32)
+    np.testing.assert_array_equal(sdf.V, V2)
+    # the former switch still works
+    assert swept_baseline(spinning_bar, f, grid_res=16, rigid=True).method == "igl"
+    assert swept_baseline(spinning_bar, f, grid_res=16, rigid=False).method == "sdf"
     assert _is_closed(res.F) and _is_closed(F2)
     # both contain every keyframe of the window, to within a cell
     for k in (f - 1, f, f + 1):
@@ -235,7 +244,7 @@ def test_skinned_capsule_is_deforming_closed_and_contains_the_frame():
     anim = capsule_bend_translate(n_frames=12, resolution=12)
     f = 5
     res = swept_baseline(anim, f, grid_res=40)
-    assert res.method == "deforming"
+    assert res.method == "sdf"
     assert _is_closed(res.F)
     assert _volume(res.V, res.F) > 0
     h = grid_cell(anim.X, f, grid_res=40)
@@ -262,7 +271,7 @@ def test_open_overlapping_components_in_parts():
         X.append(np.concatenate([Vo + shift, Vc + shift, Vb @ _rotation_z(0.2 * t).T]))
     anim = _anim(np.stack(X), F, parts)
     res = swept_baseline(anim, FRAME, grid_res=40)
-    assert res.method == "deforming"
+    assert res.method == "sdf"
     assert _is_closed(res.F)
     h = grid_cell(anim.X, FRAME, grid_res=40)
     S = igl.signed_distance(anim.X[FRAME], res.V, res.F, sign_type=_FWN)[0]
@@ -289,22 +298,161 @@ def test_cavities_are_filled_unless_asked_not_to(cube):
     assert _is_closed(filled[1]) and _is_closed(kept[1])
 
 
+# --------------------------------------------------------------------------- sdf vs igl
+#
+# On rigid motion "igl" sweeps the rigid (Kabsch) fits of the Catmull-Rom poses and "sdf"
+# the poses themselves (affine images of the frame's pose); both are marching-cubes surfaces
+# on grids of about the same cell but different origins. So their symmetric Hausdorff
+# distance is bounded by a cell (two surfaces each within about half a cell of the sweep;
+# measured 0.50-0.72 cells) plus how far the fits leave the poses.
+
+
+def _fit_deviation(X: np.ndarray, frame: int, cell: float) -> float:
+    """Largest distance between the sub-frame poses and their rigid fits (scene units)."""
+    s = default_steps(X, frame, cell=cell)
+    _, P = subframe_poses(X, frame, steps=s)
+    M = np.stack(subframe_rigid_transforms(X, frame, steps=s))
+    fitted = np.einsum("kij,nj->kni", M[:, :3, :3], X[frame]) + M[:, None, :3, 3]
+    return float(np.linalg.norm(fitted - P, axis=2).max())
+
+
+def _tumbling_bar() -> AnimatedMesh:
+    """A 1.2 x 0.4 x 0.3 bar turning about a tilted axis while it moves along x (rigid)."""
+    V, F = _box(np.array([-0.6, -0.2, -0.15]), np.array([0.6, 0.2, 0.15]))
+    axis = np.array([0.2, 0.3, 1.0]) / np.linalg.norm([0.2, 0.3, 1.0])
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    X = []
+    for t in range(5):
+        R = np.eye(3) + np.sin(0.35 * t) * K + (1 - np.cos(0.35 * t)) * K @ K
+        X.append(V @ R.T + np.array([0.1 * t, 0.0, 0.0]))
+    return _anim(np.stack(X), F)
+
+
+def _assert_sdf_near_igl(anim: AnimatedMesh, frame: int, grid_res: int) -> float:
+    sdf = swept_baseline(anim, frame, grid_res=grid_res)
+    ref = swept_baseline(anim, frame, grid_res=grid_res, method="igl")
+    assert (sdf.method, ref.method) == ("sdf", "igl") and sdf.steps == ref.steps
+    assert _is_closed(sdf.F) and _is_closed(ref.F)
+    h = grid_cell(anim.X, frame, grid_res=grid_res)
+    d = igl.hausdorff(sdf.V, sdf.F, ref.V, ref.F)
+    fit = _fit_deviation(anim.X, frame, h)
+    print(f"Hausdorff sdf-igl {d / h:.3f} cells (rigid fits within {fit / h:.3f} cells)")
+    assert d <= h + fit
+    return d / h
+
+
+@pytest.mark.parametrize("case", ["tumbling bar", "thrown, coarse"])
+def test_sdf_within_a_cell_of_igl_on_rigid_motion(case):
+    if case == "tumbling bar":
+        _assert_sdf_near_igl(_tumbling_bar(), FRAME, 48)
+    else:
+        _assert_sdf_near_igl(thrown_object(n_frames=12, resolution=24), 6, 40)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("frame", [6, 12])
+def test_sdf_within_a_cell_of_igl_on_the_thrown_object(frame):
+    from harness.io.load import load_animation
+
+    anim = load_animation("builtin:thrown")
+    assert rigidity_residual(anim.X) < 1e-6
+    assert _assert_sdf_near_igl(anim, frame, 48) <= 1.0  # (the fits: 0.013 cells here)
+
+
+# --------------------------------------------------------------------------- the sdf path
+
+
+def test_sdf_field_does_not_depend_on_threads_or_batching(monkeypatch):
+    """The lookups skip only what cannot lower the field, so neither the order of the
+    poses, nor how many are looked up together, nor threads change a single value."""
+    capsule = capsule_bend_translate(n_frames=12, resolution=12)
+    Vb, Fb = _box(np.array([0.8, -0.1, -0.1]), np.array([1.6, 0.1, 0.1]))
+    X = np.concatenate(
+        [capsule.X, np.stack([Vb @ _rotation_z(0.3 * t).T for t in range(12)])], axis=1
+    )
+    F = np.concatenate([capsule.F, Fb + capsule.X.shape[1]])
+    parts = np.repeat([0, 1], [capsule.X.shape[1], 8])
+    default = swept_volume_deforming(X, F, 5, grid_res=40, parts=parts)
+    monkeypatch.setattr(swept_module, "_workers", lambda: 1)
+    monkeypatch.setattr(swept_module, "_GROUP", 1)
+    serial = swept_volume_deforming(X, F, 5, grid_res=40, parts=parts)
+    np.testing.assert_array_equal(default[0], serial[0])
+    np.testing.assert_array_equal(default[1], serial[1])
+
+
+def test_affine_runs_split_a_bending_capsule_and_keep_a_rigid_bar_whole(spinning_bar):
+    h = grid_cell(spinning_bar.X, FRAME, grid_res=32)
+    s = default_steps(spinning_bar.X, FRAME, cell=h)
+    times, P = subframe_poses(spinning_bar.X, FRAME, steps=s)
+    kf = int(np.flatnonzero(times == FRAME)[0])
+    (run,) = swept_module._affine_runs(P, kf, bound=1.5 * h, tol=0.25 * h)
+    assert run.key == kf and run.poses.tolist() == list(range(P.shape[0]))
+    capsule = capsule_bend_translate(n_frames=12, resolution=12)
+    h = grid_cell(capsule.X, 5, grid_res=64)
+    s = default_steps(capsule.X, 5, cell=h)
+    times, P = subframe_poses(capsule.X, 5, steps=s)
+    kf = int(np.flatnonzero(times == 5)[0])
+    runs = swept_module._affine_runs(P, kf, bound=1.5 * h, tol=0.25 * h)
+    assert len(runs) >= 2  # (here the run keyed at the frame is too short: evaluated)
+    covered = np.concatenate([r.poses for r in runs])
+    assert np.unique(covered).size == covered.size  # disjoint
+    for r in runs:
+        assert r.poses.size >= MIN_RUN and r.key in r.poses
+        assert np.array_equal(r.poses, np.arange(r.poses[0], r.poses[-1] + 1))
+        fitted = np.einsum("kij,nj->kni", r.M, P[r.key]) + r.c[:, None, :]
+        assert np.linalg.norm(fitted - P[r.poses], axis=2).max() <= 0.25 * h
+
+
+def test_runs_stay_near_evaluating_every_pose():
+    """A bending capsule: runs of poses through one pose's grid against every pose
+    evaluated (``affine_tol=0``): within the tolerance plus the interpolation error."""
+    capsule = capsule_bend_translate(n_frames=12, resolution=24)
+    runs = swept_volume_deforming(capsule.X, capsule.F, 5, grid_res=40)
+    every = swept_volume_deforming(capsule.X, capsule.F, 5, grid_res=40, affine_tol=0.0)
+    h = grid_cell(capsule.X, 5, grid_res=40)
+    assert _is_closed(runs[1]) and _is_closed(every[1])
+    assert igl.hausdorff(*runs, *every) <= 0.75 * h
+
+
+def test_methods_and_their_former_switch():
+    assert METHODS == ("sdf", "igl")
+    assert resolve_method() == "sdf"
+    assert resolve_method(rigid=True) == "igl" and resolve_method(rigid=False) == "sdf"
+    assert resolve_method("igl", rigid=True) == "igl"
+    with pytest.raises(ValueError, match="contradicts"):
+        resolve_method("igl", rigid=False)
+
+
+def test_bench_report_shows_the_median_and_the_method():
+    from harness.workflows.bench import format_baseline_report
+
+    row = {
+        "measure": "swept volume 128^3 (sdf, 36 steps)",
+        "mesh": "thrown frame 6",
+        "seconds": 1.234,
+        "median_s": 1.301,
+        "runs": 3,
+        "method": "sdf",
+        "count": 111592,
+        "target_s": 2.0,
+    }
+    text = format_baseline_report([row])
+    assert "1.234 s (median 1.301 s of 3)" in text and "(sdf, 36 steps)" in text
+
+
 # --------------------------------------------------------------------------- the Knight
 
 
 @pytest.mark.slow
 @pytest.mark.assets
 @pytest.mark.skipif(not KNIGHT.exists(), reason="needs ../shared/assets/KayKit_Knight")
-def test_knight_frame_at_128_within_time_budget():
+def test_knight_frame_at_128_is_a_closed_surface_around_the_frame():
+    # (its time is a `smear bench --baselines` figure, not asserted here)
     from harness.io.load import load_animation
 
     anim = load_animation(KNIGHT, clip="2H_Melee_Attack_Spin")
-    t0 = time.perf_counter()
     res = swept_baseline(anim, 30, grid_res=128)
-    seconds = time.perf_counter() - t0
-    print(f"Knight frame 30 swept volume at 128^3: {seconds:.2f}s, {res.F.shape[0]} triangles")
-    assert res.method == "deforming"
-    assert seconds <= 10.0  # target 5 s on 2 cores, 2x margin
+    assert res.method == "sdf"
     assert _is_closed(res.F)
     h = grid_cell(anim.X, 30, grid_res=128)
     S = igl.signed_distance(anim.X[30], res.V, res.F, sign_type=_FWN)[0]
@@ -314,6 +462,13 @@ def test_knight_frame_at_128_within_time_budget():
 def test_bad_inputs_are_rejected(cube):
     with pytest.raises(ValueError, match="frame 5 outside"):
         swept_baseline(cube, 5, grid_res=16)
+    with pytest.raises(ValueError, match="method must be one of"):
+        swept_baseline(cube, FRAME, grid_res=16, method="fast")
+    with pytest.raises(ValueError, match="contradicts"):
+        swept_baseline(cube, FRAME, grid_res=16, method="sdf", rigid=True)
+    capsule = capsule_bend_translate(n_frames=12, resolution=12)
+    with pytest.raises(ValueError, match="method='igl' sweeps rigid motion only"):
+        swept_baseline(capsule, 5, grid_res=16, method="igl")
     with pytest.raises(ValueError, match="parts must have shape"):
         swept_volume_deforming(cube.X, cube.F, FRAME, grid_res=16, parts=np.zeros(3))
     with pytest.raises(ValueError, match="steps must be"):

@@ -11,19 +11,33 @@ user-study stimuli use it as the swept-volume condition's intensity).
 Sub-frame poses follow the per-vertex Catmull-Rom trajectories of the smear
 (:func:`smear.trajectory.stretch`), so the baseline and our method sweep the same motion.
 
-Two paths, chosen by :func:`swept_baseline`:
+Two methods, chosen by :func:`swept_baseline` (``method=``; the batch config's
+``[baselines] swept.method``):
 
-``rigid`` (:func:`swept_volume_rigid`)
-    For rigid animations: one rigid transform per sub-frame pose, the least-squares (Kabsch)
-    fit to the Catmull-Rom sub-frame positions of all vertices, and libigl's
+``"sdf"`` (the default; :func:`swept_volume_deforming`)
+    For any motion, rigid or deforming: marching cubes of the minimum, over the sub-frame
+    poses, of their signed distances, computed in a narrow band only. Each part (glTF
+    primitive) is swept with as many poses as its own speed needs. A run of consecutive
+    poses that are affine images of one of them (all the poses of a part that moves
+    rigidly over the window: a sword, a shield, a helmet, a thrown object; a few runs for a
+    skinned arm or a bending capsule) reuses one distance grid of that pose through
+    trilinear lookups instead of new distance queries per pose; the other poses are
+    evaluated one by one. The lookups skip whatever cannot lower the field (bounds from the
+    grid's values, slopes and cell corners: the same field as evaluating them all), are
+    batched over a few poses at a time and spread over the cores; the distance queries of
+    all grids, and of all the poses evaluated one by one, go to libigl together.
+``"igl"`` (the reference; :func:`swept_volume_rigid`)
+    For rigid animations only: one rigid transform per sub-frame pose, the least-squares
+    (Kabsch) fit to the Catmull-Rom sub-frame positions of all vertices, and libigl's
     ``igl.swept_volume`` of the frame's mesh under those transforms.
-``deforming`` (:func:`swept_volume_deforming`)
-    For skinned or otherwise deforming meshes: marching cubes of the minimum, over the
-    sub-frame poses, of their signed distances, computed in a narrow band only. Each part
-    (glTF primitive) is swept with as many poses as its own speed needs; a part that moves
-    rigidly over the window (a sword, a shield, a helmet), whose sub-frame poses are then
-    affine images of its pose at ``f``, reuses one distance grid of that pose through
-    trilinear lookups instead of new distance queries per pose.
+
+On rigid motion the two agree to within a cell of each other plus how far the rigid fits
+leave the Catmull-Rom poses (which ``"sdf"`` follows exactly): symmetric Hausdorff distance
+0.50-0.72 cells on the thrown object (frames 3, 6, 12, 18 at 48^3-64^3, fits within 0.04
+cells), a tumbling copy of it and a spinning bar (``tests/test_swept.py`` asserts 1 cell plus
+the fits' distance). Near the ends of a clip, where the spline extrapolates, the blend of
+fast-turning rigid keys shrinks the pose (singular values down to 0.84 on a small fast
+spinning object) and the rigid fits leave it by up to ~3 cells, and so does ``"igl"``.
 
 Units: positions in scene units, times in frames, ``grid_res`` = grid cells along the
 longest side of the bounding box of the keyframes ``f-1..f+1``, ``cell`` = that side over
@@ -43,17 +57,29 @@ Limitations
   and not the input's topology (the point the paper makes against swept volumes). Enclosed
   cavities (thin gaps between stacked pieces, or ``igl.swept_volume``'s bubbles between
   poses spaced wider than its band) are filled by default.
-* The rigid path costs what ``igl.swept_volume`` costs: about a second per pose at 128^3
-  for a 7k-triangle mesh, i.e. tens of seconds per frame. ``swept_baseline(...,
-  rigid=False)`` sweeps the same rigid motion through the deforming path in seconds.
+* ``method="igl"`` costs what ``igl.swept_volume`` costs: about a second per pose at 128^3
+  for the thrown object (8k vertices), some 50 s per frame; ``"sdf"`` sweeps the same
+  rigid motion in about 1.3 s (Knight frame 30: about 1.7 s; 2 cores, ``smear bench
+  --baselines``).
+* Runs of a deforming part's poses swept through one pose's grid are within
+  ``affine_tol`` (0.25 cells) plus the interpolation error of evaluating each pose, where
+  the pose's signed distance is consistent. A skinned mesh that intersects itself (the
+  Knight's arms do) has pockets where the pseudonormal sign is wrong; the runs move those
+  pockets a little: on the Knight (frames 10 and 30 at 128^3) 99% of the surface is within
+  0.1 cell of evaluating every pose, a few vertices up to 2 cells. ``affine_tol=0`` in
+  :func:`swept_volume_deforming` evaluates every pose of a deforming part.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import os
+import threading
 import time
-from typing import NamedTuple
+from collections.abc import Generator
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, NamedTuple, TypeVar
 
 import igl
 import numpy as np
@@ -71,9 +97,14 @@ IntArray = NDArray[np.int64]
 Float32Array = NDArray[np.float32]
 
 log = logging.getLogger(__name__)
+_T = TypeVar("_T")
 
-#: :func:`rigidity_residual` under which :func:`swept_baseline` takes the rigid path.
+#: :func:`rigidity_residual` under which an animation counts as rigid (``method="igl"``).
 RIGID_RESIDUAL = 1e-6
+#: The methods of :func:`swept_baseline`: the narrow-band signed-distance path and libigl's
+#: ``igl.swept_volume`` (rigid motion only), the reference.
+METHODS = ("sdf", "igl")
+DEFAULT_METHOD = "sdf"
 #: Default narrow-band half width, in grid cells.
 DEFAULT_BAND = 1.5
 #: Default tolerance, in grid cells, for sweeping a part through affine maps of one grid.
@@ -94,10 +125,10 @@ class SweptResult(NamedTuple):
     F : (l,3) int64 array
         Triangles, oriented outwards; the surface is closed.
     method : str
-        ``"rigid"`` or ``"deforming"``.
+        ``"sdf"`` or ``"igl"`` (see :func:`swept_baseline`).
     steps : int
         Sub-steps per frame interval (``steps * window length + 1`` poses); for the
-        deforming path, the largest over the parts.
+        ``"sdf"`` path, the largest over the parts.
     grid_res : int
         Grid cells along the longest side of the keyframes' bounding box.
     seconds : float
@@ -322,13 +353,19 @@ def _max_step(P: FloatArray) -> float:
 
 
 def _adaptive_poses(
-    X: FloatArray, frame: int, cell: float, steps: int | None, window: int = 1
+    X: FloatArray,
+    frame: int,
+    cell: float,
+    steps: int | None,
+    window: int = 1,
+    step8: float | None = None,
 ) -> tuple[int, FloatArray, FloatArray]:
-    """``(steps, times, P)``: the given steps, or the fewest with <= one cell per step."""
+    """``(steps, times, P)``: the given steps, or the fewest with <= one cell per step
+    (``step8``: :func:`_max_step` of the poses at 8 steps per frame, if known)."""
     if steps is not None:
         return (int(steps), *subframe_poses(X, frame, steps=int(steps), window=window))
     # speed from 8 samples per frame, then refine until no step exceeds a cell
-    s0 = _max_step(subframe_poses(X, frame, steps=8, window=window)[1])
+    s0 = _max_step(subframe_poses(X, frame, steps=8, window=window)[1]) if step8 is None else step8
     s = max(1, math.ceil(8 * s0 / cell))
     for _ in range(8):
         times, P = subframe_poses(X, frame, steps=s, window=window)
@@ -585,12 +622,6 @@ class _Grid(NamedTuple):
         b1 = np.floor((hi - self.origin) / (2.0 * self.cell)).astype(np.int64) + 1
         return np.clip(b0, 0, self.n_bricks), np.clip(b1, 0, self.n_bricks)
 
-    def brick_axes(self, b0: IntArray, b1: IntArray) -> list[FloatArray]:
-        """Coordinates of the centres of bricks ``[b0, b1)`` along x, y and z."""
-        return [
-            self.origin[a] + self.cell * (2.0 * np.arange(b0[a], b1[a]) + 0.5) for a in range(3)
-        ]
-
     def rows(self, flat: IntArray, b0: IntArray, b1: IntArray) -> IntArray:
         """Rows of the bricks with C-order indices ``flat`` in the brick range ``[b0, b1)``."""
         i, j, k = np.unravel_index(flat, tuple(int(n) for n in b1 - b0))
@@ -637,11 +668,159 @@ def _bounded(
     return np.asarray(S[0])
 
 
+class _Query(NamedTuple):
+    """A :func:`_bounded` query: distances from ``P`` to ``(V, F)`` below ``bound``."""
+
+    P: FloatArray
+    V: FloatArray
+    F: IntArray
+    bound: float
+    sign_type: object
+
+
+def _bounded_batch(queries: list[_Query]) -> list[FloatArray]:
+    """:func:`_bounded` of several queries, in one libigl call per sign type.
+
+    libigl's signed distance runs on every core only from 10,000 query points on, and each
+    call builds its own tree: the meshes are placed side by side along x, far enough apart
+    that no query reaches another's mesh, queried together within the largest bound, and
+    each query's answers beyond its own bound set to NaN. The shift changes distances by
+    rounding only (about 1e-13 relative).
+    """
+    out: list[FloatArray] = [np.empty(0)] * len(queries)
+    groups: dict[int, list[int]] = {}
+    for i, q in enumerate(queries):
+        if q.P.shape[0]:
+            groups.setdefault(id(q.sign_type), []).append(i)
+    for idx in groups.values():
+        if len(idx) == 1:
+            q = queries[idx[0]]
+            out[idx[0]] = _bounded(q.P, q.V, q.F, q.bound, q.sign_type)
+            continue
+        top = max(queries[i].bound for i in idx)
+        boxes = [
+            (
+                np.minimum(q.P.min(axis=0), q.V.min(axis=0)),
+                np.maximum(q.P.max(axis=0), q.V.max(axis=0)),
+            )
+            for q in (queries[i] for i in idx)
+        ]
+        spacing = max(float(np.max(hi - lo)) for lo, hi in boxes) + 2.0 * top
+        spacing = 2.0 ** math.ceil(math.log2(2.0 * spacing))
+        Ps, Vs, Fs, n = [], [], [], 0
+        for j, (i, (lo, _)) in enumerate(zip(idx, boxes, strict=True)):
+            q = queries[i]
+            shift = np.array([j * spacing, 0.0, 0.0]) - lo
+            Ps.append(q.P + shift)
+            Vs.append(q.V + shift)
+            Fs.append(q.F + n)
+            n += q.V.shape[0]
+        S = _bounded(
+            np.concatenate(Ps),
+            np.concatenate(Vs),
+            np.concatenate(Fs),
+            top,
+            queries[idx[0]].sign_type,
+        )
+        start = 0
+        for i in idx:
+            q = queries[i]
+            part = S[start : start + q.P.shape[0]]
+            part[np.abs(part) >= q.bound] = np.nan
+            out[i] = part
+            start += q.P.shape[0]
+    return out
+
+
+def _run_batched(steps: list[Generator[_Query, FloatArray, _T]]) -> list[_T]:
+    """Run computations that yield :class:`_Query` objects in lock step, answering the
+    queries of each round together (:func:`_bounded_batch`); their return values."""
+    results: list[Any] = [None] * len(steps)
+    pending: dict[int, _Query] = {}
+    for i, g in enumerate(steps):
+        try:
+            pending[i] = next(g)
+        except StopIteration as stop:
+            results[i] = stop.value
+    while pending:
+        order = list(pending)
+        answers = _bounded_batch([pending[i] for i in order])
+        pending = {}
+        for i, answer in zip(order, answers, strict=True):
+            try:
+                pending[i] = steps[i].send(answer)
+            except StopIteration as stop:
+                results[i] = stop.value
+    return results
+
+
 def _winding(V: FloatArray, F: IntArray, P: FloatArray) -> FloatArray:
     """Fast winding number of ``(V, F)`` at ``P`` (N,3)."""
     if P.shape[0] == 0:
         return np.empty(0)
     return np.asarray(igl.fast_winding_number(V, F, np.ascontiguousarray(P)))
+
+
+class _Field:
+    """The swept field being built: brick-major values and the bricks already settled.
+
+    Values start at ``bound`` and only ever decrease, to ``-bound`` (in float32: ``least``)
+    at the least; a brick whose 8 values are all ``least`` is *done*: nothing can change it
+    any more.
+    """
+
+    def __init__(self, grid: _Grid, bound: float) -> None:
+        self.grid = grid
+        self.bound = bound
+        self.least = np.float32(-bound)
+        n = int(np.prod(grid.n_bricks))
+        self.B = np.full((n, 8), bound, dtype=np.float32)
+        self.done = np.zeros(tuple(int(m) for m in grid.n_bricks), dtype=bool)
+        self.lock = threading.Lock()  # updates are read-modify-write; reads need none
+
+    def undone(self, b0: IntArray, b1: IntArray) -> NDArray[np.bool_]:
+        """C-order mask of the bricks ``[b0, b1)`` not done yet."""
+        return ~self.done[b0[0] : b1[0], b0[1] : b1[1], b0[2] : b1[2]].reshape(-1)
+
+    def set_deep(self, rows: IntArray) -> None:
+        """Set the bricks ``rows`` to ``-bound`` (deep inside)."""
+        with self.lock:
+            self.B[rows] = self.least
+            self.done.reshape(-1)[rows] = True
+
+    def lower_points(self, rows: IntArray, points: IntArray, S: Float32Array) -> None:
+        """``B[rows, points] = min(B[rows, points], S)``, pairs repeated or not."""
+        settled = np.unique(rows[S <= self.least])
+        with self.lock:
+            np.minimum.at(self.B.reshape(-1), rows * 8 + points, S)
+            deep = settled[self.B[settled].max(axis=1) <= self.least]
+            self.done.reshape(-1)[deep] = True
+
+    def lower(self, rows: IntArray, S: Float32Array) -> None:
+        """``B[rows] = min(B[rows], S)`` for distinct ``rows``."""
+        if rows.size:
+            with self.lock:
+                new = np.minimum(self.B[rows], S)
+                self.B[rows] = new
+                self.done.reshape(-1)[rows[new.max(axis=1) <= self.least]] = True
+
+
+class _PoseJob(NamedTuple):
+    """The arguments of :func:`_pose_bricks`."""
+
+    V: FloatArray
+    surf: _Surface
+    grid: _Grid
+    b0: IntArray
+    b1: IntArray
+    bound: float
+    interior: bool
+    field: _Field | None = None
+
+
+def _pose_bricks_many(jobs: list[_PoseJob]) -> list[tuple[IntArray, Float32Array]]:
+    """:func:`_pose_bricks` of several poses, their distance queries batched."""
+    return _run_batched([_pose_bricks_steps(*job) for job in jobs])
 
 
 def _pose_bricks(
@@ -653,6 +832,7 @@ def _pose_bricks(
     bound: float,
     *,
     interior: bool,
+    field: _Field | None = None,
 ) -> tuple[IntArray, Float32Array]:
     """Narrow-band signed distance of one pose on the bricks ``[b0, b1)`` of ``grid``.
 
@@ -667,6 +847,8 @@ def _pose_bricks(
         Band half width (scene units).
     interior : bool
         Also return the bricks deep inside the mesh.
+    field : _Field, optional
+        The field these values will be min'd into: the bricks it has done are skipped.
 
     Returns
     -------
@@ -679,7 +861,9 @@ def _pose_bricks(
     Notes
     -----
     1. Distance at every brick centre, bounded by ``bound + sqrt(3)/2`` cells: bricks
-       beyond it have all their points beyond ``bound`` (distance is 1-Lipschitz).
+       beyond it have all their points beyond ``bound`` (distance is 1-Lipschitz). The
+       centres of the 2x2x2 blocks of bricks go first (unsigned, bounded by that radius
+       plus sqrt(3) cells): a block beyond it has all its bricks beyond.
     2. Distance at the 8 points of the other bricks, bounded by ``bound``.
     3. Sign: fast winding number ``w`` (inside where ``w > 1/2``) at each such brick's
        centre, shared with every point ``g`` of the brick whose segment to the centre
@@ -694,18 +878,50 @@ def _pose_bricks(
        the mesh's bounding box are outside without a winding number (a plane separates
        them from the mesh, so ``|w| < 1/2``).
     """
+    return _run_batched([_pose_bricks_steps(V, surf, grid, b0, b1, bound, interior, field)])[0]
+
+
+def _pose_bricks_steps(
+    V: FloatArray,
+    surf: _Surface,
+    grid: _Grid,
+    b0: IntArray,
+    b1: IntArray,
+    bound: float,
+    interior: bool,
+    field: _Field | None,
+) -> Generator[_Query, FloatArray, tuple[IntArray, Float32Array]]:
+    """:func:`_pose_bricks`, yielding its distance queries (see :func:`_run_batched`)."""
     cell = grid.cell
     nb = tuple(int(n) for n in b1 - b0)
-    C = _outer(grid.brick_axes(b0, b1))
     closed = surf.welded is not None
     Fq = surf.welded if surf.welded is not None else surf.F
     sign_type = _PSEUDONORMAL if closed else _UNSIGNED
-    sd_c = _bounded(C, V, Fq, bound + _HALF_DIAG * cell, sign_type)
-    far = np.isnan(sd_c)
-    mixed = np.flatnonzero(~far)
+    # 2x2x2 blocks of bricks first: a block centre sqrt(3) cells farther than the brick
+    # radius from the surface rules out its bricks (they are within sqrt(3) cells of it)
+    radius = bound + _HALF_DIAG * cell
+    k0 = b0 // 2
+    kshape = tuple(int(n) for n in (b1 + 1) // 2 - k0)
+    block_axes = [
+        grid.origin[a] + cell * (4.0 * np.arange(k0[a], k0[a] + kshape[a]) + 1.5) for a in range(3)
+    ]
+    reach = radius + 2.0 * _HALF_DIAG * cell * (1.0 + 1e-6)
+    near = np.flatnonzero(~np.isnan((yield _Query(_outer(block_axes), V, Fq, reach, _UNSIGNED))))
+    sub = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij")).reshape(3, 1, 8)
+    bricks = 2 * (np.stack(np.unravel_index(near, kshape)) + k0[:, None])[:, :, None] + sub
+    bricks = bricks.reshape(3, -1)
+    in_range = np.all((bricks >= b0[:, None]) & (bricks < b1[:, None]), axis=0)
+    cand = np.sort(np.ravel_multi_index(tuple(bricks[:, in_range] - b0[:, None]), nb))
+    todo = np.ones(int(np.prod(nb)), dtype=bool) if field is None else field.undone(b0, b1)
+    cand = cand[todo[cand]]
+    C = grid.origin + cell * (2.0 * (np.stack(np.unravel_index(cand, nb), axis=1) + b0) + 0.5)
+    sd_c = yield _Query(C, V, Fq, radius, sign_type)
+    mixed = np.flatnonzero(~np.isnan(sd_c))
     Cm = np.ascontiguousarray(C[mixed])
+    mixed_flat = cand[mixed]
+    rows = grid.rows(mixed_flat, b0, b1)
     P = (Cm[:, None, :] + cell * _BRICK_OFFSETS[None]).reshape(-1, 3)
-    sd = _bounded(P, V, Fq, bound, sign_type).reshape(-1, 8)
+    sd = (yield _Query(P, V, Fq, bound, sign_type)).reshape(-1, 8)
     if closed:
         # beyond the band: the centre's side (the segment to it cannot meet the surface)
         S = np.where(np.isnan(sd), np.copysign(bound, sd_c[mixed])[:, None], sd)
@@ -719,15 +935,15 @@ def _pose_bricks(
         if own.any():
             inside[own] = _winding(V, surf.F, P[own.reshape(-1)]) > 0.5
         S = np.where(inside, -ud, ud)
-    rows = grid.rows(mixed, b0, b1)
     S = S.astype(np.float32)
-    if not interior or not far.any():
+    if not interior:
         return rows, S
-    far_i = np.flatnonzero(far)
+    todo[mixed_flat] = False
+    far_i = np.flatnonzero(todo)  # the bricks not done and not in the band
+    if not far_i.size:
+        return rows, S
     blocks = np.stack(np.unravel_index(far_i, nb), axis=1) + b0
     blocks //= 2
-    k0 = b0 // 2
-    kshape = tuple(int(n) for n in (b1 - 1) // 2 - k0 + 1)
     key = np.ravel_multi_index(tuple((blocks - k0).T), kshape)
     used = np.flatnonzero(np.bincount(key, minlength=int(np.prod(kshape))))
     centres = grid.origin + cell * (
@@ -743,10 +959,26 @@ def _pose_bricks(
     return rows, S
 
 
-def _min_into(B: Float32Array, rows: IntArray, S: Float32Array) -> None:
-    """``B[rows] = min(B[rows], S)`` for distinct ``rows`` of a brick-major field."""
-    if rows.size:
-        B[rows] = np.minimum(B[rows], S)
+def _shifted(a: Float32Array, axis: int, start: int, n: int) -> Float32Array:
+    """The view ``a[..., start : start + n, ...]`` along ``axis``."""
+    index = [slice(None)] * a.ndim
+    index[axis] = slice(start, start + n)
+    return a[tuple(index)]
+
+
+def _running(a: Float32Array, size: int, op: np.ufunc) -> Float32Array:
+    """``op`` (``np.minimum`` or ``np.maximum``) over windows of ``size`` consecutive
+    entries along every axis; each axis shrinks by ``size - 1`` (doubling: a few passes)."""
+    for axis in range(a.ndim):
+        w = 1
+        while 2 * w <= size:
+            n = a.shape[axis] - w
+            a = op(_shifted(a, axis, 0, n), _shifted(a, axis, w, n))
+            w *= 2
+        if w < size:  # windows of w overlapping into windows of size
+            n = a.shape[axis] - (size - w)
+            a = op(_shifted(a, axis, 0, n), _shifted(a, axis, size - w, n))
+    return a
 
 
 class _Lookup:
@@ -754,8 +986,8 @@ class _Lookup:
 
     A trilinear value is a convex combination of its cell's 8 corners: where all of them are
     ``>= thr`` (or all ``<= -thr``) so is the value, and the costly interpolation
-    (``scipy.ndimage.map_coordinates``) is skipped. Cell codes are cached per threshold,
-    padded by two cells of "outside" (the grid's border value is beyond every threshold).
+    (``scipy.ndimage.map_coordinates``) is skipped. Per-cell tables are padded by two cells
+    of "outside" (the grid's border value is beyond every threshold).
     """
 
     _PAD = 2
@@ -764,23 +996,22 @@ class _Lookup:
         self.field = field
         self.top = np.asarray(field.shape, dtype=np.float64) - 1.0
         self.padded = np.asarray(field.shape, dtype=np.int64) - 1 + 2 * self._PAD
+        lo, hi = _running(field, 2, np.minimum), _running(field, 2, np.maximum)
+        #: Per cell (padded, +inf outside): the least and the greatest of its 8 corners,
+        #: bounds of every trilinear value in it.
+        self.lo = np.pad(lo, self._PAD, constant_values=np.inf).reshape(-1)
+        self.hi = np.pad(hi, self._PAD, constant_values=np.inf).reshape(-1)
         self._codes: dict[float, NDArray[np.int8]] = {}
+        self._slopes: dict[int, tuple[Float32Array, int]] = {}
+        self._windows: dict[int, tuple[Float32Array, Float32Array, int]] = {}
 
     def codes(self, thr: float) -> NDArray[np.int8]:
         """Per cell: 0 all corners ``>= thr``, 1 all corners ``<= -thr``, 2 otherwise."""
         if thr not in self._codes:
-            f = self.field
-            n = np.asarray(f.shape) - 1
-            views = [
-                f[i : n[0] + i, j : n[1] + j, k : n[2] + k]
-                for i in (0, 1)
-                for j in (0, 1)
-                for k in (0, 1)
-            ]
-            inner = np.full(views[0].shape, 2, dtype=np.int8)
-            inner[np.minimum.reduce(views) >= thr] = 0
-            inner[np.maximum.reduce(views) <= -thr] = 1
-            self._codes[thr] = np.pad(inner, self._PAD).reshape(-1)
+            code = np.full(self.lo.shape, 2, dtype=np.int8)
+            code[self.lo >= thr] = 0
+            code[self.hi <= -thr] = 1
+            self._codes[thr] = code
         return self._codes[thr]
 
     def values(self, q: FloatArray, thr: float) -> Float32Array:
@@ -797,25 +1028,95 @@ class _Lookup:
             )
         return out
 
-    def __call__(self, q: FloatArray, thr: float) -> tuple[IntArray, Float32Array]:
-        """Indices of the points ``q`` (3,N) inside the grid, and their :meth:`values`."""
-        inside = (q[0] >= 0.0) & (q[0] <= self.top[0])
-        inside &= (q[1] >= 0.0) & (q[1] <= self.top[1])
-        inside &= (q[2] >= 0.0) & (q[2] <= self.top[2])
-        hit = np.flatnonzero(inside)
-        return hit, self.values(q[:, hit], thr)
+    def lowered(
+        self,
+        q: FloatArray,
+        current: Float32Array,
+        *,
+        thr: float,
+        scale: float | Float32Array,
+        least: float,
+    ) -> tuple[IntArray, Float32Array]:
+        """The points of ``q`` (3,N) where ``max(scale * values(q, thr), least)`` is below
+        ``current`` (N,), and those values (``scale``: one, or one per point); only cells
+        that may lower ``current`` are interpolated."""
+        i = (q + self._PAD).astype(np.int64)  # cell index + pad (q > -pad: floor)
+        n = self.padded
+        cell = (i[0] * n[1] + i[1]) * n[2] + i[2]
+        s = np.broadcast_to(np.asarray(scale, dtype=np.float32), current.shape)
+        cand = np.flatnonzero(np.maximum(s * self.lo[cell], least) < current)
+        cell = cell[cand]
+        out = np.full(cand.size, least, dtype=np.float32)  # all corners <= -thr
+        need = np.flatnonzero(self.hi[cell] > -thr)  # (all corners >= thr cannot lower)
+        if need.size:
+            at = cand[need]
+            v = ndimage.map_coordinates(
+                self.field, q[:, at], order=1, mode="nearest", prefilter=False
+            )
+            out[need] = np.maximum(s[at] * v, least)
+        low = np.flatnonzero(out < current[cand])
+        return cand[low], out[low]
+
+    def windows(self, *, radius: int) -> tuple[Float32Array, Float32Array, int]:
+        """Least and greatest lattice value within ``radius`` (per axis) of each point.
+
+        Returns
+        -------
+        lo, hi : float32 arrays
+            On the lattice padded by ``radius + 1`` points on each side, the border
+            extended as the lookups extend it.
+        pad : int
+            ``radius + 1``.
+        """
+        if radius not in self._windows:
+            pad = radius + 1
+            f = np.pad(self.field, pad + radius, mode="edge")
+            size = 2 * radius + 1
+            self._windows[radius] = (
+                _running(f, size, np.minimum),
+                _running(f, size, np.maximum),
+                pad,
+            )
+        return self._windows[radius]
+
+    def slopes(self, *, radius: int) -> tuple[Float32Array, int]:
+        """Bounds on the slopes of the trilinear interpolant near each cell.
+
+        Returns
+        -------
+        G : (3,a,b,c) float32 array
+            ``G[d]`` at cell ``i + off`` (``i`` the cell's lower corner): the largest
+            difference between adjacent corners along axis ``d`` over the cells within
+            ``radius`` of ``i`` (per axis), so ``|df/dx_d| <= G[d]`` there; cells
+            outside the grid (where the lookups extend the border) count as the border's.
+        off : int
+            ``radius + 1``: the padding of ``G``.
+        """
+        if radius not in self._slopes:
+            f = self.field
+            pad = radius + 1
+            G = []
+            for d in range(3):
+                e = np.abs(np.diff(f, axis=d))  # edges along d
+                for a in range(3):  # the cell's 4 edges along d: max over the other axes
+                    if a != d:
+                        n = e.shape[a] - 1
+                        e = np.maximum(_shifted(e, a, 0, n), _shifted(e, a, 1, n))
+                e = np.pad(e, pad + radius, mode="edge")
+                G.append(_running(e, 2 * radius + 1, np.maximum))
+            self._slopes[radius] = (np.stack(G), pad)
+        return self._slopes[radius]
 
 
 def _sweep_part_exact(
-    B: Float32Array,
-    grid: _Grid,
+    field: _Field,
     P: FloatArray,
     surf: _Surface,
     times: FloatArray,
     frame: int,
     bound: float,
 ) -> None:
-    """Min the narrow-band signed distance of every pose ``P[k]`` into the field ``B``.
+    """Min the narrow-band signed distance of every pose ``P[k]`` into ``field``.
 
     Only the pose at ``frame`` marks its deep interior. A point deep inside another pose is
     negative all the same: consecutive poses move by less than ``bound`` at every vertex, so
@@ -823,40 +1124,73 @@ def _sweep_part_exact(
     distance, 1-Lipschitz in the vertex motion, enters the band at a negative value; and a
     point deep inside every pose is deep inside the frame's.
     """
+    grid = field.grid
     pad = bound + grid.cell
-    for k in range(P.shape[0]):
+
+    def job(k: int, interior: bool) -> _PoseJob | None:
         V = np.ascontiguousarray(P[k])
         b0, b1 = grid.brick_range(V.min(axis=0) - pad, V.max(axis=0) + pad)
-        if np.any(b1 <= b0):
-            continue
-        rows, S = _pose_bricks(V, surf, grid, b0, b1, bound, interior=bool(times[k] == frame))
-        _min_into(B, rows, S)
+        return None if np.any(b1 <= b0) else _PoseJob(V, surf, grid, b0, b1, bound, interior, field)
+
+    # the frame's pose first (its interior settles bricks), then the others together
+    for k in np.flatnonzero(times == frame):
+        j = job(int(k), True)
+        if j is not None:
+            field.lower(*_pose_bricks(*j[:6], interior=True, field=field))
+    jobs = [job(int(k), False) for k in np.flatnonzero(times != frame)]
+    for rows, S in _pose_bricks_many([j for j in jobs if j is not None]):
+        field.lower(rows, S)
 
 
-def _sweep_part_affine(
-    B: Float32Array,
-    grid: _Grid,
-    ref: FloatArray,
-    surf: _Surface,
-    M: FloatArray,
-    c: FloatArray,
-    bound: float,
-    slack: float,
-) -> None:
-    """Min the signed distance of ``ref`` moved by each affine map into the field ``B``.
+class _Reference(NamedTuple):
+    """A key pose's distance grid, to be computed by :func:`_pose_bricks`."""
+
+    job: _PoseJob
+    lo: FloatArray  # (3,) the pose's bounding box
+    hi: FloatArray
+
+
+def _reference(
+    grid: _Grid, V: FloatArray, surf: _Surface, *, bound: float, s0: float
+) -> _Reference:
+    """The distance grid a part's poses are looked up in: a sub-lattice of ``grid`` (so the
+    key pose ``V`` itself is reproduced exactly), its band ``bound / s0 + 1.75`` cells wide
+    so that every trilinear lookup of a point within ``bound`` of a pose mapped with
+    singular values no less than ``s0`` reads unclamped corners."""
+    cell = grid.cell
+    ref_bound = bound / s0 + 1.75 * cell
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    pad_ref = ref_bound + 2.0 * cell
+    i0 = np.floor((lo - pad_ref - grid.origin) / cell).astype(np.int64)
+    i1 = np.ceil((hi + pad_ref - grid.origin) / cell).astype(np.int64)
+    shape = i1 - i0 + 1
+    shape += shape % 2
+    rgrid = _Grid(grid.origin + cell * i0, (int(shape[0]), int(shape[1]), int(shape[2])), cell)
+    job = _PoseJob(V, surf, rgrid, np.zeros(3, np.int64), rgrid.n_bricks, ref_bound, True)
+    return _Reference(job, lo, hi)
+
+
+class _AffineSweep:
+    """Min the signed distance of a key pose moved by each affine map into a field.
+
+    Pass 1 (:meth:`centres`) for every pose, a few consecutive ones at a time, then pass 2
+    (:meth:`points`) for every pose that has mixed bricks, coarse to fine in time
+    (:func:`_coarse_to_fine`), a few poses of one level (far apart in time) at a time; the
+    calls may be spread over threads (numpy and scipy release the GIL; the field's updates
+    are locked): see :func:`_sweep_affine`.
 
     Parameters
     ----------
-    B : (n_bricks,8) float32 array
-        Field of ``grid``, updated in place.
-    grid : _Grid
-    ref : (n,3) float64 array
-        The part's pose at the frame.
-    surf : _Surface
+    field : _Field
+        Updated in place (by the passes).
+    reference : _Reference
+        The key pose's grid (:func:`_reference`).
+    values : tuple
+        Its :func:`_pose_bricks`, interior included.
     M : (K,3,3) float64 array
     c : (K,3) float64 array
-        Pose ``k`` is ``ref @ M[k].T + c[k]`` (up to ``slack``), with singular values of
-        ``M[k]`` near 1.
+        Pose ``k`` is ``V @ M[k].T + c[k]`` (up to ``slack``; ``V`` the key pose), with
+        singular values of ``M[k]`` near 1.
     bound : float
         Band half width (scene units).
     slack : float
@@ -864,68 +1198,410 @@ def _sweep_part_affine(
 
     Notes
     -----
-    One narrow-band signed-distance grid of the reference pose, interior included
-    (:func:`_pose_bricks`), on a sub-lattice of the world grid (so the frame's own pose is
-    reproduced exactly), its band wide enough that every trilinear lookup of a point within
-    ``bound`` of a pose reads unclamped corners. An affine map with singular values in
-    ``[s0, s1]`` keeps inside and outside and scales distances to the surface by a factor
-    in ``[s0, s1]``: the world value is the lookup ``L`` at ``M^-1 (g - c)`` times
-    ``det(M)^(1/3)``. Each pose looks the grid up at the centres of the world bricks around
-    it; the trilinear interpolant of a 1-Lipschitz field is sqrt(3)-Lipschitz, so a brick
-    whose centre value is beyond ``(bound + 1.5 cells) / s0`` is entirely outside the band
-    (skipped) or entirely deep inside (set to ``-bound``), and only the others are looked
-    up at their 8 points.
+    An affine map with singular values in ``[s0, s1]`` keeps inside and outside and scales
+    distances to the surface by a factor in ``[s0, s1]``: the world value is the lookup
+    ``L`` at ``M^-1 (g - c)`` times ``det(M)^(1/3)``. Each pose looks the grid up at the
+    centres of the world bricks around it; the trilinear interpolant of a 1-Lipschitz field
+    is sqrt(3)-Lipschitz, so a brick whose centre value is beyond ``(bound + 1.5 cells) /
+    s0`` is entirely outside the band (skipped) or entirely deep inside (set to
+    ``-bound``), and only the others are looked up at their 8 points. Lookups that cannot
+    lower the field are skipped, so the result is the same as evaluating them all:
+
+    * blocks of 2x2x2 bricks whose lattice window is all beyond ``+-skip``
+      (:meth:`_Lookup.windows`) are decided at once;
+    * a brick point is looked up only if the centre's value less the slopes around it
+      (:meth:`_Lookup.slopes`) times its offset from the centre is below the field, and
+      then only if its cell's least corner (``_Lookup.lo``) is; the poses are
+      visited coarse to fine in time (:func:`_coarse_to_fine`) so that the field is low
+      early.
     """
-    cell = grid.cell
-    sv = np.linalg.svd(M, compute_uv=False)
-    s0 = float(sv.min())
-    scale = np.cbrt(np.linalg.det(M))
-    ref_bound = bound / s0 + 1.75 * cell
-    lo_ref, hi_ref = ref.min(axis=0), ref.max(axis=0)
-    pad_ref = ref_bound + 2.0 * cell
-    i0 = np.floor((lo_ref - pad_ref - grid.origin) / cell).astype(np.int64)
-    i1 = np.ceil((hi_ref + pad_ref - grid.origin) / cell).astype(np.int64)
-    shape = i1 - i0 + 1
-    shape += shape % 2
-    rgrid = _Grid(grid.origin + cell * i0, (int(shape[0]), int(shape[1]), int(shape[2])), cell)
-    field_b = np.full((int(np.prod(rgrid.n_bricks)), 8), ref_bound, dtype=np.float32)
-    rows, S = _pose_bricks(
-        ref, surf, rgrid, np.zeros(3, np.int64), rgrid.n_bricks, ref_bound, interior=True
-    )
-    _min_into(field_b, rows, S)
-    lookup = _Lookup(np.ascontiguousarray(rgrid.dense(field_b)))
-    corners = np.stack(np.meshgrid(*zip(lo_ref, hi_ref, strict=True), indexing="ij"), axis=-1)
-    corners = corners.reshape(8, 3)
-    pad = bound + cell + slack
-    skip = (bound + 1.5 * cell) / s0 * (1.0 + 1e-6)
-    thr = bound / s0
-    for k in range(M.shape[0]):
-        moved = corners @ M[k].T + c[k]
-        b0, b1 = grid.brick_range(moved.min(axis=0) - pad, moved.max(axis=0) + pad)
-        if np.any(b1 <= b0):
-            continue
-        gx, gy, gz = grid.brick_axes(b0, b1)
+
+    def __init__(
+        self,
+        field: _Field,
+        reference: _Reference,
+        values: tuple[IntArray, Float32Array],
+        M: FloatArray,
+        c: FloatArray,
+        bound: float,
+        slack: float,
+    ) -> None:
+        self.field, self.M, self.c, self.bound = field, M, c, bound
+        grid = field.grid
+        cell = grid.cell
+        sv = np.linalg.svd(M, compute_uv=False)
+        s0 = float(sv.min())
+        self.scale = np.cbrt(np.linalg.det(M)).astype(np.float32)
+        rgrid, ref_bound = reference.job.grid, reference.job.bound
+        self.origin = rgrid.origin
+        rows, S = values
+        ref_b = np.full((int(np.prod(rgrid.n_bricks)), 8), ref_bound, dtype=np.float32)
+        ref_b[rows] = np.minimum(ref_b[rows], S)
+        self.lookup = _Lookup(np.ascontiguousarray(rgrid.dense(ref_b)))
+        lo, hi = reference.lo, reference.hi
+        self.corners = np.stack(np.meshgrid(*zip(lo, hi, strict=True), indexing="ij"), axis=-1)
+        self.corners = self.corners.reshape(8, 3)
+        self.pad = bound + cell + slack
+        self.skip = (bound + 1.5 * cell) / s0 * (1.0 + 1e-6)
+        self.thr = bound / s0
+        self.least = np.float32(-bound)
+        self.eps = np.float32(1e-4 * cell)  # float32 rounding of lookups and products
+        self.Minv = np.linalg.inv(M)
+        # (K,3,8) lattice offsets of a block's brick centres from its centre, and of a
+        # brick's points from its centre
+        self.DB = self.Minv @ (2.0 * _BRICK_OFFSETS.T)
+        self.D = self.Minv @ _BRICK_OFFSETS.T
+        # the lookup's tables, made here once (the passes may run on several threads)
+        self.lookup.codes(self.skip)
+        self.windows = self.lookup.windows(radius=math.ceil(float(np.abs(self.DB).max())) + 1)
+        self.slopes = self.lookup.slopes(radius=math.ceil(float(np.abs(self.D).max())))
+
+    def centres(self, ks: IntArray) -> list[_Mixed]:
+        """Pass 1 for the poses ``ks`` (a few consecutive ones, together): brick centres.
+        Deep bricks are set; the mixed ones are returned, pose by pose."""
+        field, grid, lookup, skip = self.field, self.field.grid, self.lookup, self.skip
+        cell = grid.cell
+        moved = self.corners @ self.M[ks].transpose(0, 2, 1) + self.c[ks][:, None, :]  # (G,8,3)
+        b0, b1 = grid.brick_range(moved.min(axis=1) - self.pad, moved.max(axis=1) + self.pad)
+        use = ~np.any(b1 <= b0, axis=1)
+        if not use.any():
+            return []
+        ks, b0, b1 = ks[use], b0[use], b1[use]
+        # blocks of 2x2x2 bricks first: the window of lattice values that the trilinear
+        # values at a block's 8 brick centres read decides the block when it is all beyond
+        # +-skip (its bricks are far, or deep, alike)
+        k0, k1 = b0 // 2, (b1 + 1) // 2  # blocks covering each pose's bricks [b0, b1)
+        K0, K1 = k0.min(axis=0), k1.max(axis=0)  # and all of them
+        kshape = tuple(int(n) for n in K1 - K0)
+        ax = [np.arange(K0[a], K1[a]) for a in range(3)]
+        mine = (  # (G, blocks): the block is one of the pose's
+            ((ax[0] >= k0[:, 0, None]) & (ax[0] < k1[:, 0, None]))[:, :, None, None]
+            & ((ax[1] >= k0[:, 1, None]) & (ax[1] < k1[:, 1, None]))[:, None, :, None]
+            & ((ax[2] >= k0[:, 2, None]) & (ax[2] < k1[:, 2, None]))[:, None, None, :]
+        ).reshape(ks.size, -1)
         # reference-lattice coordinates of M^-1 (g - c): separable in the world axes
-        Minv = np.linalg.inv(M[k])
-        A = Minv / cell
-        off = (-(Minv @ c[k]) - rgrid.origin) / cell
-        q = (
-            (A[:, 0, None] * gx)[:, :, None, None]
-            + (A[:, 1, None] * gy)[:, None, :, None]
-            + (A[:, 2, None] * gz)[:, None, None, :]
-            + off[:, None, None, None]
-        ).reshape(3, -1)
-        hit, L = lookup(q, skip)
+        A = self.Minv[ks] / cell  # (G,3,3)
+        off = (-np.einsum("gij,gj->gi", self.Minv[ks], self.c[ks]) - self.origin) / cell
+        x = [grid.origin[a] + cell * (4.0 * ax[a] + 1.5) for a in range(3)]
+        qb = (
+            (A[:, :, 0, None] * x[0])[:, :, :, None, None]
+            + (A[:, :, 1, None] * x[1])[:, :, None, :, None]
+            + (A[:, :, 2, None] * x[2])[:, :, None, None, :]
+            + off[:, :, None, None, None]
+        ).reshape(ks.size, 3, -1)
+        wmin, wmax, wpad = self.windows
+        ib = np.floor(qb).astype(np.int64) + wpad
+        mine &= np.all((ib >= 0) & (ib < np.asarray(wmin.shape)[:, None]), axis=1)
+        g, blk = np.nonzero(mine)
+        ib = tuple(ib[g, :, blk].T)
+        lo_w, hi_w = wmin[ib], wmax[ib]
+        deep_b = hi_w <= -skip
+        open_b = np.flatnonzero((lo_w < skip) & ~deep_b)
+        nb = grid.n_bricks
+        if deep_b.any():
+            rows, _ = _block_rows(blk[deep_b], kshape, K0, b0[g[deep_b]], b1[g[deep_b]], nb)
+            field.set_deep(rows)
+        if not open_b.size:
+            return []
+        g, blk = g[open_b], blk[open_b]
+        rows, keep = _block_rows(blk, kshape, K0, b0[g], b1[g], nb)
+        q = (qb[g, :, blk][:, :, None] + self.DB[ks[g]]).transpose(1, 0, 2).reshape(3, -1)
+        kid = np.repeat(g, 8)
+        if keep is not None:
+            q, kid = q[:, keep], kid[keep]
+        inside = ~field.done.reshape(-1)[rows]
+        inside &= (q[0] >= 0.0) & (q[0] <= lookup.top[0])
+        inside &= (q[1] >= 0.0) & (q[1] <= lookup.top[1])
+        inside &= (q[2] >= 0.0) & (q[2] <= lookup.top[2])
+        hit = np.flatnonzero(inside)
+        L = lookup.values(q[:, hit], skip)
         deep = L <= -skip
         if deep.any():
-            rows = grid.rows(hit[deep], b0, b1)
-            _min_into(B, rows, np.full((rows.size, 8), -bound, dtype=np.float32))
-        mixed = np.abs(L) < skip
-        if mixed.any():
-            D = Minv @ _BRICK_OFFSETS.T  # (3,8) brick point offsets in reference cells
-            qp = (q[:, hit[mixed], None] + D[:, None, :]).reshape(3, -1)
-            Lp = np.maximum(np.float32(scale[k]) * lookup.values(qp, thr), -bound)
-            _min_into(B, grid.rows(hit[mixed], b0, b1), Lp.reshape(-1, 8))
+            field.set_deep(rows[hit[deep]])
+        mixed = hit[np.abs(L) < skip]
+        L = L[np.abs(L) < skip]
+        # by pose (the entries are in pose order)
+        ends = np.searchsorted(kid[mixed], np.arange(1, ks.size + 1))
+        out, start = [], 0
+        for i, end in enumerate(ends):
+            if end > start:
+                m = mixed[start:end]
+                out.append(_Mixed(int(ks[i]), rows[m], q[:, m], L[start:end]))
+            start = end
+        return out
+
+    def points(self, entries: list[_Mixed]) -> None:
+        """Pass 2 for the mixed bricks of some poses (together: poses far apart in time,
+        the field is read once): their 8 points, skipping those a lookup cannot lower: the
+        centre's value less the largest slopes around it times the offsets to the points,
+        then the least corner of the point's cell."""
+        if not entries:
+            return
+        slopes, off_s = self.slopes
+        rows = np.concatenate([e.rows for e in entries])
+        qc = np.concatenate([e.q for e in entries], axis=1)
+        sizes = [e.rows.size for e in entries]
+        Bk = self.field.B[rows]  # (may be stale while other threads lower it: no matter)
+        ic = qc.astype(np.int64) + off_s  # cell of the centre (qc >= 0: floor)
+        G = slopes[:, ic[0], ic[1], ic[2]].T  # (n,3)
+        limit = np.empty(Bk.shape, dtype=np.float32)
+        sk = np.empty(rows.size, dtype=np.float32)
+        start = 0
+        for e, size in zip(entries, sizes, strict=True):
+            sl = slice(start, start + size)
+            s = self.scale[e.pose]
+            lb = e.L[:, None] - G[sl] @ np.abs(self.D[e.pose]).astype(np.float32)
+            limit[sl] = np.maximum(s * lb - self.eps, self.least)
+            sk[sl] = s
+            start += size
+        ii, jj = np.nonzero(Bk > limit)
+        if not ii.size:
+            return
+        kid = np.repeat(np.arange(len(entries)), sizes)[ii]
+        D = np.stack([self.D[e.pose].T for e in entries]).reshape(-1, 3)  # (8 m, 3)
+        qp = qc[:, ii] + D[kid * 8 + jj].T
+        low, Lp = self.lookup.lowered(qp, Bk[ii, jj], thr=self.thr, scale=sk[ii], least=self.least)
+        if low.size:
+            self.field.lower_points(rows[ii[low]], jj[low], Lp)
+
+
+class _Mixed(NamedTuple):
+    """One pose's mixed bricks (pass 1 of :class:`_AffineSweep`)."""
+
+    pose: int
+    rows: IntArray
+    q: FloatArray  # (3,n) lattice coordinates of their centres
+    L: Float32Array  # (n,) values there
+
+
+def _block_rows(
+    blocks: IntArray,
+    kshape: tuple[int, int, int],
+    k0: IntArray,
+    b0: IntArray,
+    b1: IntArray,
+    nb: IntArray,
+) -> tuple[IntArray, IntArray | None]:
+    """Rows of the bricks of some blocks (2x2x2 bricks), kept within a brick range.
+
+    Parameters
+    ----------
+    blocks : (n,) int64 array
+        C-order indices in a block range of shape ``kshape`` starting at block ``k0``.
+    b0, b1 : (3,) or (n,3) int64 arrays
+        Brick range ``[b0, b1)``, one or one per block.
+    nb : (3,) int64 array
+        Bricks of the grid along each axis.
+
+    Returns
+    -------
+    rows : (k,) int64 array
+        Block by block, each block's bricks in (2,2,2) C order, those outside the range
+        left out.
+    keep : (k,) int64 array or None
+        Their positions among the ``8 n`` bricks of the blocks; None when all are kept.
+    """
+    first = [2 * (i + k0[a]) for a, i in enumerate(np.unravel_index(blocks, kshape))]
+    base = (first[0] * nb[1] + first[1]) * nb[2] + first[2]
+    sub = np.arange(2)
+    step = (sub[:, None, None] * nb[1] + sub[None, :, None]) * nb[2] + sub[None, None, :]
+    rows = (base[:, None] + step.reshape(1, 8)).reshape(-1)
+    lo, hi = np.atleast_2d(b0), np.atleast_2d(b1)
+    ok = [
+        (f[:, None] + sub >= lo[:, a, None]) & (f[:, None] + sub < hi[:, a, None])
+        for a, f in enumerate(first)
+    ]
+    mask = ok[0][:, :, None, None] & ok[1][:, None, :, None] & ok[2][:, None, None, :]
+    if mask.all():
+        return rows, None
+    keep = np.flatnonzero(mask.reshape(-1))
+    return rows[keep], keep
+
+
+def _coarse_to_fine(n: int) -> list[int]:
+    """``0..n-1`` in bit-reversed order (0, n/2, n/4, 3n/4, ...): coarse to fine."""
+    if n <= 1:
+        return list(range(n))
+    bits = (n - 1).bit_length()
+    return sorted(range(n), key=lambda i: int(f"{i:0{bits}b}"[::-1], 2))
+
+
+#: Fewest poses swept through one key pose's distance grid (:func:`_affine_runs`); the
+#: poses of shorter runs are evaluated one by one (a grid costs about as much as 3 poses).
+MIN_RUN = 4
+
+
+class _Run(NamedTuple):
+    """Poses of a part swept through affine maps of its key pose."""
+
+    key: int
+    poses: IntArray  # (k,) indices of the poses
+    M: FloatArray  # (k,3,3)
+    c: FloatArray  # (k,3)
+    slack: float  # largest fit residual (scene units)
+
+
+class _Fits(NamedTuple):
+    """Affine fits of some poses onto a key pose, per pose."""
+
+    M: FloatArray
+    c: FloatArray
+    residual: FloatArray
+    s0: FloatArray  # least singular value
+    s1: FloatArray  # greatest
+    proper: NDArray[np.bool_]  # det > 0 and s0 > 1/2
+
+
+def _fits(P: FloatArray, key: int, lo: int = 0, hi: int | None = None) -> _Fits:
+    """Fits of the poses ``P[lo:hi]`` onto ``P[key]`` (the others: improper)."""
+    K = P.shape[0]
+    hi = K if hi is None else hi
+    M = np.full((K, 3, 3), np.nan)
+    c = np.full((K, 3), np.nan)
+    residual = np.full(K, np.inf)
+    s0, s1 = np.full(K, np.nan), np.full(K, np.nan)
+    proper = np.zeros(K, dtype=bool)
+    M[lo:hi], c[lo:hi], residual[lo:hi] = _affine_fit(P[key], P[lo:hi])
+    if np.isfinite(M[lo:hi]).all():  # (else a flat part: no affine map)
+        sv = np.linalg.svd(M[lo:hi], compute_uv=False)
+        s0[lo:hi], s1[lo:hi] = sv.min(axis=1), sv.max(axis=1)
+        proper[lo:hi] = (np.linalg.det(M[lo:hi]) > 0) & (s0[lo:hi] > 0.5)
+    return _Fits(M, c, residual, s0, s1, proper)
+
+
+def _fit_error(f: _Fits, idx: slice, bound: float) -> float:
+    """Bound on ``|lookup - signed distance|`` in the band over the poses ``idx``: the fit
+    residual plus the spread of the distance scaling; inf for improper maps."""
+    if not f.proper[idx].all():
+        return math.inf
+    s0 = float(f.s0[idx].min())
+    return float(f.residual[idx].max() + (f.s1[idx].max() - s0) * bound / s0)
+
+
+def _affine_runs(P: FloatArray, kf: int, *, bound: float, tol: float) -> list[_Run]:
+    """Split a part's poses into runs of consecutive poses that are affine images of a key
+    pose of the run to within ``tol`` (scene units, :func:`_fit_error` over the run).
+
+    The whole window is one run keyed at the frame's pose ``kf`` when it fits (a part moving
+    rigidly: a sword, a shield, a helmet). Otherwise, when ``tol > 0``: the longest run
+    around ``kf`` keyed at ``kf``, then outwards from it, run after run, the longest one
+    starting next to the previous whose key is one of its first (or last, going back)
+    ``2 * MIN_RUN`` poses. Runs of fewer than :data:`MIN_RUN` poses are dropped (their
+    poses evaluated one by one).
+    """
+    K = P.shape[0]
+    f = _fits(P, kf)
+    if _fit_error(f, slice(None), bound) <= tol:
+        return [_Run(kf, np.arange(K), f.M, f.c, float(f.residual.max()))]
+    if tol <= 0.0:
+        return []
+
+    def longest(fk: _Fits, a: int, b: int, lo: int, hi: int) -> tuple[int, int] | None:
+        """``[a, b]`` grown within ``[lo, hi]``, back then forth; None if it does not fit."""
+        if _fit_error(fk, slice(a, b + 1), bound) > tol:
+            return None
+        while a > lo and _fit_error(fk, slice(a - 1, b + 1), bound) <= tol:
+            a -= 1
+        while b < hi and _fit_error(fk, slice(a, b + 2), bound) <= tol:
+            b += 1
+        return a, b
+
+    def run(key: int, fk: _Fits, a: int, b: int) -> _Run:
+        sl = slice(a, b + 1)
+        return _Run(key, np.arange(a, b + 1), fk.M[sl], fk.c[sl], float(fk.residual[sl].max()))
+
+    first = longest(f, kf, kf, 0, K - 1)  # the frame's pose fits itself
+    assert first is not None
+    runs = [run(kf, f, *first)]
+    start = first[1] + 1
+    while start < K:  # forwards: runs [start, e] keyed in their first poses
+        best: tuple[int, int, _Fits] | None = None
+        for key in range(start, min(K, start + 2 * MIN_RUN)):
+            fk = _fits(P, key, start, K)
+            span = longest(fk, start, key, start, K - 1)
+            if span is not None and (best is None or span[1] > best[1]):
+                best = (key, span[1], fk)
+        if best is None:
+            start += 1
+            continue
+        runs.append(run(best[0], best[2], start, best[1]))
+        start = best[1] + 1
+    end = first[0] - 1
+    while end >= 0:  # backwards: runs [s, end] keyed in their last poses
+        best = None
+        for key in range(end, max(-1, end - 2 * MIN_RUN), -1):
+            fk = _fits(P, key, 0, end + 1)
+            span = longest(fk, key, end, 0, end)
+            if span is not None and (best is None or span[0] < best[1]):
+                best = (key, span[0], fk)
+        if best is None:
+            end -= 1
+            continue
+        runs.append(run(best[0], best[2], best[1], end))
+        end = best[1] - 1
+    return [r for r in runs if r.poses.size >= MIN_RUN]
+
+
+#: Poses looked up together (consecutive ones in pass 1, spread in time in pass 2).
+_GROUP = 8
+
+
+def _workers() -> int:
+    """Threads for the lookups: the cores this process may use, at most 4."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n = os.cpu_count() or 1
+    return max(1, min(n, 4))
+
+
+def _sweep_affine(
+    field: _Field,
+    refs: list[_Reference],
+    values: list[tuple[IntArray, Float32Array]],
+    runs: list[_Run],
+    bound: float,
+) -> None:
+    """Sweep every run through its key pose's grid (:class:`_AffineSweep`), on threads."""
+    if not runs:
+        return
+    n = _workers()
+    pool = ThreadPoolExecutor(max_workers=n) if n > 1 else None
+    run_map = map if pool is None else pool.map
+    try:
+        sweeps = list(
+            run_map(
+                lambda i: _AffineSweep(
+                    field, refs[i], values[i], runs[i].M, runs[i].c, bound, runs[i].slack
+                ),
+                range(len(runs)),
+            )
+        )
+        groups = [
+            (sw, np.arange(k, min(k + _GROUP, sw.M.shape[0])))
+            for sw in sweeps
+            for k in range(0, sw.M.shape[0], _GROUP)
+        ]
+        found = list(run_map(lambda t: t[0].centres(t[1]), groups))
+        chunks = []
+        i = 0
+        for sw in sweeps:
+            entries: list[_Mixed] = []
+            while i < len(groups) and groups[i][0] is sw:
+                entries += found[i]
+                i += 1
+            order = [entries[j] for j in _coarse_to_fine(len(entries))]
+            # levels of the coarse-to-fine order (1, 1, 2, 4, ... poses, spread in time)
+            start = 0
+            while start < len(order):
+                size = min(max(1, start), _GROUP)
+                chunks.append((sw, order[start : start + size]))
+                start += size
+        for _ in run_map(lambda t: t[0].points(t[1]), chunks):
+            pass
+    finally:
+        if pool is not None:
+            pool.shutdown()
 
 
 def _swept_deforming(
@@ -944,9 +1620,12 @@ def _swept_deforming(
     cell = grid_cell(X, frame, grid_res=grid_res, window=window)
     face_part = np.zeros(F.shape[0], np.int64) if parts is None else parts[F[:, 0]]
     pieces = []
+    # the parts' speeds from one sampling of every vertex at 8 steps per frame
+    P8 = None if steps is not None else subframe_poses(X, frame, steps=8, window=window)[1]
     for p in np.unique(face_part):
         vp, local = np.unique(F[face_part == p], return_inverse=True)
-        s, times, P = _adaptive_poses(X[:, vp], frame, cell, steps, window)
+        step8 = None if P8 is None else _max_step(P8[:, vp])
+        s, times, P = _adaptive_poses(X[:, vp], frame, cell, steps, window, step8)
         pieces.append((vp, np.ascontiguousarray(local.reshape(-1, 3), np.int64), s, times, P))
     # band: more than a cell (exact crossings) and than a step (interior of other poses)
     step_max = max(_max_step(P) for *_, P in pieces)
@@ -961,26 +1640,35 @@ def _swept_deforming(
     lo = np.min([P.min(axis=(0, 1)) for *_, P in pieces], axis=0)
     hi = np.max([P.max(axis=(0, 1)) for *_, P in pieces], axis=0)
     grid = _grid_around(lo, hi, bound + 2.0 * cell, cell)
-    B = np.full((int(np.prod(grid.n_bricks)), 8), bound, dtype=np.float32)
+    field = _Field(grid, bound)
     t1 = time.perf_counter()
-    n_affine = 0
+    plans = []
+    refs: list[_Reference] = []
     for vp, Fl, _, times, P in pieces:
-        ref = np.ascontiguousarray(X[frame, vp])
-        M, c, residual = _affine_fit(ref, P)
-        surf = _surface(ref, Fl)
-        sv = np.linalg.svd(M, compute_uv=False) if np.isfinite(M).all() else np.zeros((1, 3))
-        # bound on |lookup - signed distance| in the band: fit residual + distance scaling
-        error = residual.max() + (sv.max() - sv.min()) * bound / max(sv.min(), 1e-12)
-        if sv.min() > 0.5 and np.all(np.linalg.det(M) > 0) and error <= affine_tol * cell:
-            n_affine += 1
-            _sweep_part_affine(B, grid, ref, surf, M, c, bound, float(residual.max()))
-        else:
-            _sweep_part_exact(B, grid, P, surf, times, frame, bound)
+        kf = int(np.flatnonzero(times == frame)[0])
+        surf = _surface(np.ascontiguousarray(X[frame, vp]), Fl)
+        runs = _affine_runs(P, kf, bound=bound, tol=affine_tol * cell)
+        exact = np.ones(P.shape[0], dtype=bool)
+        for r in runs:
+            exact[r.poses] = False
+            s0 = float(np.linalg.svd(r.M, compute_uv=False).min())
+            refs.append(_reference(grid, np.ascontiguousarray(P[r.key]), surf, bound=bound, s0=s0))
+        plans.append((P, times, surf, runs, np.flatnonzero(exact)))
+    values = _pose_bricks_many([r.job for r in refs])
+    runs_all = [r for plan in plans for r in plan[3]]
+    _sweep_affine(field, refs, values, runs_all, bound)
+    for P, times, surf, _, exact in plans:
+        if exact.size:
+            _sweep_part_exact(field, P[exact], surf, times[exact], frame, bound)
     t2 = time.perf_counter()
     nx, ny, nz = grid.shape
     ax = [grid.origin[a] + cell * np.arange(grid.shape[a]) for a in range(3)]
-    GV = np.ascontiguousarray(_outer([ax[2], ax[1], ax[0]])[:, ::-1])  # x fastest
-    S = grid.dense(B, x_fastest=True).astype(np.float64).reshape(-1)
+    GV = np.empty((nz, ny, nx, 3))  # x fastest
+    GV[..., 0] = ax[0]
+    GV[..., 1] = ax[1][:, None]
+    GV[..., 2] = ax[2][:, None, None]
+    GV = GV.reshape(-1, 3)
+    S = grid.dense(field.B, x_fastest=True).astype(np.float64).reshape(-1)
     with captured_native_output("libigl marching_cubes"):
         SV, SF, _ = igl.marching_cubes(S, GV, nx, ny, nz, 0.0)
     SV, SF = np.asarray(SV, dtype=np.float64), np.asarray(SF, dtype=np.int64)
@@ -988,12 +1676,13 @@ def _swept_deforming(
         SV, SF = _fill_cavities(SV, SF)
     t3 = time.perf_counter()
     log.debug(
-        "deforming sweep of frame %d: %d parts (%d affine), poses %s, grid %s, band %.2f "
-        "cells; setup %.2fs, distance fields %.2fs, marching cubes %.2fs",
+        "sdf sweep of frame %d: %d parts, poses %s (%d affine runs, %d poses one by one), "
+        "grid %s, band %.2f cells; setup %.2fs, distance fields %.2fs, marching cubes %.2fs",
         frame,
         len(pieces),
-        n_affine,
         [piece[3].size for piece in pieces],
+        len(refs),
+        sum(plan[4].size for plan in plans),
         grid.shape,
         bound / cell,
         t1 - t0,
@@ -1016,8 +1705,8 @@ def swept_volume_deforming(
     fill_cavities: bool = True,
     window: int = 1,
 ) -> tuple[FloatArray, IntArray]:
-    """Swept volume of a deforming mesh over ``[frame-w, frame+w]`` (marching cubes;
-    ``w = window``, default 1).
+    """Swept volume of a mesh moving in any way over ``[frame-w, frame+w]`` (marching
+    cubes; ``w = window``, default 1): the ``"sdf"`` method of :func:`swept_baseline`.
 
     Parameters
     ----------
@@ -1037,9 +1726,9 @@ def swept_volume_deforming(
         Part of each vertex (``AnimatedMesh.part_ids``); a face belongs to the part of its
         first vertex. Default: the whole mesh is one part.
     affine_tol : float
-        A part whose sub-frame poses are affine images of its pose at ``frame`` to within
-        ``affine_tol`` cells (fit residual plus distance scaling over the band) is swept
-        through those maps (see Notes); 0 evaluates every pose.
+        A run of a part's consecutive sub-frame poses that are affine images of one of them
+        to within ``affine_tol`` cells (fit residual plus distance scaling over the band) is
+        swept through those maps (see Notes); 0 evaluates every pose.
     fill_cavities : bool
         Remove enclosed cavities (see :func:`_fill_cavities`).
 
@@ -1068,9 +1757,15 @@ def swept_volume_deforming(
     weights are the same for every vertex), slightly shrunk where the part turns fast. So a
     part that is rigid over the window (a sword, a shield, a helmet: one bone) gets one
     distance grid of its pose at ``frame`` and trilinear lookups through the fitted maps
-    (:func:`_sweep_part_affine`), within ``affine_tol`` cells plus the interpolation error
-    (which chamfers sharp edges by up to about half a cell) of the exact values; the others
-    (skinned arms, a bending capsule) are evaluated pose by pose.
+    (:class:`_AffineSweep`), within ``affine_tol`` cells plus the interpolation error
+    (which chamfers sharp edges by up to about half a cell) of the exact values. A part
+    that deforms (a skinned arm, a bending capsule) is split into runs of consecutive poses
+    that are affine images of one of them within the same tolerance
+    (:func:`_affine_runs`), each run swept through that pose's grid; poses left over (runs
+    shorter than :data:`MIN_RUN`) are evaluated one by one (:func:`_sweep_part_exact`).
+    The lookups skip bricks and points that cannot lower the field, so the field is the
+    one all lookups would give; the libigl queries of all grids, then of all poses
+    evaluated one by one, are batched (:func:`_bounded_batch`).
     """
     X, F = _check_mesh(X, F)
     if parts is not None:
@@ -1086,12 +1781,27 @@ def swept_volume_deforming(
 # --------------------------------------------------------------------------- entry point
 
 
+def resolve_method(method: str | None = None, rigid: bool | None = None) -> str:
+    """The swept-volume method of :func:`swept_baseline`'s ``method`` and ``rigid``.
+
+    ``method`` is ``"sdf"`` (the default) or ``"igl"``; ``rigid``, the older switch, means
+    ``"igl"`` when true and ``"sdf"`` when false. Both given must agree.
+    """
+    if method is not None and method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    implied = None if rigid is None else ("igl" if rigid else "sdf")
+    if method is not None and implied is not None and method != implied:
+        raise ValueError(f"method={method!r} contradicts rigid={rigid!r}")
+    return method or implied or DEFAULT_METHOD
+
+
 def swept_baseline(
     anim: AnimatedMesh,
     frame: int,
     *,
     grid_res: int = 128,
     steps: int | None = None,
+    method: str | None = None,
     rigid: bool | None = None,
     fill_cavities: bool = True,
     window: int = 1,
@@ -1106,9 +1816,15 @@ def swept_baseline(
         Grid cells along the longest side of the keyframes' bounding box.
     steps : int, optional
         Sub-steps per frame interval (default: at most one cell of motion per step).
+    method : {"sdf", "igl"}, optional
+        ``"sdf"`` (default): the narrow-band signed-distance path
+        (:func:`swept_volume_deforming`), for any motion, each of ``anim.part_ids`` with
+        its own poses. ``"igl"``: libigl's ``igl.swept_volume`` of the Kabsch-fitted
+        transforms (:func:`swept_volume_rigid`), the reference, for rigid animations only
+        (:func:`rigidity_residual` of the window's keyframes below ``1e-6``; a
+        ``ValueError`` otherwise).
     rigid : bool, optional
-        Force the rigid (``igl.swept_volume``) or the deforming path; by default rigid when
-        :func:`rigidity_residual` of the window's keyframes is below ``1e-6``.
+        The former switch: true for ``method="igl"``, false for ``"sdf"``.
     fill_cavities : bool
         Remove enclosed cavities.
     window : int
@@ -1118,14 +1834,20 @@ def swept_baseline(
     Returns
     -------
     SweptResult
-        The deforming path sweeps each of ``anim.part_ids`` with its own poses.
+        ``method`` says which ran.
     """
     t0 = time.perf_counter()
+    which = resolve_method(method, rigid)
     X, F = _check_mesh(anim.X, anim.F)
     lo, hi = sweep_window(X.shape[0], frame, window=window)
-    if rigid is None:
-        rigid = rigidity_residual(X[lo : hi + 1]) < RIGID_RESIDUAL
-    if rigid:
+    if which == "igl":
+        residual = rigidity_residual(X[lo : hi + 1])
+        if residual >= RIGID_RESIDUAL:
+            raise ValueError(
+                f"method='igl' sweeps rigid motion only: {anim.source} frames {lo}-{hi} "
+                f"deform (rigidity residual {residual:.2g} >= {RIGID_RESIDUAL:g}); "
+                "use method='sdf'"
+            )
         SV, SF, s = _swept_rigid(X, F, frame, grid_res, steps, fill_cavities, window)
     else:
         parts = None if anim.part_ids is None else np.asarray(anim.part_ids, dtype=np.int64)
@@ -1133,16 +1855,15 @@ def swept_baseline(
             X, F, frame, grid_res, steps, None, parts, DEFAULT_AFFINE_TOL, fill_cavities, window
         )
     seconds = time.perf_counter() - t0
-    method = "rigid" if rigid else "deforming"
     log.info(
         "swept volume of %s frame %d +-%d (%s, grid %d, %d steps/frame): %d triangles in %.2fs",
         anim.source,
         frame,
         window,
-        method,
+        which,
         grid_res,
         s,
         SF.shape[0],
         seconds,
     )
-    return SweptResult(SV, SF, method, int(s), int(grid_res), seconds)
+    return SweptResult(SV, SF, which, int(s), int(grid_res), seconds)

@@ -307,7 +307,11 @@ def _run_job(job: Job, folder: Path) -> None:
             if not 0 <= f < anim.n_frames:
                 raise ValueError(f"swept frame {f} outside [0, {anim.n_frames})")
             sv = swept_baseline(
-                anim, f, grid_res=int(job.swept.get("grid_res", 128)), steps=job.swept.get("steps")
+                anim,
+                f,
+                grid_res=int(job.swept.get("grid_res", 128)),
+                steps=job.swept.get("steps"),
+                method=job.swept.get("method", "sdf"),
             )
             write_ply(folder / f"swept_{f:04d}.ply", sv.V, sv.F)
             outputs.append(f"swept_{f:04d}.ply")

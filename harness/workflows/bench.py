@@ -214,9 +214,28 @@ def format_batch_report(r: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+#: Swept-volume cases of :func:`run_baseline_bench`: (name, source, frame); "knight" is the
+#: Knight's ``2H_Melee_Attack_Spin`` clip.
+SWEPT_CASES = (
+    ("thrown frame 6", "builtin:thrown", 6),
+    ("Knight frame 30", "knight", 30),
+)
+#: Target seconds of one swept volume at 128^3 on 2 cores (issue 13).
+SWEPT_TARGET_S = 2.0
+
+
 def run_baseline_bench(*, quick: bool = False, repeat: int = 3) -> list[dict[str, Any]]:
-    """Seconds of the self-intersection count (100k-triangle mesh, a Knight frame) and of
-    the swept-volume baseline of one Knight frame at 128^3 (best of ``repeat``)."""
+    """Seconds of the self-intersection count (100k-triangle mesh, a Knight frame), and of
+    the swept-volume baseline (:func:`~harness.baselines.swept.swept_baseline`, its default
+    method) of the thrown object's frame 6 and the Knight's ``2H_Melee_Attack_Spin`` frame
+    30 at 128^3 (48^3 and one run with ``quick``).
+
+    Self-intersections: the best of ``repeat`` runs. Swept volumes: the least and the median
+    of ``repeat`` runs (``seconds`` and ``median_s``), with the method that ran, its steps
+    per frame and the surface's triangles (``count``).
+    """
+    import statistics
+
     from harness.baselines.swept import swept_baseline
     from harness.metrics import self_intersections
 
@@ -234,8 +253,8 @@ def run_baseline_bench(*, quick: bool = False, repeat: int = 3) -> list[dict[str
         }
     )
     path = knight_path()
-    if path.is_file():
-        knight = load_animation(path, clip="2H_Melee_Attack_Spin")
+    knight = load_animation(path, clip="2H_Melee_Attack_Spin") if path.is_file() else None
+    if knight is not None:
         KV, KF = knight.X[30], knight.F
         t = _best(lambda: self_intersections(KV, KF), repeat)
         rows.append(
@@ -247,30 +266,38 @@ def run_baseline_bench(*, quick: bool = False, repeat: int = 3) -> list[dict[str
                 "target_s": 0.2,
             }
         )
-        grid = 48 if quick else 128
+    grid = 48 if quick else 128
+    runs = 1 if quick else repeat
+    for name, source, frame in SWEPT_CASES:
+        anim = knight if source == "knight" else load_animation(source)
+        if anim is None:
+            rows.append(
+                {
+                    "measure": f"swept volume {grid}^3",
+                    "mesh": f"{name}: skipped, {path} not found",
+                    "seconds": float("nan"),
+                    "count": 0,
+                    "target_s": SWEPT_TARGET_S,
+                }
+            )
+            continue
+        times = []
         res = None
-        best = float("inf")
-        for _ in range(1 if quick else repeat):
-            res = swept_baseline(knight, 30, grid_res=grid)
-            best = min(best, res.seconds)
+        for _ in range(runs):
+            gc.collect()
+            res = swept_baseline(anim, frame, grid_res=grid)
+            times.append(res.seconds)
         assert res is not None
         rows.append(
             {
                 "measure": f"swept volume {grid}^3 ({res.method}, {res.steps} steps)",
-                "mesh": "Knight frame 30",
-                "seconds": best,
+                "mesh": name,
+                "seconds": min(times),
+                "median_s": statistics.median(times),
+                "runs": runs,
+                "method": res.method,
                 "count": res.F.shape[0],
-                "target_s": 5.0,
-            }
-        )
-    else:
-        rows.append(
-            {
-                "measure": "Knight cases",
-                "mesh": f"skipped: {path} not found",
-                "seconds": float("nan"),
-                "count": 0,
-                "target_s": float("nan"),
+                "target_s": SWEPT_TARGET_S,
             }
         )
     return rows
@@ -279,8 +306,13 @@ def run_baseline_bench(*, quick: bool = False, repeat: int = 3) -> list[dict[str
 def format_baseline_report(rows: list[dict[str, Any]]) -> str:
     lines = ["baselines and metrics:"]
     for r in rows:
+        spread = (
+            f" (median {r['median_s']:.3f} s of {r['runs']})"
+            if r.get("runs", 1) > 1 and "median_s" in r
+            else ""
+        )
         lines.append(
-            f"  {r['measure']:<42} {r['mesh']:<34} {r['seconds']:7.3f} s "
+            f"  {r['measure']:<42} {r['mesh']:<34} {r['seconds']:7.3f} s{spread} "
             f"(target <= {r['target_s']} s; count/faces {r['count']})"
         )
     return "\n".join(lines)

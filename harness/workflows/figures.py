@@ -28,8 +28,10 @@ panel with ``video = false`` is left to the still (a swept volume costs a new su
 a new renderer per frame). ``[scene.camera] path = "follow"`` gives the video one camera
 per frame (still shared by the panels) that tracks a subject crossing the scene.
 Panels that draw the same subject (the original, and multiples or lines on the input pose)
-share one render of it. ``swept_path = "deforming"`` sweeps a rigid input with the
-narrow-band path (seconds instead of minutes; see :mod:`harness.baselines.swept`).
+share one render of it. ``swept`` panels use the narrow-band ``"sdf"`` method
+(``swept_path = "auto"``, the default, or ``"deforming"``); ``swept_path = "rigid"`` uses
+libigl's ``igl.swept_volume``, the reference, for rigid inputs only (minutes instead of
+seconds; see :mod:`harness.baselines.swept`).
 ``[quick] frames = N`` keeps N frames around the shown one with ``--quick`` (default 12).
 
 ``input`` is ``builtin:NAME``, a path relative to the config, or ``assets:REL/PATH`` in the
@@ -112,8 +114,8 @@ class FigureSpec:
     group: str | None = None
     #: Frames kept around the shown one with ``--quick`` (``[quick] frames``).
     quick_frames: int = 12
-    #: Which swept-volume algorithm the ``swept`` panels use: ``auto`` (rigid inputs: libigl's
-    #: ``swept_volume``), ``deforming`` (narrow-band distances, much faster; same motion).
+    #: Which swept-volume method the ``swept`` panels use: ``auto`` and ``deforming``: the
+    #: narrow-band ``"sdf"`` method; ``rigid``: libigl's ``swept_volume`` (rigid inputs only).
     swept_path: str = "auto"
     #: Size of the video's panels relative to the still's (``video = { scale = ... }``).
     video_scale: float = 1.0

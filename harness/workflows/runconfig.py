@@ -26,6 +26,7 @@ Example (``experiments/batch_demo.toml``)::
     naive = true                        # delta = n.v ([JK05]) as a style
     ablations = true                    # no bone-axis constraint, no collinearity weighting
     swept = { frames = [12], grid_res = 64 }   # swept-volume baseline at these frames
+    # (method = "sdf", the default, or "igl": libigl's swept_volume, rigid inputs only)
 
     [metrics]
     intersections = true                # self-intersection counts (the slowest metric)
@@ -89,9 +90,13 @@ _TOP = {"name", "seed", "inputs", "styles", "baselines", "metrics", "render"}
 _INPUT = {"source", "frames", "clip", "fps", "name"}
 _STYLE = {"name", "file", "weights", "ops", "elongate"}
 _BASELINES = {"naive", "ablations", "swept"}
-_SWEPT = {"frames", "grid_res", "steps"}
+_SWEPT = {"frames", "grid_res", "steps", "method"}
 _METRICS = {"intersections", "every", "enabled", "effect_coverage", "effect_coverage_size"}
 _RENDER = {"frames", "width", "height", "spp", "enabled", "weights"}
+
+#: ``[baselines] swept.method`` values (:data:`harness.baselines.swept.METHODS`, not imported
+#: here so that reading a config stays light).
+SWEPT_METHODS = ("sdf", "igl")
 
 #: Most styles one ``[[styles]]`` table may expand into (the product of its sweep lists).
 MAX_SWEEP_VARIANTS = 10_000
@@ -318,6 +323,7 @@ def parse_run_config(
         swept["grid_res"] = sv.get_int(swept, "grid_res", 128, ge=2, le=1024)
         if "steps" in swept:
             swept["steps"] = sv.get_int(swept, "steps", ge=1, le=10000)
+        swept["method"] = sv.get_choice(swept, "method", SWEPT_METHODS, "sdf")
     jobs: list[Job] = []
     for inp in resolved_inputs:
         for style, label in zip(styles, _unique(names), strict=True):
