@@ -31,6 +31,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], dict
     return first, second, cache
 
 
+@pytest.mark.slow  # shares a 4 s quick benchmark run
 def test_structure_and_values(runs: tuple[dict[str, Any], dict[str, Any], Path]) -> None:
     d, _, cache = runs
     assert d["resolution"] == [64, 64] and d["quick"] is True
@@ -70,6 +71,7 @@ def test_structure_and_values(runs: tuple[dict[str, Any], dict[str, Any], Path])
         assert word in text
 
 
+@pytest.mark.slow  # shares a 4 s quick benchmark run
 def test_second_run_uses_the_cache(runs: tuple[dict[str, Any], dict[str, Any], Path]) -> None:
     a, b, _ = runs
     assert b["reference"]["cached"] is True
