@@ -7,7 +7,6 @@ to prove that ``/etc/passwd`` and friends are refused.
 from __future__ import annotations
 
 import base64
-import contextlib
 import ctypes
 import json
 import math
@@ -15,12 +14,11 @@ import os
 import struct
 import subprocess
 import sys
-import time
-import tracemalloc
 import zipfile
 from pathlib import Path
 from typing import Any
 
+import budgets
 import igl
 import numpy as np
 import pytest
@@ -53,23 +51,6 @@ def _no_memory_override(monkeypatch: pytest.MonkeyPatch) -> Any:
     budget.set_memory_limit(None)
     yield
     budget.set_memory_limit(None)
-
-
-class _Peak:
-    mb = 0.0
-
-
-@contextlib.contextmanager
-def _peak_mb():
-    """Peak memory numpy and Python allocate in the block, in MB (``tracemalloc``): a
-    machine-independent check that nothing huge is built (unlike a time limit)."""
-    tracemalloc.start()
-    peak = _Peak()
-    try:
-        yield peak
-    finally:
-        peak.mb = tracemalloc.get_traced_memory()[1] / 1e6
-        tracemalloc.stop()
 
 
 def _limit(monkeypatch: pytest.MonkeyPatch, size: str) -> None:
@@ -298,7 +279,7 @@ def test_gltf_long_clip_refused_before_allocating(
 ) -> None:
     _limit(monkeypatch, "1G")
     path = _gltf(tmp_path / "long.gltf", duration=1e7)
-    with _peak_mb() as peak, pytest.raises(InputError) as err:
+    with budgets.peak_mb() as peak, pytest.raises(InputError) as err:
         load_gltf(path)
     assert peak.mb < 50  # refused before allocating 240M frames
     assert err.value.path == str(path)
@@ -351,7 +332,7 @@ def test_part_id_of_1e9_builds_no_names(tmp_path: Path) -> None:
     X[1] += 1
     ids = np.array([0, 0, 1, 10**9])
     np.savez(tmp_path / "p.npz", positions=X, faces=np.array([[0, 1, 2]]), part_ids=ids)
-    with _peak_mb() as peak:  # no list of 10^9 names (tens of GB) is built
+    with budgets.peak_mb() as peak:  # no list of 10^9 names (tens of GB) is built
         with pytest.raises(AnimationError, match=r"part ids in \[0, 1000000000\] without part"):
             AnimatedMesh(
                 X=X, F=np.array([[0, 1, 2]]), fps=24, times=np.arange(2.0), rest=X[0], part_ids=ids
@@ -382,7 +363,7 @@ def test_huge_smoothing_window_is_exact_and_fast() -> None:
                     ref[f] += w[k + j] * D[min(max(f + j, 0), T - 1)]
             np.testing.assert_allclose(temporal_smoothing(D, k=k), ref, rtol=0, atol=1e-14)
     D = rng.uniform(-1, 1, (60, 2000))
-    with _peak_mb() as peak:  # a closed form: no 2e8-tap kernel (1.6 GB) is built
+    with budgets.peak_mb() as peak:  # a closed form: no 2e8-tap kernel (1.6 GB) is built
         out = temporal_smoothing(D, k=100_000_000)
     assert peak.mb < 20 * D.nbytes / 1e6
     assert np.isfinite(out).all() and np.abs(out).max() <= 1.0
@@ -654,10 +635,9 @@ def test_ply_header_counts_beyond_file_refused(tmp_path: Path) -> None:
             "property list uchar int vertex_indices\nend_header\n".encode()
             + b"0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"
         )
-        t0 = time.perf_counter()
-        with pytest.raises(InputError) as err:
+        with budgets.peak_mb() as peak, pytest.raises(InputError) as err:
             read_ply(path)
-        assert time.perf_counter() - t0 < 2
+        assert peak.mb < 50  # refused from the header, nothing allocated for 1e11 rows
         assert err.value.path == str(path)
         assert "header declares 100000000000 'vertex' rows" in err.value.problem
 
@@ -782,10 +762,9 @@ def test_gltf_accessor_count_checked_before_allocating(
     else:
         _with_morph(doc, accessor)
     path = _put(tmp_path / "a.gltf", doc)
-    t0 = time.perf_counter()
-    with pytest.raises(InputError) as err:
+    with budgets.peak_mb() as peak, pytest.raises(InputError) as err:
         load_gltf(path)
-    assert time.perf_counter() - t0 < 5  # refused, not allocated
+    assert peak.mb < 100  # refused, not allocated
     assert err.value.path == str(path)
     assert message in err.value.problem, err.value.problem
 
@@ -913,9 +892,8 @@ def test_npz_forest_check_is_vectorised() -> None:
 
     get = _Getter("f.npz", {})
     chain = np.arange(-1, 200_000 - 1)  # one chain 200,000 joints deep: a valid tree
-    t0 = time.perf_counter()
-    get.forest("joint_parents", chain)
-    assert time.perf_counter() - t0 < 1.0
+    with budgets.at_most_lines(20_000):  # vectorised: not a Python step per joint
+        get.forest("joint_parents", chain)
     ring = np.roll(np.arange(200_000), 1)  # one cycle through every joint
     ring_with_root = np.concatenate([[-1], np.arange(2, 200_000), [1]])  # a root and a cycle
     for parents in (ring, ring_with_root):
@@ -1035,10 +1013,9 @@ def test_render_size_checked_against_the_budget(monkeypatch: pytest.MonkeyPatch)
     _limit(monkeypatch, "100G")
     anim = load_builtin("capsule_bend", n_frames=2)
     spec = SceneSpec().replace(render={"width": 16384, "height": 16384})
-    t0 = time.perf_counter()
-    with pytest.raises(InputError) as err:
+    with budgets.peak_mb() as peak, pytest.raises(InputError) as err:
         render_frames(anim.X, anim.F, spec=spec, anim=anim)
-    assert time.perf_counter() - t0 < 5
+    assert peak.mb < 100  # refused before any image buffer
     assert err.value.path == "builtin:capsule_bend"
     assert err.value.problem.startswith(
         "rendering 2 image(s) of 16384x16384 pixels would need 283 GB (268435456 pixels x "

@@ -721,12 +721,11 @@ def test_run_config_names_are_bounded(tmp_path, text, key):
 
 
 def test_run_with_a_5000_character_style_name_fails_fast(tmp_path):
-    import time
+    import budgets
 
     p = _run_config(tmp_path, THROWN + f'[[styles]]\nname = "{LONG}"\n')
-    t0 = time.perf_counter()
-    result = CliRunner().invoke(main, ["run", str(p), "--out", str(tmp_path / "out")])
-    assert time.perf_counter() - t0 < 5
+    with budgets.at_most_lines(200_000):  # refused while reading the config
+        result = CliRunner().invoke(main, ["run", str(p), "--out", str(tmp_path / "out")])
     assert result.exit_code == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {p}: styles[0].name must be a name")
@@ -747,7 +746,7 @@ def test_run_config_sweep_names_may_grow_past_the_bound(tmp_path):
 
 
 def test_run_config_sweep_of_2_pow_200_is_refused_at_once(tmp_path):
-    import time
+    import budgets
 
     p = _run_config(
         tmp_path,
@@ -755,10 +754,8 @@ def test_run_config_sweep_of_2_pow_200_is_refused_at_once(tmp_path):
         + "[[styles]]\nname = 's'\n"
         + "[[styles.ops]]\nop = 'speed'\nalpha = [1, 2]\n" * 200,
     )
-    t0 = time.perf_counter()
-    with pytest.raises(InputError, match=r"make about 1e60 styles \(2 x 2 x "):
-        load_run_config(p)
-    assert time.perf_counter() - t0 < 5
+    with budgets.at_most_lines(200_000), pytest.raises(InputError, match=r"about 1e60 styles"):
+        load_run_config(p)  # counted, never enumerated
 
 
 def test_run_config_sweep_size_is_bounded(tmp_path):
