@@ -367,15 +367,26 @@ def test_bad_values_are_errors(tmp_path, old, new, what):
     assert str(p) in str(err.value) and what in str(err.value)
 
 
-@pytest.mark.slow
-def test_real_suite_matches_its_goldens(tmp_path):
-    """The nightly suite against tests/golden/regress (about 3 s on 2 cores)."""
-    report = run_regression(DEFAULT_SUITE, tmp_path / "out")
-    s = _summary(report)
+@pytest.fixture(scope="module")
+def shipped_run(tmp_path_factory):
+    """`smear regress` on the shipped suite and goldens, run once for the tests below
+    (about 3 s on 2 cores): its CLI result and output folder."""
+    from click.testing import CliRunner
+
+    from harness.cli import main
+
+    out = tmp_path_factory.mktemp("shipped") / "ok"
+    return CliRunner().invoke(main, ["regress", "--out", str(out)]), out
+
+
+def test_real_suite_matches_its_goldens(shipped_run):
+    """The nightly suite against tests/golden/regress."""
+    r, out = shipped_run
+    s = json.loads((out / "summary.json").read_text())
     bad = {
         c["name"]: c["failed_checks"] or c["message"] for c in s["cases"] if c["status"] != "pass"
     }
-    assert report.exit_code == 0, f"regressions: {bad}; report {report.html}"
+    assert r.exit_code == 0, f"regressions: {bad}; report {out / 'report.html'}"
     assert {c["status"] for c in s["cases"]} <= {"pass", "skipped"}
     # a run where everything is skipped checks nothing: the built-in cases always run, and
     # with ../shared present the asset cases too
@@ -387,17 +398,15 @@ def test_real_suite_matches_its_goldens(tmp_path):
         assert all(c["status"] == "pass" for c in s["cases"]), bad
 
 
-def test_regress_cli_exit_codes(tmp_path):
+def test_regress_cli_exit_codes(shipped_run, tmp_path):
     """`smear regress` exits 0 on the shipped suite and goldens, 2 on a bad suite file."""
     from click.testing import CliRunner
 
     from harness.cli import main
 
-    r = CliRunner().invoke(main, ["regress", "--out", str(tmp_path / "ok")])
+    r, out = shipped_run
     assert r.exit_code == 0, r.output
-    assert (tmp_path / "ok" / "report.html").is_file() and (
-        tmp_path / "ok" / "summary.json"
-    ).is_file()
+    assert (out / "report.html").is_file() and (out / "summary.json").is_file()
     bad = tmp_path / "bad.toml"
     bad.write_text("nonsense = 1\n")
     r = CliRunner().invoke(main, ["regress", str(bad), "--out", str(tmp_path / "bad")])
