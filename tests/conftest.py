@@ -21,3 +21,18 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 @pytest.fixture
 def update_golden(request: pytest.FixtureRequest) -> bool:
     return bool(request.config.getoption("--update-golden"))
+
+
+@pytest.fixture(autouse=True)
+def _metric_plots_only_where_looked_at(request: pytest.FixtureRequest, monkeypatch) -> None:
+    """Batch runs draw a PNG per metric (about a second per run); a test that does not
+    look at them (no ``plots`` marker) gets a stub that makes the folder and draws nothing."""
+    if request.node.get_closest_marker("plots") is not None:
+        return
+    import harness.metrics
+
+    def no_plots(df, out_dir, *, metrics=None):
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        return []
+
+    monkeypatch.setattr(harness.metrics, "plot_metrics", no_plots)

@@ -135,6 +135,7 @@ def test_config_errors_name_key_and_file(tmp_path, text, message):
     assert str(p) in str(err.value) and message in str(err.value)
 
 
+@pytest.mark.plots
 @pytest.mark.slow
 def test_run_resume_and_force(tmp_path):
     cfg = load_run_config(_config(tmp_path))
@@ -163,6 +164,7 @@ def test_run_resume_and_force(tmp_path):
     assert [o.status for o in third] == ["done"] * 6
 
 
+@pytest.mark.plots
 @pytest.mark.slow
 def test_rerun_with_no_changed_result_keeps_tables_and_plots(tmp_path, monkeypatch):
     import harness.metrics as metrics

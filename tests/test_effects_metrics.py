@@ -199,6 +199,7 @@ def test_timings_per_effect_and_no_effect_rows_for_plain_styles(run) -> None:
     assert {"multiples.npz", "lines.npz"} <= {p.name for p in folder.iterdir()}
 
 
+@pytest.mark.plots
 def test_summary_aggregates_the_effect_metrics(run) -> None:
     _, out, df = run
     s = pd.read_csv(out / "summary.csv")

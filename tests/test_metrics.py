@@ -479,6 +479,7 @@ def test_save_and_read_table_round_trip(tmp_path: Path) -> None:
         M.read_table(tmp_path / "metrics.txt")
 
 
+@pytest.mark.plots
 def test_plot_metrics(tmp_path: Path) -> None:
     df = M.long_table(synthetic_records())
     files = M.plot_metrics(df, tmp_path / "plots")
