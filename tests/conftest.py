@@ -36,3 +36,12 @@ def _metric_plots_only_where_looked_at(request: pytest.FixtureRequest, monkeypat
         return []
 
     monkeypatch.setattr(harness.metrics, "plot_metrics", no_plots)
+
+
+@pytest.fixture(scope="module")
+def bakes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Bakes of the two small built-ins (``smear bake --no-ply``), once per test module."""
+    from export_helpers import bake_cli
+
+    root = tmp_path_factory.mktemp("bakes")
+    return {n: bake_cli(f"builtin:{n}", root / n) for n in ("capsule_bend", "thrown")}

@@ -11,9 +11,8 @@ from pathlib import Path
 import numpy as np
 import pygltflib
 import pytest
-from click.testing import CliRunner
+from export_helpers import ASSETS, bake_cli
 
-from harness.cli import main
 from harness.io.assets import shared_assets_dir
 from harness.io.export.gltf import _key_times, write_gltf
 from harness.io.export.source import ExportData, ExportPart, collect_export
@@ -21,31 +20,6 @@ from harness.io.gltf import _interpolate
 from harness.io.load import load_animation
 from harness.render.images import linear_to_srgb
 from harness.render.materials import Material, read_gltf_materials
-
-ASSETS = [
-    "KayKit_Knight/Knight.glb",
-    "RobotExpressive/RobotExpressive.glb",
-    "RiggedFigure/RiggedFigure.glb",
-    "SimpleSkin/SimpleSkin.gltf",
-    "BoxAnimated/BoxAnimated.gltf",
-    "AnimatedTriangle/AnimatedTriangle.gltf",
-    "BevyAnimations/animations.gltf",
-    "AnimatedMorphCube/AnimatedMorphCube.gltf",
-]
-
-
-def _bake(src: str, out: Path, *extra: str) -> Path:
-    r = CliRunner().invoke(
-        main, ["bake", src, "--out", str(out), "--no-ply", *extra], catch_exceptions=False
-    )
-    assert r.exit_code == 0, r.output
-    return out
-
-
-@pytest.fixture(scope="module")
-def bakes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("bakes")
-    return {name: _bake(f"builtin:{name}", root / name) for name in ("capsule_bend", "thrown")}
 
 
 def _assert_same_positions(X: np.ndarray, P: np.ndarray) -> None:
@@ -284,7 +258,7 @@ def test_every_asset_round_trips(tmp_path: Path, rel: str) -> None:
     path = shared_assets_dir() / rel
     if not path.is_file():
         pytest.skip(f"shared assets not found ({path}): clone ../shared beside the project")
-    bake = _bake(str(path), tmp_path / "bake", "--frames", "0:30")
+    bake = bake_cli(str(path), tmp_path / "bake", "--frames", "0:30")
     data = collect_export(bake)
     glb = tmp_path / "asset.glb"
     write_gltf(data, glb)
@@ -309,7 +283,7 @@ def test_knight_spin_export_keeps_materials_and_hierarchy(tmp_path: Path) -> Non
     path = shared_assets_dir() / "KayKit_Knight/Knight.glb"
     if not path.is_file():
         pytest.skip(f"shared assets not found ({path}): clone ../shared beside the project")
-    bake = _bake(str(path), tmp_path / "bake", "--clip", "2H_Melee_Attack_Spin")
+    bake = bake_cli(str(path), tmp_path / "bake", "--clip", "2H_Melee_Attack_Spin")
     data = collect_export(bake)
     summary = write_gltf(data, tmp_path / "knight.glb")
     assert summary["frames"] == 58 and summary["vertices"] == 7024

@@ -8,40 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from export_helpers import ASSETS, bake_cli
 
-from harness.cli import main
 from harness.errors import InputError
 from harness.io.assets import shared_assets_dir
 from harness.io.export.pc2 import read_pc2, write_pc2
 from harness.io.export.source import ExportData, collect_export
 from harness.io.load import load_animation
 from harness.io.ply import read_ply
-
-ASSETS = [
-    "KayKit_Knight/Knight.glb",
-    "RobotExpressive/RobotExpressive.glb",
-    "RiggedFigure/RiggedFigure.glb",
-    "SimpleSkin/SimpleSkin.gltf",
-    "BoxAnimated/BoxAnimated.gltf",
-    "AnimatedTriangle/AnimatedTriangle.gltf",
-    "BevyAnimations/animations.gltf",
-    "AnimatedMorphCube/AnimatedMorphCube.gltf",
-]
-
-
-def _bake(src: str, out: Path, *extra: str) -> Path:
-    r = CliRunner().invoke(
-        main, ["bake", src, "--out", str(out), "--no-ply", *extra], catch_exceptions=False
-    )
-    assert r.exit_code == 0, r.output
-    return out
-
-
-@pytest.fixture(scope="module")
-def bakes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("bakes")
-    return {name: _bake(f"builtin:{name}", root / name) for name in ("capsule_bend", "thrown")}
 
 
 def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray | None, list[str], np.ndarray]:
@@ -129,7 +103,7 @@ def test_ply_sidecar_and_replacing(bakes: dict[str, Path], tmp_path: Path) -> No
 
 
 def test_original_positions_and_frame_range(tmp_path: Path) -> None:
-    bake = _bake("builtin:capsule_bend", tmp_path / "bake", "--frames", "5:20")
+    bake = bake_cli("builtin:capsule_bend", tmp_path / "bake", "--frames", "5:20")
     data = collect_export(bake, original=True)
     write_pc2(data, tmp_path / "o.pc2")
     X, start, _ = read_pc2(tmp_path / "o.pc2")
@@ -211,7 +185,7 @@ def test_every_asset_round_trips(tmp_path: Path, rel: str) -> None:
     path = shared_assets_dir() / rel
     if not path.is_file():
         pytest.skip(f"shared assets not found ({path}): clone ../shared beside the project")
-    bake = _bake(str(path), tmp_path / "bake", "--frames", "0:30")
+    bake = bake_cli(str(path), tmp_path / "bake", "--frames", "0:30")
     data = collect_export(bake)
     write_pc2(data, tmp_path / "asset.pc2")
     _check_cache(data, tmp_path / "asset.pc2")

@@ -8,25 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from export_helpers import ASSETS, bake_cli
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
 
-from harness.cli import main
 from harness.errors import InputError
 from harness.io.assets import shared_assets_dir
 from harness.io.export.source import collect_export
 from harness.io.export.usd import _vertex_normals, write_usd
-
-ASSETS = [
-    "KayKit_Knight/Knight.glb",
-    "RobotExpressive/RobotExpressive.glb",
-    "RiggedFigure/RiggedFigure.glb",
-    "SimpleSkin/SimpleSkin.gltf",
-    "BoxAnimated/BoxAnimated.gltf",
-    "AnimatedTriangle/AnimatedTriangle.gltf",
-    "BevyAnimations/animations.gltf",
-    "AnimatedMorphCube/AnimatedMorphCube.gltf",
-]
 
 EFFECTS_STYLE = """\
 name = "effects"
@@ -37,14 +25,6 @@ copies = 3
 op = "lines"
 count = 40
 """
-
-
-def _bake(src: str, out: Path, *args: str) -> Path:
-    r = CliRunner().invoke(
-        main, ["bake", src, "--out", str(out), "--no-ply", *args], catch_exceptions=False
-    )
-    assert r.exit_code == 0, r.output
-    return out
 
 
 def _asset(rel: str) -> Path:
@@ -125,7 +105,7 @@ def capsule(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("capsule")
     style = tmp / "effects.toml"
     style.write_text(EFFECTS_STYLE)
-    return _bake("builtin:capsule_bend", tmp / "bake", "--style", str(style))
+    return bake_cli("builtin:capsule_bend", tmp / "bake", "--style", str(style))
 
 
 def test_capsule_round_trip_with_effects_as_usda(capsule: Path, tmp_path: Path) -> None:
@@ -182,7 +162,8 @@ def test_capsule_round_trip_with_effects_as_usda(capsule: Path, tmp_path: Path) 
 
 @pytest.fixture(scope="module")
 def thrown(tmp_path_factory) -> Path:
-    return _bake("builtin:thrown", tmp_path_factory.mktemp("thrown") / "bake", "--frames", "0:16")
+    out = tmp_path_factory.mktemp("thrown") / "bake"
+    return bake_cli("builtin:thrown", out, "--frames", "0:16")
 
 
 def test_usdc_is_crate_and_usd_follows_ascii(thrown: Path, tmp_path: Path) -> None:
@@ -287,7 +268,7 @@ def test_vertex_normals_by_hand_and_against_smear() -> None:
 @pytest.mark.assets
 def test_knight_spin_parts_hierarchy_uvs_materials(tmp_path: Path) -> None:
     knight = _asset("KayKit_Knight/Knight.glb")
-    bake = _bake(str(knight), tmp_path / "bake", "--clip", "2H_Melee_Attack_Spin")
+    bake = bake_cli(str(knight), tmp_path / "bake", "--clip", "2H_Melee_Attack_Spin")
     usd = tmp_path / "out" / "Knight.usdc"
     stage, data = _check_round_trip(bake, usd)
     assert data.n_frames == 58 and data.n_vertices == 7024 and len(data.parts) == 15
@@ -355,7 +336,7 @@ def test_knight_spin_parts_hierarchy_uvs_materials(tmp_path: Path) -> None:
 @pytest.mark.assets
 @pytest.mark.parametrize("rel", ASSETS)
 def test_every_asset_exports_and_reads_back(rel: str, tmp_path: Path) -> None:
-    bake = _bake(str(_asset(rel)), tmp_path / "bake", "--frames", "0:12")
+    bake = bake_cli(str(_asset(rel)), tmp_path / "bake", "--frames", "0:12")
     stage, data = _check_round_trip(bake, tmp_path / f"{Path(rel).stem}.usdc")
     # every part has its glTF node chain as Xforms under the root
     meshes = _meshes(stage)
