@@ -134,17 +134,22 @@ def bake(
 
                 info["node"] = gltf_camera(anim, scene.camera)[0]
             extra = {**(extra or {}), "camera_space": info}
-        res, timings, files = _bake_into(
-            anim,
-            stage,
-            camera=camera,
-            spec=spec,
-            write_frames=write_frames,
-            binary=binary,
-            progress=progress,
-            load_seconds=load_seconds,
-            extra=extra,
-        )
+        # A writer thread overlaps what does not need the main one: the input's checksum
+        # while the weights are computed, smear.npz while the PLY files are written
+        # (hashing, CRCs and file writes release the GIL).
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bake-writer") as writer:
+            res, timings, files = _bake_into(
+                anim,
+                stage,
+                writer,
+                camera=camera,
+                spec=spec,
+                write_frames=write_frames,
+                binary=binary,
+                progress=progress,
+                load_seconds=load_seconds,
+                extra=extra,
+            )
         if export:
             from harness.io.export.source import export_data
             from harness.workflows.export import default_path, export_bake
@@ -169,44 +174,12 @@ def bake(
 BAKE_OUTPUTS = ("frames", "smear.npz", "multiples.npz", "lines.npz", "export", "manifest.json")
 
 
-def _bake_into(
-    anim: AnimatedMesh,
-    out: Path,
-    *,
-    spec: StyleSpec,
-    write_frames: bool,
-    binary: bool,
-    progress: bool,
-    load_seconds: float | None,
-    extra: dict[str, Any] | None,
-    camera: NDArray[np.float64] | None = None,
-) -> tuple[SmearResult, dict[str, float], list[str]]:
-    """The work of :func:`bake`, written into the (staging) folder ``out``.
-
-    A writer thread overlaps what does not need the main one: the input's checksum while
-    the weights are computed, ``smear.npz`` while the PLY files are written (hashing,
-    CRCs and file writes release the GIL)."""
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bake-writer") as writer:
-        return _bake_work(
-            anim,
-            out,
-            writer,
-            spec=spec,
-            write_frames=write_frames,
-            binary=binary,
-            progress=progress,
-            load_seconds=load_seconds,
-            extra=extra,
-            camera=camera,
-        )
-
-
 def _write_npz(path: Path, arrays: dict[str, Any]) -> None:
     with open(path, "wb") as fh:
         np.savez(fh, **arrays)
 
 
-def _bake_work(
+def _bake_into(
     anim: AnimatedMesh,
     out: Path,
     writer: ThreadPoolExecutor,
@@ -219,6 +192,8 @@ def _bake_work(
     extra: dict[str, Any] | None,
     camera: NDArray[np.float64] | None = None,
 ) -> tuple[SmearResult, dict[str, float], list[str]]:
+    """The work of :func:`bake`, written into the (staging) folder ``out``; ``writer``
+    takes the checksum and ``smear.npz``."""
     checksum = writer.submit(source_checksum, anim)
     timings: dict[str, float] = {}
     if load_seconds is not None:
