@@ -437,24 +437,7 @@ def read_frames(path: PathLike, *, width: int, height: int) -> Iterator[NDArray[
         raise InputError(name, "no such file")
     if width < 1 or height < 1:
         raise ValueError(f"width and height must be >= 1, got {width}x{height}")
-    cmd = [
-        ffmpeg_exe(),
-        "-hide_banner",
-        "-loglevel",
-        "error",
-        "-nostdin",
-        "-i",
-        name,
-        "-map",
-        "0:v:0",
-        "-fps_mode",
-        "passthrough",
-        "-f",
-        "rawvideo",
-        "-pix_fmt",
-        "rgb24",
-        "pipe:1",
-    ]
+    cmd = _decode_cmd(name, "-f", "rawvideo", "-pix_fmt", "rgb24", "pipe:1", quiet=True)
     size = width * height * 3
     with tempfile.TemporaryFile() as err:
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=err)
@@ -539,20 +522,8 @@ def video_info(path: PathLike) -> VideoInfo:
     name = os.fspath(path)
     if not os.path.isfile(name):
         raise InputError(name, "no such file")
-    cmd = [
-        ffmpeg_exe(),
-        "-hide_banner",
-        "-nostdin",
-        "-i",
-        name,
-        "-map",
-        "0:v:0",
-        "-fps_mode",
-        "passthrough",
-        "-f",
-        "framecrc",
-        "-",
-    ]
+    # the log (not quieted) gives the stream line
+    cmd = _decode_cmd(name, "-f", "framecrc", "-", quiet=False)
     res = subprocess.run(cmd, stdin=subprocess.DEVNULL, capture_output=True, check=False)
     log_text = res.stderr.decode(errors="replace")
     stream = _STREAM_RE.search(log_text.split("\nOutput #0", 1)[0])
@@ -586,3 +557,13 @@ def video_info(path: PathLike) -> VideoInfo:
         codec=codec,
         pix_fmt=pix_fmt,
     )
+
+
+def _decode_cmd(name: str, *output: str, quiet: bool) -> list[str]:
+    """ffmpeg decoding the first video stream of ``name``, every frame as stored, to
+    ``output`` (format and destination); ``quiet`` logs errors only."""
+    log = ["-loglevel", "error"] if quiet else []
+    return [
+        ffmpeg_exe(), "-hide_banner", *log, "-nostdin", "-i", name,
+        "-map", "0:v:0", "-fps_mode", "passthrough", *output,
+    ]  # fmt: skip
