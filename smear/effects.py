@@ -261,18 +261,25 @@ def visibility(magnitude: FloatArray, threshold: float) -> FloatArray:
     return u * u * (3.0 - 2.0 * u)
 
 
-def falloff_curve(d: FloatArray, kind: str) -> FloatArray:
-    """Opacity curve ``g(d)`` on ``d`` in [0, 1] (``d`` is clipped there)."""
-    d = np.clip(np.asarray(d, dtype=np.float64), 0.0, 1.0)
-    if kind == "linear":
-        return 1.0 - d
-    if kind == "quadratic":
-        return (1.0 - d) ** 2
-    if kind == "smooth":
-        return 1.0 - d * d * (3.0 - 2.0 * d)
+def falloff_curve(d: FloatArray, kind: str, *, out: FloatArray | None = None) -> FloatArray:
+    """Opacity curve ``g(d)`` on ``d`` in [0, 1] (``d`` is clipped there); computed in
+    ``out`` (which may be ``d`` itself) when given."""
+    if kind not in FALLOFFS:
+        raise EffectError(f"falloff must be one of {FALLOFFS}, got {kind!r}")
+    o = np.clip(np.asarray(d, dtype=np.float64), 0.0, 1.0, out=out)
     if kind == "constant":
-        return np.ones_like(d)
-    raise EffectError(f"falloff must be one of {FALLOFFS}, got {kind!r}")
+        o.fill(1.0)
+    elif kind == "smooth":  # 1 - d^2 (3 - 2d)
+        o2 = o * o
+        o *= -2.0
+        o += 3.0
+        o *= o2
+        np.subtract(1.0, o, out=o)
+    else:  # linear 1 - d, quadratic (1 - d)^2
+        np.subtract(1.0, o, out=o)
+        if kind == "quadratic":
+            np.multiply(o, o, out=o)
+    return o
 
 
 def _check_inputs(X: FloatArray, beta: FloatArray, frames: IntArray) -> None:
@@ -375,12 +382,14 @@ def multiples(
     opacity = np.empty((S, K, n), dtype=np.float64)
     scale = float(p.span) * (K + 1) / K
     abs_b = np.abs(b)
-    for j in range(K):  # a loop over the copies (at most 64), each vectorized
+    for j in range(K):  # a loop over the copies (at most 64), each vectorized in place
         np.multiply(b, c[j], out=times[:, j])
         if s0 is not None:
             times[:, j] += s0
         times[:, j] += f[:, None]
-        opacity[:, j] = falloff_curve(abs_b * (c[j] / scale), p.falloff) * seen
+        o = np.multiply(abs_b, c[j] / scale, out=opacity[:, j])
+        falloff_curve(o, p.falloff, out=o)
+        o *= seen
     return MultiplesResult(positions=positions, opacity=opacity, times=times)
 
 

@@ -73,16 +73,17 @@ def _key_positions(X: FloatArray, key: IntArray, vertex: IntArray) -> FloatArray
 
     Keys outside ``[0, T-1]`` are extrapolated linearly from the two end frames.
     """
-    T = X.shape[0]
+    T, n = X.shape[:2]
+    flat = X.reshape(T * n, 3)
     e = np.clip(key, 0, T - 1)
-    a = np.abs(key - e).astype(np.float64)[:, None]
-    inner = np.where(e == 0, 1, T - 2)
-    P = X[e, vertex]
-    outside = a[:, 0] > 0
-    if outside.any():
-        Pin = X[inner[outside], vertex[outside]]
-        P[outside] = (1.0 + a[outside]) * P[outside] - a[outside] * Pin
-    return np.asarray(P, dtype=np.float64)
+    P = np.take(flat, e * n + vertex, axis=0)  # a flat gather: faster than X[e, vertex]
+    outside = np.flatnonzero(key != e)
+    if outside.size:
+        a = np.abs(key[outside] - e[outside]).astype(np.float64)[:, None]
+        inner = np.where(e[outside] == 0, 1, T - 2)
+        Pin = np.take(flat, inner * n + vertex[outside], axis=0)
+        P[outside] = (1.0 + a) * P[outside] - a * Pin
+    return P
 
 
 def trajectory_points(X: FloatArray, tau: FloatArray, vertex: IntArray) -> FloatArray:
@@ -109,9 +110,30 @@ def trajectory_points(X: FloatArray, tau: FloatArray, vertex: IntArray) -> Float
     s = np.minimum(s, T - 1)  # tau == T is the end of the last phantom segment
     t = tau - s
     basis = catmull_rom_basis(t)
-    out = np.zeros((tau.size, 3), dtype=np.float64)
-    for m, b in enumerate(basis):
-        out += b[:, None] * _key_positions(X, s - 1 + m, vertex)
+    n = X.shape[1]
+    out = np.empty((tau.size, 3), dtype=np.float64)
+    # keys s-1..s+2 all real frames (nearly every point): flat gathers, one per key
+    real = (s >= 1) & (s <= T - 3)
+    ends = np.flatnonzero(~real)
+    if ends.size:  # segments that need phantom keys
+        e_s, e_v = s[ends], vertex[ends]
+        e_out = basis[0][ends, None] * _key_positions(X, e_s - 1, e_v)
+        for m in range(1, 4):
+            e_out += basis[m][ends, None] * _key_positions(X, e_s - 1 + m, e_v)
+        out[ends] = e_out
+        if ends.size == s.size:
+            return out
+        sel: Any = np.flatnonzero(real)
+        s, vertex, basis = s[sel], vertex[sel], tuple(b[sel] for b in basis)
+    else:
+        sel = slice(None)
+    flat = X.reshape(T * n, 3)
+    base = (s - 1) * n + vertex
+    inner = basis[0][:, None] * np.take(flat, base, axis=0)
+    for m in range(1, 4):
+        base += n
+        inner += basis[m][:, None] * np.take(flat, base, axis=0)
+    out[sel] = inner
     return out
 
 
@@ -185,12 +207,30 @@ def stretch(
             _five_key_weights(beta[r, v0:v1], basis[:, :m], weights[:, :m])
             np.einsum("mj,mj->j", weights[:, :m], keys, out=oflat[r, cols])
     # Vertices moved by a frame or more leave the five-frame window: evaluate them exactly.
-    a = np.empty(n)
-    for r, f in enumerate(f_all):
-        far = np.flatnonzero(np.abs(beta[r], out=a) >= 1.0)
-        if far.size:
-            out[r, far] = trajectory_points(X, f + beta[r, far], far)
+    r_far, v_far = np.nonzero(np.abs(beta) >= 1.0)
+    _exact_far(X, out, f_all, r_far, v_far, beta[r_far, v_far])
     return out
+
+
+def _exact_far(
+    X: FloatArray,
+    out: FloatArray,
+    frames: IntArray,
+    r: IntArray,
+    v: IntArray,
+    beta: FloatArray,
+    *,
+    row: int = 1,
+    col: int = 0,
+) -> None:
+    """Set ``Q(v, frames[r], beta)`` (:func:`trajectory_points`) for offsets
+    ``|beta| >= 1``, which leave the five-frame window of the polynomial forms. ``out``
+    holds 3 floats per vertex and ``row`` copies per frame: a result goes to frame ``r``,
+    copy ``col``."""
+    if r.size:
+        n = X.shape[1]
+        idx = (r * row + col) * n + v
+        out.reshape(-1, 3)[idx] = trajectory_points(X, frames[r] + beta, v)
 
 
 def _phantom_frame(X: FloatArray, key: int) -> FloatArray:
@@ -313,6 +353,8 @@ def stretch_scaled(
         if not 2 <= f <= T - 3
     }
     A = FIVE_KEY_MATRIX
+    # copies with one factor each: all K at once, (K,4) powers of the factors times D
+    powers = a[:, None] ** np.arange(4) if a.ndim == 1 else None
     bs = max(1, min(block, n))
     coef = np.empty((6, 3 * bs))
     D = np.empty((4, 3 * bs))
@@ -341,11 +383,11 @@ def stretch_scaled(
             np.multiply(gb[1, :m], gb[1, :m], out=acc[:m])
             acc[:m] *= gb[1, :m]  # |g|^3
             D[3, :m] += coef[3, :m] * acc[:m]
-            for k in range(K):
-                if a.ndim == 1:
-                    ak: Any = a[k]
-                else:
-                    ak = np.repeat(a[k, r, v0:v1], 3)
+            if powers is not None:
+                np.matmul(powers, D[:, :m], out=oflat[r, :, cols])
+                continue
+            for k in range(K):  # Horner with a factor per vertex
+                ak = np.repeat(a[k, r, v0:v1], 3)
                 o = oflat[r, k, cols]
                 np.multiply(D[3, :m], ak, out=o)
                 o += D[2, :m]
@@ -353,11 +395,17 @@ def stretch_scaled(
                 o += D[1, :m]
                 o *= ak
                 o += D[0, :m]
-    for r, f in enumerate(f_all):
+    # vertices a frame or more away: exact, all frames of a copy at once
+    if a.ndim == 1:  # |a_k g| >= 1 only where |a_max g| >= 1: one full scan
+        r_c, v_c = np.nonzero(np.abs(g) * a.max(initial=0.0) >= 1.0)
+        g_c = g[r_c, v_c]
         for k in range(K):
-            ak = a[k] if a.ndim == 1 else a[k, r]
-            beta = ak * g[r]
-            far = np.flatnonzero(np.abs(beta) >= 1.0)
-            if far.size:
-                out[r, k, far] = trajectory_points(X, f + beta[far], far)
+            beta_c = a[k] * g_c
+            far = np.flatnonzero(np.abs(beta_c) >= 1.0)
+            _exact_far(X, oflat, f_all, r_c[far], v_c[far], beta_c[far], row=K, col=k)
+    else:
+        for k in range(K):
+            beta = a[k] * g
+            r_k, v_k = np.nonzero(np.abs(beta) >= 1.0)
+            _exact_far(X, oflat, f_all, r_k, v_k, beta[r_k, v_k], row=K, col=k)
     return out

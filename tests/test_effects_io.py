@@ -176,9 +176,21 @@ def test_render_draws_the_effects_unless_told_not_to(bake_dir: Path, tmp_path: P
 
 
 def test_bench_effects_quick_reports_both_effects() -> None:
-    from harness.workflows.bench_effects import bench_bake, format_effects_report
+    from harness.io.effects_npz import lines_arrays, multiples_arrays
+    from harness.procedural import two_bone_cylinder
+    from harness.workflows.bench_effects import (
+        EFFECTS,
+        bench_bake,
+        bench_whole_bake,
+        format_effects_report,
+    )
+    from smear import smear_animation
+    from smear.effects import apply_effects
 
     b = bench_bake(quick=True, repeat=1)
+    anim = two_bone_cylinder(n_vertices=3_000, n_frames=20)  # the quick case
+    assert (b["case"], b["frames"], b["vertices"]) == ("cylinder", 20, anim.n_vertices)
+    res = smear_animation(anim)
     for name in ("multiples", "mult_alone", "lines"):
         r = b[name]
         assert r["compute_ms_per_frame"]["min"] > 0 and r["write_ms_per_frame"]["min"] > 0
@@ -186,6 +198,12 @@ def test_bench_effects_quick_reports_both_effects() -> None:
             r["compute_ms_per_frame"]["min"] + r["write_ms_per_frame"]["min"]
         )
         assert r["file_mb"] > 0
+        # the file measured holds the effect's arrays (an uncompressed npz: their bytes and
+        # a header per array)
+        mult, lines = apply_effects(anim.X, anim.F, res.beta, res.frames, EFFECTS[name])
+        arrays = multiples_arrays(mult, anim.F) if mult is not None else lines_arrays(lines)
+        payload = sum(np.asarray(a).nbytes for a in arrays.values()) / 2**20
+        assert payload < r["file_mb"] < payload + 0.01 * len(arrays), name
     fake_render = {
         "case": "c",
         "resolution": [8, 8],
@@ -197,5 +215,14 @@ def test_bench_effects_quick_reports_both_effects() -> None:
     }
     for k in ("multiples", "mult_alone", "lines"):
         fake_render[k]["ratio_median"] = 1.0
-    text = format_effects_report({"bake": b, "render": fake_render})
-    assert "multiples" in text and "lines" in text
+    w = bench_whole_bake(quick=True, repeat=1)
+    for name in ("multiples", "mult_alone", "lines"):
+        # one run each: the added time is the difference of the two bakes, per frame
+        added, slow, plain = w[name]["added_ms_per_frame"], w[name]["bake_s"], w["plain_s"]
+        assert (
+            added["min"]
+            == added["median"]
+            == pytest.approx(1e3 * (slow["min"] - plain["min"]) / 20)
+        )
+    text = format_effects_report({"bake": b, "whole_bake": w, "render": fake_render})
+    assert "multiples" in text and "lines" in text and "whole bake" in text

@@ -126,3 +126,28 @@ def test_vertex_blocks_do_not_change_the_result():
     np.testing.assert_allclose(
         stretch(X, beta, frames=frames, block=3), stretch(X, beta, frames=frames), atol=1e-13
     )
+
+
+def test_trajectory_points_mixed_inner_and_end_segments_against_explicit_keys():
+    # One call holding inner segments (flat gathers) and end segments (phantom keys), in
+    # random order: each point equals Catmull-Rom of its four keys built here by hand.
+    X = _curvy(T=9, n=40)
+    T = X.shape[0]
+    rng = np.random.default_rng(11)
+    tau = rng.uniform(-1.0, T, size=500)
+    tau[:4] = [-1.0, 0.0, T - 1.0, float(T)]  # both ends of the phantom segments
+    v = rng.integers(0, 40, size=500)
+
+    def key(k, i):
+        if k < 0:
+            return X[0, i] + (X[0, i] - X[1, i]) * (-k)
+        if k > T - 1:
+            return X[T - 1, i] + (X[T - 1, i] - X[T - 2, i]) * (k - (T - 1))
+        return X[k, i]
+
+    got = trajectory_points(X, tau, v)
+    for j in range(tau.size):
+        s = min(int(np.floor(tau[j])), T - 1)
+        P = [key(s - 1 + m, v[j]) for m in range(4)]
+        ref = catmull_rom(*P, np.array(tau[j] - s))
+        np.testing.assert_allclose(got[j], ref, atol=1e-12, err_msg=f"tau={tau[j]}")

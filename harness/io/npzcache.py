@@ -69,6 +69,7 @@ from numpy.typing import NDArray
 
 from harness.budget import check_allocation, check_frames
 from harness.errors import InputError
+from harness.io.npzwrite import save_npz as write_arrays
 from smear.animation import AnimatedMesh, AnimationError, Camera, Skeleton, SkinWeights
 
 __all__ = ["DEFAULT_FPS", "load_npz", "read_npz_arrays", "save_npz"]
@@ -166,10 +167,7 @@ def save_npz(anim: AnimatedMesh, path: str | os.PathLike[str], *, compress: bool
     )
     try:
         with os.fdopen(fd, "wb") as fh:
-            if compress:
-                np.savez_compressed(fh, allow_pickle=False, **arrays)
-            else:
-                np.savez(fh, allow_pickle=False, **arrays)
+            write_arrays(fh, arrays, compress=compress)
         os.replace(tmp, target)
     except BaseException:
         os.unlink(tmp)

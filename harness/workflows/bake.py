@@ -44,6 +44,7 @@ from harness.io.atomic import staged_output
 from harness.io.effects_npz import LINES_FILE, MULTIPLES_FILE, lines_arrays, multiples_arrays
 from harness.io.load import source_checksum
 from harness.io.manifest import base_manifest, write_json
+from harness.io.npzwrite import save_npz
 from harness.io.ply import write_ply, write_ply_sequence
 from harness.styles import (
     StyleSpec,
@@ -174,9 +175,27 @@ def bake(
 BAKE_OUTPUTS = ("frames", "smear.npz", "multiples.npz", "lines.npz", "export", "manifest.json")
 
 
-def _write_npz(path: Path, arrays: dict[str, Any]) -> None:
-    with open(path, "wb") as fh:
-        np.savez(fh, **arrays)
+def _write_smear_npz(out: Path, res: SmearResult, anim: AnimatedMesh) -> float:
+    """Write ``smear.npz`` (the smeared result of ``anim``) into ``out``; the seconds."""
+    identity = bool(np.array_equal(res.frames, np.arange(res.delta_bar.shape[0])))
+    arrays = {
+        "positions": res.positions,
+        "faces": anim.F,
+        "weights": res.delta_bar if identity else res.delta_bar[res.frames],
+        "beta": res.beta,
+        "delta_hat": res.delta_hat if identity else res.delta_hat[res.frames],
+        "frames": res.frames,
+        "times": anim.times,
+        "fps": np.float64(anim.fps),
+    }
+    return _write_npz(out / "smear.npz", arrays)
+
+
+def _write_npz(path: Path, arrays: dict[str, Any]) -> float:
+    """Write ``arrays`` as the NPZ file ``path``; the seconds it took."""
+    t0 = time.perf_counter()
+    save_npz(path, arrays)
+    return time.perf_counter() - t0
 
 
 def _bake_into(
@@ -223,28 +242,29 @@ def _bake_into(
             "positions (an input of absurd scale, or a style's factors too large)",
         )
     timings["stylize_stretch"] = time.perf_counter() - t0
+    # smear.npz is written by the writer thread while this one computes the effects (in
+    # world space; in camera space it waits for the mapping back) and writes the PLYs
+    npz_done = None if camera is not None else writer.submit(_write_smear_npz, out, res, anim)
     if effects.any:
         res = apply_style_effects(anim, spec, effects, res, timings)
     if camera is not None:  # back to world space, each frame with its camera
         res = result_to_world(res, camera)
         anim = world_anim
+        npz_done = writer.submit(_write_smear_npz, out, res, anim)
     multiples_res, lines_res = res.multiples, res.lines
 
     t0 = time.perf_counter()
     identity = bool(np.array_equal(res.frames, np.arange(res.delta_bar.shape[0])))
     delta_out = res.delta_bar if identity else res.delta_bar[res.frames]
-    npz_arrays = {
-        "positions": res.positions,
-        "faces": anim.F,
-        "weights": delta_out,
-        "beta": res.beta,
-        "delta_hat": res.delta_hat if identity else res.delta_hat[res.frames],
-        "frames": res.frames,
-        "times": anim.times,
-        "fps": np.float64(anim.fps),
-    }
-    # smear.npz is written by the writer thread while this one writes the PLY files
-    npz_done = writer.submit(_write_npz, out / "smear.npz", npz_arrays)
+    # then the effects' files, also while this thread writes the PLY files
+    effect_files = [
+        (name, writer.submit(_write_npz, out / name, arrays))
+        for name, arrays in (
+            (MULTIPLES_FILE, multiples_arrays(multiples_res, anim.F) if multiples_res else None),
+            (LINES_FILE, lines_arrays(lines_res) if lines_res else None),
+        )
+        if arrays is not None
+    ]
     files: list[str] = []
     if write_frames:
         frame_dir = out / "frames"
@@ -279,18 +299,10 @@ def _bake_into(
     npz_done.result()  # the writer thread's smear.npz (its errors are raised here)
     files.append("smear.npz")
     timings["write"] = time.perf_counter() - t0
-    effect_stats: dict[str, Any] = {}
-    for name, arrays in (
-        (MULTIPLES_FILE, multiples_arrays(multiples_res, anim.F) if multiples_res else None),
-        (LINES_FILE, lines_arrays(lines_res) if lines_res else None),
-    ):
-        if arrays is None:
-            continue
-        t0 = time.perf_counter()
-        with open(out / name, "wb") as fh:
-            np.savez(fh, allow_pickle=False, **arrays)
+    for name, done in effect_files:  # seconds of each file on the writer thread
+        timings[f"write_{name.split('.')[0]}"] = done.result()
         files.append(name)
-        timings[f"write_{name.split('.')[0]}"] = time.perf_counter() - t0
+    effect_stats: dict[str, Any] = {}
     if multiples_res is not None:
         op = multiples_res.opacity
         effect_stats["multiples"] = {

@@ -4,9 +4,16 @@
   with ``quick``), the identity style's ``beta``; multiples (K = 4 copies, from the
   elongated surface and, ``mult_alone``, without elongation) and motion lines (200 seeds)
   computed from it (:func:`smear.effects.apply_effects`), and their files
-  written (``multiples.npz``, ``lines.npz``, uncompressed like ``smear.npz``) into a
+  written (``multiples.npz``, ``lines.npz``, uncompressed like ``smear.npz``, by
+  :func:`harness.io.npzwrite.save_npz` as the bake writes them) into a
   temporary folder. Reported per frame: compute, write and their sum, min and median of
   ``repeat`` runs.
+* **whole bake**: what each effect adds to :func:`harness.workflows.bake.bake` of the same
+  cylinder, PLY frames written (the way ``smear bake`` runs it, the effects' files on the
+  writer thread while the PLYs are written), each into a new folder (a first bake, no
+  earlier files to replace): the bake with the effect's style minus the
+  bake with the identity style, per frame; the styles' runs interleaved, min and median of
+  ``repeat`` differences.
 * **render**: one smeared frame (the Knight's ``2H_Melee_Attack_Spin`` frame 30 from the
   shared assets, else the middle frame of ``builtin:capsule_bend``), default studio scene
   and ``default`` preset at 512x512: the frame alone, with its multiples, and with its
@@ -19,6 +26,7 @@
 from __future__ import annotations
 
 import gc
+import shutil
 import statistics
 import tempfile
 import time
@@ -30,6 +38,7 @@ import numpy as np
 from harness.io.assets import knight_path
 from harness.io.effects_npz import lines_arrays, multiples_arrays
 from harness.io.load import load_animation
+from harness.io.npzwrite import save_npz
 from harness.procedural import two_bone_cylinder
 from smear import Effects, Lines, Multiples, smear_animation
 from smear.effects import apply_effects
@@ -68,8 +77,7 @@ def bench_bake(*, quick: bool, repeat: int) -> dict[str, Any]:
                 if arrays is None:
                     assert lines is not None
                     arrays = lines_arrays(lines)
-                with open(Path(tmp) / f"{name}.npz", "wb") as fh:
-                    np.savez(fh, allow_pickle=False, **arrays)
+                save_npz(Path(tmp) / f"{name}.npz", arrays)
                 t2 = time.perf_counter()
                 compute.append(1e3 * (t1 - t0) / T)
                 write.append(1e3 * (t2 - t1) / T)
@@ -81,6 +89,42 @@ def bench_bake(*, quick: bool, repeat: int) -> dict[str, Any]:
                 "total_ms_per_frame": _stats(total),
                 "file_mb": (Path(tmp) / f"{name}.npz").stat().st_size / 2**20,
             }
+    return out
+
+
+#: Style tables of the whole-bake measurement (the identity style plus one effect).
+BAKE_STYLES = {
+    "multiples": {"ops": [{"op": "multiples", "copies": 4}]},
+    "mult_alone": {"elongate": False, "ops": [{"op": "multiples", "copies": 4}]},
+    "lines": {"ops": [{"op": "lines", "count": 200}]},
+}
+
+
+def bench_whole_bake(*, quick: bool, repeat: int) -> dict[str, Any]:
+    """Milliseconds per frame each effect adds to a whole bake (PLYs written)."""
+    from harness.styles import parse_style
+    from harness.workflows.bake import bake
+
+    n, T = (3_000, 20) if quick else (31_000, 100)
+    anim = two_bone_cylinder(n_vertices=n, n_frames=T)
+    specs = {"plain": None} | {
+        k: parse_style(v, source=f"bench:{k}") for k, v in BAKE_STYLES.items()
+    }
+    seconds: dict[str, list[float]] = {k: [] for k in specs}
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(repeat + 1):  # the first round warms caches and is dropped
+            for k, spec in specs.items():
+                folder = Path(tmp) / f"{k}_{i}"  # a first bake: nothing to replace
+                gc.collect()
+                t0 = time.perf_counter()
+                bake(anim, folder, style=spec)
+                if i:
+                    seconds[k].append(time.perf_counter() - t0)
+                shutil.rmtree(folder)
+    out: dict[str, Any] = {"plain_s": _stats(seconds["plain"])}
+    for k in BAKE_STYLES:
+        added = [1e3 * (a - b) / T for a, b in zip(seconds[k], seconds["plain"], strict=True)]
+        out[k] = {"added_ms_per_frame": _stats(added), "bake_s": _stats(seconds[k])}
     return out
 
 
@@ -149,6 +193,7 @@ def run_effects_bench(
     """Both measurements, with the targets."""
     return {
         "bake": bench_bake(quick=quick, repeat=repeat),
+        "whole_bake": bench_whole_bake(quick=quick, repeat=repeat),
         "render": bench_render(quick=quick, repeat=repeat, variant=variant),
         "targets": TARGETS,
     }
@@ -169,6 +214,15 @@ def format_effects_report(d: dict[str, Any]) -> str:
             for k in ("compute_ms_per_frame", "write_ms_per_frame", "total_ms_per_frame")
         ]
         lines.append(f"{name:<10} {cells[0]:>15} {cells[1]:>15} {cells[2]:>15} {r['file_mb']:8.1f}")
+    w = d["whole_bake"]
+    lines += [
+        "",
+        f"effects added to a whole bake (PLYs written; plain bake {w['plain_s']['min']:.3f} / "
+        f"{w['plain_s']['median']:.3f} s): ms per frame, min / median",
+    ]
+    for name in BAKE_STYLES:
+        a = w[name]["added_ms_per_frame"]
+        lines.append(f"{name:<10} {a['min']:6.2f} / {a['median']:6.2f}")
     r = d["render"]
     lines += [
         "",

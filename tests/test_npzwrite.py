@@ -1,0 +1,68 @@
+"""The NPZ writer (harness.io.npzwrite): ordinary archives numpy reads back exactly."""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness.io.npzwrite import FIXED_DATE, save_npz
+
+
+def _arrays() -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(3)
+    big = rng.random((7, 3, 50_000))  # several write chunks
+    return {
+        "positions": big,
+        "strided": big[:, 1, ::7],  # not C-contiguous: copied, same values
+        "faces": rng.integers(0, 1000, (999, 3)).astype(np.int32),
+        "fps": np.float64(24.0),  # 0-d stays 0-d
+        "empty": np.zeros((0, 3)),
+        "mask": rng.random(17) > 0.5,
+        "fortran": np.asfortranarray(rng.random((4, 5))),
+        "f32": rng.random((2, 3)).astype(np.float32),
+    }
+
+
+@pytest.mark.parametrize("compress", [False, True])
+def test_round_trip_exact(tmp_path: Path, compress: bool) -> None:
+    arrays = _arrays()
+    path = tmp_path / "a.npz"
+    save_npz(path, arrays, compress=compress)
+    with np.load(path, allow_pickle=False) as z:
+        assert z.files == list(arrays)
+        for k, a in arrays.items():
+            b = z[k]
+            assert b.dtype == np.asarray(a).dtype and b.shape == np.shape(a), k
+            assert np.array_equal(b, a), k
+    with zipfile.ZipFile(path) as zf:
+        assert zf.testzip() is None  # every CRC-32 right
+        kinds = {i.compress_type for i in zf.infolist()}
+        assert kinds == {zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED}
+        assert all(i.date_time == FIXED_DATE for i in zf.infolist())
+    if compress:
+        assert path.stat().st_size < arrays["positions"].nbytes
+
+
+def test_same_arrays_same_bytes_and_file_objects(tmp_path: Path) -> None:
+    arrays = _arrays()
+    save_npz(tmp_path / "a.npz", arrays)
+    buf = io.BytesIO()
+    save_npz(buf, arrays)
+    assert buf.getvalue() == (tmp_path / "a.npz").read_bytes()
+    # numpy's own writer gives the same arrays back from the same archive layout
+    ref = io.BytesIO()
+    np.savez(ref, **arrays)
+    ref.seek(0)
+    with np.load(ref) as z, np.load(io.BytesIO(buf.getvalue())) as w:
+        assert z.files == w.files
+        for k in z.files:
+            assert z[k].tobytes() == w[k].tobytes() and z[k].dtype == w[k].dtype
+
+
+def test_objects_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="Python objects"):
+        save_npz(tmp_path / "o.npz", {"x": np.array([{}, 1], dtype=object)})
