@@ -234,6 +234,12 @@ def test_stale_lock_of_a_dead_pid_is_taken_over(tmp_path, anim):
     lock.write_text(json.dumps({"pid": _dead_pid(), "command": "bake"}))
     bake(anim, out)
     assert (out / "manifest.json").is_file() and not lock.exists()
+    # a whole bake of the input was written, not an empty or partial folder
+    assert json.loads((out / "manifest.json").read_text())["input"]["frames"] == anim.n_frames
+    with np.load(out / "smear.npz") as z:
+        assert z["positions"].shape == anim.X.shape
+        np.testing.assert_array_equal(z["faces"], anim.F)
+    assert len(list((out / "frames").glob("frame_*.ply"))) == anim.n_frames
 
 
 def test_lock_is_reentrant_in_one_process(tmp_path):
@@ -357,8 +363,10 @@ def test_check_output_file_refuses_a_folder(tmp_path):
 
 def test_write_grid_is_atomic(tmp_path):
     from harness.render.compare import write_grid
+    from harness.render.images import linear_to_srgb, read_image
 
     img = np.zeros((4, 6, 4), dtype=np.float32)
+    img[..., 0] = np.linspace(0.0, 1.0, 6, dtype=np.float32)  # a ramp, to see it read back
     img[..., 3] = 1.0
     (tmp_path / "sub").mkdir()
     (tmp_path / "sub" / f".g.tmp-{_dead_pid()}-abc123.png").write_bytes(b"half")  # killed
@@ -366,3 +374,7 @@ def test_write_grid_is_atomic(tmp_path):
     exr = write_grid(tmp_path / "sub" / "g.exr", img)
     assert png.is_file() and exr.is_file()
     assert sorted(p.name for p in (tmp_path / "sub").iterdir()) == ["g.exr", "g.png"]
+    np.testing.assert_array_equal(read_image(exr), img)  # EXR: the pixels as given
+    back = read_image(png)  # PNG: 8-bit sRGB
+    assert back.shape == img.shape
+    assert np.abs(linear_to_srgb(back) - linear_to_srgb(img)).max() <= 0.5 / 255 + 1e-6

@@ -13,3 +13,27 @@ def test_quick_e2e_bench_times_startup_and_a_bake() -> None:
         assert r[key]["runs"] == 1 and 0 < r[key]["min"] <= r[key]["median"]
     text = format_e2e_report(r)
     assert "smear --help" in text and "smear bake builtin:capsule_bend" in text
+    # one row per command with its measured min and median, and the verdict of each target
+    # worked out from those numbers
+    lines = text.splitlines()
+    assert len(lines) == 4 and lines[0].startswith("end to end")
+    for line, key, label in (
+        (lines[1], "help", "smear --help"),
+        (lines[2], "info", "smear info builtin:capsule_bend"),
+    ):
+        verdict = "met" if r[key]["median"] <= 0.3 else "MISSED"
+        assert line.split() == [
+            *label.split(),
+            f"{r[key]['min']:.2f}",
+            f"{r[key]['median']:.2f}",
+            "<=",
+            "0.3",
+            "s",
+            verdict,
+        ]
+    bake = r["bake"]
+    assert lines[3].split() == [
+        *"smear bake builtin:capsule_bend (PLYs written)".split(),
+        f"{bake['min']:.2f}",
+        f"{bake['median']:.2f}",
+    ]  # no target for the quick case

@@ -83,6 +83,7 @@ def test_second_run_uses_the_cache(runs: tuple[dict[str, Any], dict[str, Any], P
     assert "cached" in format_quality_report(b)
 
 
+@pytest.mark.slow  # shares a 4 s quick benchmark run
 def test_fixed_seed_still_subject_does_not_flicker(
     runs: tuple[dict[str, Any], dict[str, Any], Path],
 ) -> None:

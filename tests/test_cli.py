@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from image_checks import assert_shows_subject, grid_cells
 
 from harness.cli import main
 from harness.errors import InputError
@@ -15,6 +16,7 @@ from harness.io.load import load_animation, parse_frame_range, select_frames
 from harness.io.npzcache import save_npz
 from harness.io.ply import read_ply
 from harness.procedural import capsule_translate
+from smear import WeightOptions, compute_weights
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -80,6 +82,16 @@ def test_bake_npz_input_and_no_ply(tmp_path):
     assert not (tmp_path / "o" / "frames").exists()
     m = json.loads((tmp_path / "o" / "manifest.json").read_text())
     assert m["style"]["weights"]["method"] == "naive"
+    assert m["input"]["source"] == str(src) and m["input"]["frames"] == 6
+    assert m["outputs"] == ["smear.npz"]
+    with np.load(tmp_path / "o" / "smear.npz") as npz:
+        data = dict(npz)
+    assert data["positions"].shape == (6, anim.n_vertices, 3)
+    np.testing.assert_array_equal(data["faces"], anim.F)
+    # the weights are the naive method's, not the default's
+    naive = compute_weights(anim, WeightOptions(method="naive")).delta_bar
+    np.testing.assert_allclose(data["weights"], naive, atol=1e-6)
+    assert not np.allclose(data["weights"], compute_weights(anim, WeightOptions()).delta_bar)
 
 
 @pytest.mark.parametrize(
@@ -128,16 +140,58 @@ def test_fps_relabels_caches(tmp_path):
 
 
 def test_demo_quick(tmp_path):
+    from harness.render.images import read_image
+    from harness.render.video import video_info
+    from harness.workflows.demo import DEMO_JOBS
+
     code, out, _ = _run(["demo", "--quick", "--out", str(tmp_path)])
     assert code == 0
-    assert "demo: 6 bakes" in out
-    for name in ("capsule_bend", "capsule_translate", "thrown"):
-        assert (tmp_path / name / "ours" / "smear.npz").is_file()
-        assert (tmp_path / name / "ours" / "manifest.json").is_file()
-        assert (tmp_path / name / "comparison.png").is_file()
-    assert (tmp_path / "thrown" / "turntable.mp4").is_file()
-    assert len(list((tmp_path / "thrown" / "turntable").glob("view_*.png"))) == 4
-    assert (tmp_path / "capsule_bend" / "ours" / "sequence.mp4").is_file()
+    # 6 bakes of the first 12 frames; 3 x 6 comparison panels, 4 turntable views, 12 frames
+    assert f"demo: 6 bakes, 72 frames of 3 built-ins, 34 renders written to {tmp_path}" in out
+    names = ("capsule_bend", "capsule_translate", "thrown")
+    anims = {n: load_animation(f"builtin:{n}", frames=(0, 12)) for n in names}
+    positions = {}
+    for name, variant, weights in DEMO_JOBS:
+        anim = anims[name]
+        with np.load(tmp_path / name / variant / "smear.npz") as npz:
+            positions[(name, variant)] = P = npz["positions"]
+            assert P.shape == (12, anim.n_vertices, 3)
+            np.testing.assert_array_equal(npz["faces"], anim.F)
+            assert np.abs(npz["weights"]).max() <= 1.0
+        m = json.loads((tmp_path / name / variant / "manifest.json").read_text())
+        assert m["input"]["source"] == f"builtin:{name}" and m["input"]["frames"] == 12
+        assert m["style"]["name"] == variant
+        w = m["style"]["weights"]
+        assert (w["method"], w["bone_axis"], w["collinearity"]) == (
+            weights.method,
+            weights.bone_axis,
+            weights.collinearity,
+        )
+    for name, other in (
+        ("capsule_bend", "no_bone_axis"),
+        ("capsule_translate", "no_collinearity"),
+        ("thrown", "naive"),
+    ):  # each comparison shows a different result, and ours moved the input
+        ours = positions[(name, "ours")]
+        assert np.abs(ours - anims[name].X).max() > 1e-3, name
+        assert np.abs(ours - positions[(name, other)]).max() > 1e-3, (name, other)
+        # original | ours | other over their weights: six 64-pixel panels in three columns
+        img = read_image(tmp_path / name / "comparison.png")
+        cells = grid_cells(img, 6, (64, 64), columns=3)
+        for i, cell in enumerate(cells):
+            assert_shows_subject(cell, f"{name} comparison panel {i}")
+        assert not np.array_equal(cells[0], cells[1])  # the smear shows
+    views = [read_image(p) for p in sorted((tmp_path / "thrown" / "turntable").glob("view_*.png"))]
+    assert len(views) == 4
+    for k, view in enumerate(views):
+        assert view.shape[:2] == (64, 64)
+        assert_shows_subject(view, f"turntable view {k}")
+        assert not np.array_equal(view, views[k - 1])  # the camera turned
+    info = video_info(tmp_path / "thrown" / "turntable.mp4")
+    assert (info.n_frames, info.width, info.height) == (4, 64, 64)
+    info = video_info(tmp_path / "capsule_bend" / "ours" / "sequence.mp4")
+    assert (info.n_frames, info.width, info.height) == (12, 64, 64)
+    assert_shows_subject(read_image(tmp_path / "capsule_bend" / "ours" / "still.png"), "still")
 
 
 def test_bench_quick(tmp_path):
@@ -149,6 +203,20 @@ def test_bench_quick(tmp_path):
     cyl = [r for r in rows if r["case"] == "cylinder"]
     assert cyl and all(r["weights_ms_per_frame"] > 0 for r in cyl)
     assert all(0 < r["peak_over_positions"] < 10 for r in cyl)
+    from harness.procedural import two_bone_cylinder
+    from harness.workflows.bench import BENCH_STYLES
+
+    ref = two_bone_cylinder(n_vertices=3_000, n_frames=20)  # the quick case
+    assert [r["style"] for r in cyl] == list(BENCH_STYLES)
+    for r in cyl:
+        assert (r["frames"], r["vertices"], r["bones"]) == (20, ref.n_vertices, 2)
+        assert r["positions_mb"] == pytest.approx(ref.X.nbytes / 2**20)
+        assert r["weights_ms"] == pytest.approx(20 * r["weights_ms_per_frame"])
+        assert f"cylinder     {r['style']:<17} {20:>6} {ref.n_vertices:>6}" in out
+    knight = tmp_path / "KayKit_Knight" / "Knight.glb"  # --assets has no Knight
+    assert [r for r in rows if r["case"] == "knight_spin"] == [
+        {"case": "knight_spin", "note": f"skipped: {knight} not found"}
+    ]
 
 
 def test_compare_grid(tmp_path):
@@ -183,5 +251,15 @@ def test_compare_grid(tmp_path):
 
     img = read_image(png)
     assert img.shape[1] > 3 * 32 and img.shape[0] > 32  # three panels and a label row
+    original, ours, naive = grid_cells(img, 3, (32, 32))  # and exactly that size
+    for label, cell in (("original", original), ("ours", ours), ("naive", naive)):
+        assert_shows_subject(cell, label)
+    # the bakes differ at frame 3 and so do their panels
+    at_3 = {}
+    for d in ("ours", "naive"):
+        with np.load(tmp_path / d / "smear.npz") as z:
+            at_3[d] = z["positions"][3]
+    assert np.abs(at_3["ours"] - at_3["naive"]).max() > 1e-3
+    assert not np.array_equal(ours, original) and not np.array_equal(ours, naive)
     code, _, err = _run(["compare", "builtin:thrown", "--labels", "a,b", "--out", str(png)])
     assert code == 2 and "2 labels for 1 sources" in err

@@ -5,6 +5,7 @@ the job's own multiples.npz / lines.npz and against a still input."""
 from __future__ import annotations
 
 import itertools
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -295,3 +296,19 @@ def test_batch_demo_effects_config_loads() -> None:
     path = Path(__file__).resolve().parents[1] / "experiments" / "batch_effects.toml"
     cfg = load_run_config(path)
     assert any(j.metrics.get("effect_coverage") for j in cfg.jobs)
+    # one job per input and style of the file, in its order, each with the file's options
+    with path.open("rb") as fh:
+        doc = tomllib.load(fh)
+    names = [i["source"].removeprefix("builtin:") for i in doc["inputs"]]
+    styles = doc["styles"]
+    assert cfg.name == doc["name"]
+    assert [j.label for j in cfg.jobs] == [f"{n}/{s['name']}" for n in names for s in styles]
+    for job in cfg.jobs:
+        style = next(s for s in styles if s["name"] == job.style["name"])
+        assert job.style.get("ops", []) == style.get("ops", [])
+        assert job.style.get("elongate", True) == style.get("elongate", True)
+        # the coverage pass is for the jobs that draw an effect
+        assert bool(job.metrics.get("effect_coverage")) == bool(style.get("ops"))
+        assert job.metrics["every"] == doc["metrics"]["every"]
+        if style.get("ops"):
+            assert job.metrics["effect_coverage_size"] == doc["metrics"]["effect_coverage_size"]

@@ -3,6 +3,7 @@ the errors a user gets."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -53,10 +54,16 @@ def test_bake_export_writes_every_format_into_export_and_they_hold_the_bake(tmp_
 
 def test_rebake_without_export_removes_the_stale_exports(tmp_path):
     out = tmp_path / "bake"
-    _bake(out, "--export", "pc2")
+    P = _bake(out, "--export", "pc2")
     assert (out / "export" / "capsule_bend.pc2").is_file()
-    _bake(out)
+    np.testing.assert_allclose(
+        read_pc2(out / "export" / "capsule_bend.pc2").positions, P, atol=1e-5
+    )
+    again = _bake(out)
     assert not (out / "export").exists()  # the folder belongs to the bake
+    np.testing.assert_array_equal(again, P)  # the re-bake itself is whole
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["outputs"] == ["smear.npz"] and m["options"]["export"] == []
 
 
 def test_export_command_defaults_to_the_bake_export_folder_and_original(tmp_path):

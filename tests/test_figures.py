@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from image_checks import assert_shows_subject, grid_cells
 
 from harness.cli import main
 from harness.errors import InputError
 from harness.io.assets import shared_assets_dir
 from harness.io.load import load_animation
-from harness.render.images import read_image
+from harness.render.images import linear_to_srgb, read_image
 from harness.workflows.figures import (
     FIGURE_DIR,
     figure_configs,
@@ -80,6 +81,14 @@ def test_quick_figure_renders(tmp_path, name):
     assert img.shape[1] > cols * 96  # panels side by side, with labels
     info = json.loads((tmp_path / f"{name}.json").read_text())
     assert info["paper"] == spec.paper and info["quick"] is True
+    assert info["figure"] == name and len(info["panels"]) == len(spec.panels)
+    # the 96-pixel panels of the grid (with the weights' colour bar below it), each showing
+    # the subject
+    n = len(spec.panels)
+    grid_h = -(-n // cols) * (16 + 96 + 8) + 8
+    assert img.shape[0] > grid_h  # the colour bar: every one of these paints weights
+    for i, cell in enumerate(grid_cells(img[:grid_h], n, (96, 96), columns=cols)):
+        assert_shows_subject(cell, f"{name} panel {i} ({spec.panels[i].show})")
 
 
 def test_quick_video_figure_and_cli(tmp_path):
@@ -92,6 +101,15 @@ def test_quick_video_figure_and_cli(tmp_path):
     info = video_info(tmp_path / "stepped.mp4")
     assert info.n_frames == 12 and info.codec == "h264"
     assert (tmp_path / "contact_sheet.png").is_file()
+    still = read_image(tmp_path / "stepped.png")
+    assert (info.width, info.height) == (still.shape[1], still.shape[0])  # the still's grid
+    for i, cell in enumerate(grid_cells(still, 4, (96, 96), columns=4)):
+        assert_shows_subject(cell, f"stepped panel {i}")
+    # the contact sheet shows the one figure made, labelled
+    (sheet_cell,) = grid_cells(
+        read_image(tmp_path / "contact_sheet.png"), 1, still.shape[:2], padding=8
+    )
+    assert np.abs(linear_to_srgb(sheet_cell) - linear_to_srgb(still)).max() <= 1 / 255
     r = CliRunner().invoke(main, ["figures", "--quick", "--only", "fig99", "--out", str(tmp_path)])
     assert r.exit_code == 2 and "unknown figure" in r.stderr
 
@@ -105,3 +123,14 @@ def test_quick_character_figure(tmp_path):
     spec = type(spec)(**{**spec.__dict__, "video": False})
     result = make_figure(spec, tmp_path, quick=True)
     assert Path(result.image).is_file()
+    assert result.video is None and result.panels == len(spec.panels) == 4
+    # four 96-pixel panels in a row (no painted weights: no colour bar), the Knight in each
+    cells = grid_cells(read_image(result.image), 4, (96, 96), columns=spec.columns)
+    for i, cell in enumerate(cells):
+        assert_shows_subject(cell, f"fig5 panel {i} ({spec.panels[i].show})")
+    assert [spec.panels[i].show for i in range(4)] == ["original", "smear", "smear", "smear"]
+    for i in (1, 2, 3):  # each smear changes the picture of the original
+        assert np.abs(cells[i] - cells[0]).max() > 0.05
+    info = json.loads((tmp_path / "fig5.json").read_text())
+    assert info["figure"] == "fig5" and info["quick"] is True
+    assert info["input"].endswith("Knight.glb") and not (tmp_path / "fig5.mp4").exists()

@@ -506,6 +506,7 @@ def tiny_runs(tmp_path_factory):
     return first, second, resumed
 
 
+@pytest.mark.slow  # shares the 3 s tiny_runs
 def test_runs_are_identical_and_resume(tiny_runs):
     first, second, resumed = tiny_runs
     assert not first.failed
@@ -515,6 +516,7 @@ def test_runs_are_identical_and_resume(tiny_runs):
     assert "2afc: 2 pairs shown both ways" in first.summary()
 
 
+@pytest.mark.slow  # shares the 3 s tiny_runs
 def test_pair_videos_are_composed_side_by_side(tiny_runs):
     from PIL import Image
 
@@ -546,6 +548,7 @@ def test_pair_videos_are_composed_side_by_side(tiny_runs):
             )
 
 
+@pytest.mark.slow  # shares the 3 s tiny_runs
 def test_trial_list_schema_and_files(tiny_runs):
     out = tiny_runs[0].out_dir
     doc = json.loads((out / "trials.json").read_text())
@@ -572,6 +575,7 @@ def test_trial_list_schema_and_files(tiny_runs):
             assert (t["expected"] is None) == (t["kind"] == "pair")
 
 
+@pytest.mark.slow  # shares the 3 s tiny_runs
 def test_blinding_holds_outside_the_key(tiny_runs):
     out = tiny_runs[0].out_dir
     key = {out / "manifest.csv", out / "pairs.csv", out / "design.json"}

@@ -238,11 +238,14 @@ def test_two_percent_key_light_is_caught(tmp_path, denoise):
     assert (
         run_regression(same, tmp_path / "up", update_golden=True, golden_dir=golden).exit_code == 0
     )
-    if denoise:  # the committed goldens are the denoised look: identical images
+    if denoise:  # the committed goldens are the denoised look: the same images
         for exr in golden.glob("*/*.exr"):
             committed = DEFAULT_SUITE.parent.parent / "tests" / "golden" / "regress"
             ref = committed / exr.parent.name / exr.name
-            assert compare_images(read_image(exr), read_image(ref)).max_abs == 0.0
+            # bit-identical on the machine that wrote them; the renderer's and the
+            # denoiser's kernels differ by CPU (1.6e-6 measured on an AMD EPYC), far below
+            # the 2e-3 the brighter key light below changes
+            assert compare_images(read_image(exr), read_image(ref)).max_abs <= 1e-4
     assert run_regression(same, tmp_path / "again", golden_dir=golden).exit_code == 0
     brighter = _real_suite_one_case(tmp_path, denoise=denoise, key_scale=1.02)
     report = run_regression(brighter, tmp_path / "out", golden_dir=golden)
@@ -379,6 +382,7 @@ def shipped_run(tmp_path_factory):
     return CliRunner().invoke(main, ["regress", "--out", str(out)]), out
 
 
+@pytest.mark.slow  # shares the 5 s shipped_run
 def test_real_suite_matches_its_goldens(shipped_run):
     """The nightly suite against tests/golden/regress."""
     r, out = shipped_run
@@ -398,6 +402,7 @@ def test_real_suite_matches_its_goldens(shipped_run):
         assert all(c["status"] == "pass" for c in s["cases"]), bad
 
 
+@pytest.mark.slow  # shares the 5 s shipped_run
 def test_regress_cli_exit_codes(shipped_run, tmp_path):
     """`smear regress` exits 0 on the shipped suite and goldens, 2 on a bad suite file."""
     from click.testing import CliRunner
@@ -407,6 +412,13 @@ def test_regress_cli_exit_codes(shipped_run, tmp_path):
     r, out = shipped_run
     assert r.exit_code == 0, r.output
     assert (out / "report.html").is_file() and (out / "summary.json").is_file()
+    # the report covers every case of the shipped suite, and agrees with the exit code
+    s = json.loads((out / "summary.json").read_text())
+    names = [c.name for c in load_suite(DEFAULT_SUITE).cases]
+    assert [c["name"] for c in s["cases"]] == names
+    assert s["exit_code"] == 0 and s["failed_cases"] == []
+    html = (out / "report.html").read_text()
+    assert all(name in html for name in names)
     bad = tmp_path / "bad.toml"
     bad.write_text("nonsense = 1\n")
     r = CliRunner().invoke(main, ["regress", str(bad), "--out", str(tmp_path / "bad")])

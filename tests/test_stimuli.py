@@ -6,6 +6,7 @@ import csv
 import hashlib
 import itertools
 import json
+import tomllib
 from collections import Counter
 from pathlib import Path
 
@@ -308,8 +309,21 @@ def test_impossible_no_repeat(tmp_path):
 
 
 def test_demo_design_loads():
-    d = load_design(REPO / "experiments" / "study_demo.toml")
+    path = REPO / "experiments" / "study_demo.toml"
+    d = load_design(path)
     assert len(d.stimuli) >= 12 and len(d.factors) >= 3 and d.participants == 4
+    with path.open("rb") as fh:
+        doc = tomllib.load(fh)
+    # the full design: one stimulus per combination of the file's factor levels
+    assert [(f.name, list(f.levels)) for f in d.factors] == [
+        (f["name"], f["levels"]) for f in doc["factors"]
+    ]
+    names = [f["name"] for f in doc["factors"]]
+    combos = set(itertools.product(*(f["levels"] for f in doc["factors"])))
+    assert len(d.stimuli) == len(combos) == 12
+    assert {tuple(s.condition[n] for n in names) for s in d.stimuli} == combos
+    assert d.participants == doc["participants"]
+    assert len({s.blind_id for s in d.stimuli}) == len(d.stimuli)
 
 
 # ----------------------------------------------------------------------------- full runs
@@ -346,6 +360,7 @@ def _reused(root: Path) -> dict[str, bool]:
     }
 
 
+@pytest.mark.slow  # shares the 8 s tiny_runs
 def test_runs_are_identical(tiny_runs):
     _, first, second, _ = tiny_runs
     a, b = _digests(first.out_dir), _digests(second.out_dir)
@@ -356,6 +371,7 @@ def test_runs_are_identical(tiny_runs):
     assert {"manifest.csv", "design.json"} <= set(a)
 
 
+@pytest.mark.slow  # shares the 8 s tiny_runs
 def test_a_reused_scene_renders_the_bytes_of_a_fresh_one(tiny_runs, tmp_path, monkeypatch):
     import harness.workflows.stimuli as stimuli
 
@@ -367,6 +383,7 @@ def test_a_reused_scene_renders_the_bytes_of_a_fresh_one(tiny_runs, tmp_path, mo
     assert _digests(fresh.out_dir) == _digests(first.out_dir)
 
 
+@pytest.mark.slow  # shares the 8 s tiny_runs
 def test_resume_skips_every_job(tiny_runs):
     _, first, _, resumed = tiny_runs
     assert [o.status for o in first.outcomes] == ["done"] * 4
@@ -374,6 +391,7 @@ def test_resume_skips_every_job(tiny_runs):
     assert not resumed.failed
 
 
+@pytest.mark.slow  # shares the 8 s tiny_runs
 def test_videos_and_manifest(tiny_runs):
     _, first, _, _ = tiny_runs
     out = first.out_dir
@@ -400,6 +418,7 @@ def test_videos_and_manifest(tiny_runs):
     assert top["seed"] == 3 and top["stimuli"] == 4 and top["versions"]["numpy"]
 
 
+@pytest.mark.slow  # shares the 8 s tiny_runs
 def test_order_files_are_blinded(tiny_runs):
     _, first, _, _ = tiny_runs
     out = first.out_dir
@@ -417,6 +436,7 @@ def test_order_files_are_blinded(tiny_runs):
     assert len(design["presentation"]["conditions"]) == 4
 
 
+@pytest.mark.slow  # shares the 8 s tiny_runs
 def test_no_file_but_the_unblinding_ones_names_a_condition(tiny_runs):
     # The unblinding material (documented in harness/workflows/stimuli.py): manifest.csv,
     # design.json and the job folders' manifest.json. Every other file the command writes

@@ -38,7 +38,7 @@ from harness.native import captured_native_output
 from harness.procedural import load_builtin
 from harness.render.checks import check_render_geometry
 from harness.render.job import open_source
-from smear import AnimatedMesh, AnimationError
+from smear import AnimatedMesh, AnimationError, WeightOptions, compute_weights
 from smear.weights import smoothing_kernel, temporal_smoothing
 
 SMEAR = [sys.executable, "-c", "from harness.cli import main; main()"]
@@ -409,6 +409,15 @@ def test_cli_smoothing_huge_does_not_hang(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     with np.load(tmp_path / "out" / "smear.npz") as z:
         assert np.isfinite(z["weights"]).all()
+        D, W = z["delta_hat"], z["weights"]
+    # a window far wider than the clip: every frame's delta_bar is the mean of the first
+    # and the last frame's delta_hat (see test_huge_smoothing_window_is_exact_and_fast)
+    assert np.abs(D[0] + D[-1]).max() > 0.1  # (not all zero)
+    ref = compute_weights(load_animation("builtin:capsule_bend"), WeightOptions())
+    np.testing.assert_allclose(D, ref.delta_hat, atol=1e-6)  # no smoothing in delta_hat
+    np.testing.assert_allclose(W, np.broadcast_to((D[0] + D[-1]) / 2, W.shape), atol=1e-5)
+    m = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert m["style"]["weights"]["smoothing"] == 100000000
 
 
 # --------------------------------------------------------------------------------------

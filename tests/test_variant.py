@@ -112,6 +112,9 @@ scene = mi.load_dict({"type": "scene", "integrator": {"type": "path"},
     "s": {"type": "sphere", "center": [0, 0, 3]}})
 img = np.array(mi.render(scene, spp=4))
 print("RENDERED", img.shape)
+# a diffuse sphere (albedo 0.5) in white light fills the middle; the corner sees the light
+centre, corner = float(img[2:6, 2:6].mean()), float(img[0, 0].min())
+print("SPHERE", 0.35 < centre < 0.65 and corner > 0.999, centre, corner)
 """
 
 
@@ -144,6 +147,7 @@ def test_bad_libllvm_is_never_loaded_and_scalar_renders(tmp_path):
     assert "VARIANT scalar_rgb " + DISABLED_LLVM in r.stdout
     assert "found only libLLVM 15" in r.stdout  # the one-line notice says why
     assert "RENDERED (8, 8, 3)" in r.stdout
+    assert "SPHERE True" in r.stdout  # and the picture is right
 
 
 def test_good_libllvm_gives_llvm_variant():
@@ -153,3 +157,4 @@ def test_good_libllvm_gives_llvm_variant():
     r = _run({})
     assert r.returncode == 0, r.stderr
     assert "VARIANT llvm_ad_rgb " + libs[0].path in r.stdout
+    assert "RENDERED (8, 8, 3)" in r.stdout and "SPHERE True" in r.stdout
