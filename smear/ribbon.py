@@ -54,8 +54,12 @@ is not positive).
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 from numpy.typing import NDArray
+
+from smear.weights import VertexSums, bbox_diagonal
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -69,6 +73,10 @@ DIR_EPS = 1e-12
 SLERP_MIN_SIN = 0.1
 #: Fewest numbers per bone in a chunk of frames (under it, numpy's per-call cost dominates).
 MIN_BLOCK = 16384
+#: Numbers per (frame, pair) array of the per-pair steps (a block of frames that stays in cache).
+SUB_BLOCK = 65536
+#: Pairs from which a bone's per-pair steps run apart from the others' (per-frame values broadcast).
+LONG_ROW = 4096
 
 
 def forward_velocity(P: FloatArray) -> FloatArray:
@@ -156,8 +164,10 @@ def ribbon_weights(
         vertices follow the ancestor's ribbon, and a bone whose children are all pruned
         takes its own ``m`` as tail-joint value.
     chunk_bytes : int
-        Cache budget for the temporary ``(frames, pairs)`` blocks (a chunk still holds
-        enough frames for each bone's block to have about 16k numbers).
+        Cache budget for the temporary ``(frames, pairs)`` blocks: the joint values are
+        taken on chunks of frames (each still holding enough frames for every bone to
+        have about MIN_BLOCK numbers), the per-pair steps on blocks of at most
+        SUB_BLOCK numbers per array.
 
     Returns
     -------
@@ -190,8 +200,7 @@ def ribbon_weights(
     out = np.zeros((T, n), dtype=np.float64)
     if gg.size == 0:
         return out
-    lo, hi = X[0].min(axis=0), X[0].max(axis=0)
-    tol = EPS * (float(np.linalg.norm(hi - lo)) or 1.0)
+    tol = EPS * (bbox_diagonal(X[0]) or 1.0)
 
     # per bone and frame: steps 1-3
     U0, n0 = _normalized(forward_velocity(H))
@@ -217,148 +226,350 @@ def ribbon_weights(
     bones_with_pairs = gg[starts]
 
     # per bone and frame, the scalars the per-pair terms are built from
-    hM = np.einsum("tbk,tbjk->tbj", H, np.stack([U0, U1, A], axis=2))  # h.U0, h.U1, h.a
-    U0a = np.einsum("tbk,tbk->tb", U0, A)
-    U1a = np.einsum("tbk,tbk->tb", U1, A)
-    U01 = np.einsum("tbk,tbk->tb", U0, U1)
-    q0 = (n0 > 0).astype(np.float64)  # |U0|^2: 1, or 0 for a joint that does not move
-    q1 = (n1 > 0).astype(np.float64)
+    slerp = sin_o > SLERP_MIN_SIN
+    inv_sin = np.where(slerp, 1.0 / np.where(slerp, sin_o, 1.0), 0.0)
+    rows = np.stack([U0, U1, A], axis=2)  # (T,B,3,3): rows U0, U1, a
+    h_rows = np.einsum("tbk,tbjk->tbj", H, rows)  # h.U0, h.U1, h.a
     inv_L = np.where(has_axis, 1.0 / Ls, 0.0)
-    slerp_b = sin_o > SLERP_MIN_SIN
-    inv_sin = np.where(slerp_b, 1.0 / np.where(slerp_b, sin_o, 1.0), 0.0)
-    rows_of = np.stack([U0, U1, A], axis=2)  # (T,B,3,3): rows U0, U1, a
+    frames = _BoneFrames(
+        inv_L=inv_L,
+        at_one=np.where(slerp, sin_o * inv_sin, 1.0),
+        U0a=np.einsum("tbk,tbk->tb", U0, A),
+        U1a=np.einsum("tbk,tbk->tb", U1, A),
+        twice_U01=2.0 * np.einsum("tbk,tbk->tb", U0, U1),
+        q0=(n0 > 0).astype(np.float64),  # |U0|^2: 1, or 0 for a joint that does not move
+        q1=(n1 > 0).astype(np.float64),
+    )
     ends = np.r_[starts[1:], gg.size]
+    counts = ends - starts
     segments = []
     for g, i, j in zip(bones_with_pairs, starts, ends, strict=True):
         vb = vv[i:j]
         # a bone whose vertices are one run of indices reads them as a slice (no copy)
-        run = slice(int(vb[0]), int(vb[-1]) + 1) if vb[-1] - vb[0] + 1 == vb.size else vb
+        run = slice(int(vb[0]), int(vb[-1]) + 1) if vb[-1] - vb[0] + 1 == vb.size else None
         segments.append((int(g), slice(int(i), int(j)), run))
     # per-vertex sums of the pairs' terms: bones whose vertices are one run add a slice;
     # the others' pairs are gathered in vertex order and summed per vertex
-    gathered = [(seg, run) for _, seg, run in segments if not isinstance(run, slice)]
+    gathered = [seg for _, seg, run in segments if run is None]
+    sums = None
     if gathered:
-        gidx = np.concatenate([np.arange(seg.start, seg.stop) for seg, _ in gathered])
-        gv = vv[gidx]
-        vorder = gidx[np.argsort(gv, kind="stable")]
-        vstart = np.flatnonzero(np.r_[True, vv[vorder][1:] != vv[vorder][:-1]])
-        owners = vv[vorder][vstart]
+        gidx = np.concatenate([np.arange(seg.start, seg.stop) for seg in gathered])
+        sums = VertexSums(vv, gidx)
     P = gg.size
-    # Frames per chunk: the per-pair blocks stay in cache (``chunk_bytes``), but each
-    # bone's block holds at least MIN_BLOCK numbers so the per-bone overhead stays small.
+    used = bones_with_pairs
+    # Bones are processed in groups of consecutive ones: a bone with at least LONG_ROW
+    # pairs alone (its per-frame values broadcast along its pairs), the others together
+    # (their per-frame values repeated over their pairs).
+    groups = []
+    j = 0
+    while j < len(segments):
+        j1 = j + 1
+        if counts[j] < LONG_ROW:
+            while j1 < len(segments) and counts[j1] < LONG_ROW:
+                j1 += 1
+        gp = slice(int(starts[j]), int(ends[j1 - 1]))
+        local = []
+        for g, sg, run in segments[j:j1]:
+            local.append((g, slice(sg.start - gp.start, sg.stop - gp.start), run))
+        groups.append((j, j1, gp, local))
+        j = j1
+    # Frames per chunk of the joint values (a chunk holds enough frames for each bone to
+    # have about MIN_BLOCK numbers), and per block of the (frame, pair) arrays of steps 4-9
+    # (about SUB_BLOCK numbers each, so that they stay in cache: ``chunk_bytes``).
     per_bone = max(1, P // max(1, len(segments)))
     step = max(1, int(chunk_bytes) // max(1, 8 * 12 * P), -(-MIN_BLOCK // per_bone))
-    for t0 in range(0, T, step):
-        t1 = min(T, t0 + step)
-        nt = t1 - t0
-        sl = slice(t0, t1)
-        Xc = X[sl]
-        m = np.zeros((nt, B))
-        terms = np.empty((nt, P))  # c_ig w_ig delta_ig, then divided by D_ig
-        w0s = np.empty((nt, P))
-        for g, seg, run in segments:  # a loop over bones (the skeleton's size), vectorized
-            Xg = Xc[:, run] if isinstance(run, slice) else np.take(Xc, run, axis=1)
-            # (p . U0, p . U1, p . a) - (h . U0, h . U1, h . a), one batched 3x3 product
-            # (the transposed view goes to BLAS as is: no copy of the positions)
-            R = np.matmul(rows_of[sl, g], Xg.transpose(0, 2, 1))  # (t,3,kb), rows contiguous
-            R -= hM[sl, g][:, :, None]
-            rU0, rU1, x = R[:, 0], R[:, 1], R[:, 2]
-            # step 4: s = 1 - x / L (1/2 without an axis), w0 = smoothstep(clamp(s))
-            il = inv_L[sl, g]
-            w0 = w0s[:, seg]
+    widest = max(gp.stop - gp.start for _, _, gp, _ in groups)
+    sub = max(1, min(SUB_BLOCK, int(chunk_bytes) // 8) // widest)
+    block = step * -(-sub // step)  # whole chunks, at least one block of pairs
+    p = np.maximum(parents, 0)
+    # With at most two children per bone, the sums at the tail joints are the same numbers
+    # however many frames the product takes at once (at most two terms are not zeros);
+    # else they are taken on chunks of ``step`` frames.
+    joint_rows = block if n_children.max(initial=0) <= 2 else step
+    for b0 in range(0, T, block):
+        b1 = min(T, b0 + block)
+        nb = b1 - b0
+        w0 = np.empty((nb, P))
+        terms = np.empty((nb, P))  # c_ig w_ig delta_ig, then divided by D_ig
+        m = np.zeros((nb, B))
+        for j0, j1, gp, local in groups:  # steps 4-9
+            bones = used[j0:j1]
+            m[:, bones] = _group_terms(
+                X[b0:b1],
+                vv[gp],
+                ww[gp],
+                local,
+                rows[b0:b1],
+                h_rows[b0:b1][:, bones],
+                frames.sliced(slice(b0, b1), bones),
+                omega[b0:b1][:, bones],
+                inv_sin[b0:b1][:, bones],
+                slerp[b0:b1][:, bones],
+                counts[j0:j1],
+                sub,
+                blend=w0[:, gp],
+                out=terms[:, gp],
+            )
+        J_head = np.empty((nb, B))
+        J_tail = np.empty((nb, B))
+        for c0 in range(0, nb, joint_rows):
+            c = slice(c0, min(nb, c0 + joint_rows))
+            mc = m[c]
+            active = (has_vertices[None] & ~still[b0 + c0 : b0 + c.stop]).astype(np.float64)
+            S = mc + (mc * active) @ children.T  # sum collected at each bone's tail joint
+            root_sum = (mc * roots[None]).sum(axis=1, keepdims=True)
+            J_head[c] = np.where(roots[None], root_sum, S[:, p] / (n_children[p] + 1.0)[None])
+            J_tail[c] = np.where(
+                (n_kept_children > 0)[None], S / (n_children + 1.0)[None], mc
+            )  # all bones count as having a vertex group
+        J_head, J_tail = J_head[:, used], J_tail[:, used]
+        dJ = J_head - J_tail
+        st = still[b0:b1][:, used]
+        # D = w0 J_head + w1 J_tail is at least about min(J_head, J_tail): above tol there,
+        # no pair of a moving bone has D <= tol
+        fine = np.minimum(J_head, J_tail) > 2.0 * tol + 1e-15 * np.maximum(J_head, J_tail)
+        fine &= ~st
+        for s0 in range(0, nb, sub):
+            r = slice(s0, min(nb, s0 + sub))
+            # delta_hat terms: c w delta / D with D = w0 J_head + w1 J_tail, 0 where
+            # D <= tol or the bone is still
+            for j0, j1, gp, _ in groups:
+                part = terms[r, gp]
+                cn = counts[j0:j1]
+                D = np.multiply(w0[r, gp], _each(dJ[r, j0:j1], cn))
+                D += _each(J_tail[r, j0:j1], cn)
+                with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                    np.divide(part, D, out=part)  # zeroed below where D <= tol
+                if not fine[r, j0:j1].all():
+                    zero = D <= tol
+                    zero |= _each(st[r, j0:j1], cn)
+                    part[zero] = 0.0
+            acc = out[b0 + r.start : b0 + r.stop]
+            for _, seg, run in segments:
+                if run is not None:
+                    acc[:, run] += terms[r, seg]
+            if sums is not None:
+                acc[:, sums.owners] += sums(terms[r])
+    return out
+
+
+class _BoneFrames(NamedTuple):
+    """Per (frame, bone) scalars of steps 1-3 that the per-pair terms are built from:
+    ``1/L`` (0 without an axis), ``at_one`` (the coefficient step 5 gives a weight of 1:
+    ``sin(omega)/sin(omega)`` as computed, or 1 where interpolated linearly), ``U0 . a``,
+    ``U1 . a``, ``2 U0 . U1`` and ``|U0|^2, |U1|^2``."""
+
+    inv_L: FloatArray
+    at_one: FloatArray
+    U0a: FloatArray
+    U1a: FloatArray
+    twice_U01: FloatArray
+    q0: FloatArray
+    q1: FloatArray
+
+    def sliced(self, sl: slice, bones: IntArray) -> _BoneFrames:
+        return _BoneFrames(*(np.ascontiguousarray(v[sl][:, bones]) for v in self))
+
+
+def _along_rows(
+    Xc: FloatArray,
+    vv: IntArray,
+    segments: list[tuple[int, slice, slice | None]],
+    rows: FloatArray,
+    h_rows: FloatArray,
+    counts: IntArray,
+) -> FloatArray:
+    """``(p - h) . (U0, U1, a)`` of a group's pairs, ``(t,3,P)``: one batched 3x3 product
+    per bone (transposed views go to BLAS as they are), then the head's products."""
+    R = np.empty((Xc.shape[0], 3, vv.size))
+    XP = None
+    for g, seg, run in segments:  # a loop over bones (the skeleton's size)
+        if run is not None:
+            Xg = Xc[:, run]
+        else:
+            if XP is None:
+                XP = np.take(Xc, vv, axis=1)
+            Xg = XP[:, seg]
+        np.matmul(rows[:, g], Xg.transpose(0, 2, 1), out=R[:, :, seg])
+    R -= _each(h_rows.transpose(0, 2, 1), counts)
+    return R
+
+
+def _group_terms(
+    Xc: FloatArray,
+    vv: IntArray,
+    ww: FloatArray,
+    segments: list[tuple[int, slice, slice | None]],
+    rows: FloatArray,
+    h_rows: FloatArray,
+    fr: _BoneFrames,
+    omega: FloatArray,
+    inv_sin: FloatArray,
+    slerp: BoolArray,
+    counts: IntArray,
+    sub: int,
+    *,
+    blend: FloatArray,
+    out: FloatArray,
+) -> FloatArray:
+    """Steps 4-9 for a group of bones on a block of frames, ``sub`` frames at a time,
+    vectorized over (frame, pair).
+
+    ``Xc`` is ``(t,n,3)``; ``vv, ww`` the group's pairs' vertices and skin weights,
+    sorted by bone (``segments``, ``counts``); ``rows`` is ``(t,B,3,3)``; ``h_rows``,
+    ``fr``, ``omega``, ``inv_sin`` and ``slerp`` hold the per-frame values of the group's
+    bones. ``blend`` and ``out`` are ``(t,P)`` arrays that receive ``w0`` and the terms
+    ``c_ig w_ig delta_ig``; returns ``m_g`` per frame for those bones.
+    """
+    nt = Xc.shape[0]
+    m = np.empty((nt, counts.size))
+    for s0 in range(0, nt, sub):
+        r = slice(s0, min(nt, s0 + sub))
+        R = _along_rows(Xc[r], vv, segments, rows[r], h_rows[r], counts)
+        with np.errstate(divide="ignore", invalid="ignore"):  # flat pairs are set to 0
+            # step 4: s = 1 - x / L, on (t,1,P) views (1/L broadcast for one bone)
+            x, il, w0 = R[:, 2:], _each(fr.inv_L[r], counts), blend[r, None]
             np.multiply(x, -il[:, None], out=w0)
             w0 += 1.0
-            no_axis = il <= 0
-            if no_axis.any():
-                w0[no_axis] = 0.5
-            np.clip(w0, 0.0, 1.0, out=w0)
-            w1 = w0 * -2.0  # smoothstep in place: w0 <- w0^2 (3 - 2 w0)
-            w1 += 3.0
-            w1 *= w0
-            w0 *= w1
-            np.subtract(1.0, w0, out=w1)
-            # step 5: coefficients of U0 and U1 in d (slerp where sin(omega) > 0.1)
-            sb = slerp_b[sl, g]
-            if sb.all():
-                om = omega[sl, g][:, None]
-                isn = inv_sin[sl, g][:, None]
-                c0 = np.multiply(w0, om)
-                np.sin(c0, out=c0)
-                c0 *= isn
-                c1 = np.multiply(w1, om)
-                np.sin(c1, out=c1)
-                c1 *= isn
-            elif sb.any():
-                # slerp rows: sin(w omega) / sin(omega) + 0; linear rows: sin(0) * 0 + w
-                om = np.where(sb, omega[sl, g], 0.0)[:, None]
-                isn = inv_sin[sl, g][:, None]  # 0 on the linear rows
-                lin = (~sb).astype(np.float64)[:, None]
-                c0 = np.multiply(w0, om)
-                np.sin(c0, out=c0)
-                c0 *= isn
-                c0 += w0 * lin
-                c1 = np.multiply(w1, om)
-                np.sin(c1, out=c1)
-                c1 *= isn
-                c1 += w1 * lin
-            else:
-                c0, c1 = w0, w1
-            # steps 6-8 from scalars: d . a, |d|^2 and (p - h) . d
-            da = c0 * U0a[sl, g][:, None]
-            da += c1 * U1a[sl, g][:, None]
-            da2 = da * da
-            coll = 1.0 - da2  # step 8 (d not re-normalized)
-            # |d|^2 = q0 c0^2 + q1 c1^2 + 2 (U0 . U1) c0 c1 (q = 1 for a moving joint)
-            moving = bool(q0[sl, g].all() and q1[sl, g].all())
-            dd = c0 * c0
-            if not moving:
-                dd *= q0[sl, g][:, None]
-            cc = c1 * c1
-            if not moving:
-                cc *= q1[sl, g][:, None]
-            dd += cc
-            np.multiply(c0, c1, out=cc)
-            cc *= 2.0 * U01[sl, g][:, None]
-            dd += cc
-            dd -= da2
-            np.maximum(dd, 0.0, out=dd)
-            perp = np.sqrt(dd, out=dd)  # |d - (d . a) a|
-            num = c0 * rU0
-            num += c1 * rU1
-            num -= da * x
-            flat = perp <= DIR_EPS
-            with np.errstate(divide="ignore", invalid="ignore"):  # flat pairs are set below
-                np.divide(num, perp, out=num)
-            if flat.any():
-                num[flat] = 0.0  # d along the axis: no ribbon normal, delta = 0
-            delta = num
-            m[:, g] = np.abs(delta, out=cc).max(axis=1)  # step 9
-            coll *= ww[seg][None]
-            np.multiply(coll, delta, out=terms[:, seg])
-        st = still[sl]
-        active = (has_vertices[None] & ~st).astype(np.float64)
-        S = m + (m * active) @ children.T  # sum collected at each bone's tail joint
-        root_sum = (m * roots[None]).sum(axis=1, keepdims=True)
-        p = np.maximum(parents, 0)
-        J_head = np.where(roots[None], root_sum, S[:, p] / (n_children[p] + 1.0)[None])
-        J_tail = np.where(
-            (n_kept_children > 0)[None], S / (n_children + 1.0)[None], m
-        )  # all bones count as having a vertex group
-        acc = out[sl]
-        for g, seg, run in segments:
-            w0 = w0s[:, seg]
-            D = w0 * (J_head[:, g] - J_tail[:, g])[:, None]
-            D += J_tail[:, g][:, None]
-            ok = D > tol
-            ok &= ~st[:, g][:, None]
-            part = terms[:, seg]
-            np.divide(part, D, out=part, where=ok)
-            part[~ok] = 0.0
-            if isinstance(run, slice):
-                acc[:, run] += part
-        if gathered:
-            acc[:, owners] += np.add.reduceat(np.take(terms, vorder, axis=1), vstart, axis=1)
-    return out
+            m[r] = _pair_terms(
+                R,
+                ww,
+                _BoneFrames(*(v[r] for v in fr)),
+                omega[r],
+                inv_sin[r],
+                slerp[r],
+                counts,
+                w0=blend[r],
+                out=out[r],
+            )
+    return m
+
+
+def _pair_terms(
+    R: FloatArray,
+    ww: FloatArray,
+    fr: _BoneFrames,
+    omega: FloatArray,
+    inv_sin: FloatArray,
+    slerp: BoolArray,
+    counts: IntArray,
+    *,
+    w0: FloatArray,
+    out: FloatArray,
+) -> FloatArray:
+    """Steps 4-9 once ``w0`` holds ``s = 1 - x / L``, on a chunk of frames.
+
+    ``R`` is :func:`_along_rows`'s ``(t,3,P)``; the other arguments as in
+    :func:`_group_terms` for these frames. Returns ``m_g`` per frame.
+    """
+
+    def each(v: NDArray[Any]) -> NDArray[Any]:
+        return _each(v, counts)
+
+    rU0, rU1, x = R[:, 0], R[:, 1], R[:, 2]
+    # step 4 (continued): s = 1/2 without an axis, w0 = smoothstep(clamp(s))
+    no_axis = fr.inv_L <= 0
+    if no_axis.any():
+        w0[np.broadcast_to(each(no_axis), w0.shape)] = 0.5
+    np.maximum(w0, 0.0, out=w0)  # clamp (as np.clip, in two cheaper passes)
+    np.minimum(w0, 1.0, out=w0)
+    w1 = w0 * -2.0  # smoothstep in place: w0 <- w0^2 (3 - 2 w0)
+    w1 += 3.0
+    w1 *= w0
+    w0 *= w1
+    np.subtract(1.0, w0, out=w1)
+    # step 5: coefficients of U0 and U1 in d (slerp where sin(omega) > 0.1)
+    c0, c1 = _direction_coefficients(w0, w1, fr.at_one, omega, inv_sin, slerp, counts)
+    # steps 6-8 from scalars: d . a, |d|^2 and (p - h) . d
+    tmp = np.empty_like(w1)
+    da = c0 * each(fr.U0a)
+    np.multiply(c1, each(fr.U1a), out=tmp)
+    da += tmp
+    da2 = np.multiply(da, da, out=tmp)
+    coll = 1.0 - da2  # step 8 (d not re-normalized)
+    # |d|^2 = q0 c0^2 + q1 c1^2 + 2 (U0 . U1) c0 c1 (q = 1 for a moving joint)
+    dd = c0 * c0
+    if not fr.q0.all():
+        dd *= each(fr.q0)
+    cc = c1 * c1
+    if not fr.q1.all():
+        cc *= each(fr.q1)
+    dd += cc
+    np.multiply(c0, c1, out=cc)
+    cc *= each(fr.twice_U01)
+    dd += cc
+    dd -= da2
+    perp = np.sqrt(dd, out=dd)  # |d - (d . a) a| (NaN for dd < 0: flat below)
+    num = c0 * rU0
+    np.multiply(c1, rU1, out=cc)
+    num += cc
+    np.multiply(da, x, out=cc)
+    num -= cc
+    ribbon = perp > DIR_EPS
+    np.divide(num, perp, out=num)  # flat pairs are set below
+    if not ribbon.all():
+        num[~ribbon] = 0.0  # d along the axis: no ribbon normal, delta = 0
+    delta = num
+    # step 9: m_g = max |delta| over the bone's pairs, per frame
+    starts = np.r_[0, np.cumsum(counts[:-1])]
+    m = np.maximum(
+        np.maximum.reduceat(delta, starts, axis=1), -np.minimum.reduceat(delta, starts, axis=1)
+    )
+    coll *= ww[None]
+    np.multiply(coll, delta, out=out)
+    return m
+
+
+def _each(v: NDArray[Any], counts: IntArray) -> NDArray[Any]:
+    """A ``(..., bones)`` value for each of the bones' pairs (``counts`` of them): the
+    value itself, broadcast, for one bone; else repeated."""
+    return v if counts.size == 1 else np.repeat(v, counts, axis=-1)
+
+
+def _direction_coefficients(
+    w0: FloatArray,
+    w1: FloatArray,
+    at_one: FloatArray,
+    omega: FloatArray,
+    inv_sin: FloatArray,
+    slerp: BoolArray,
+    counts: IntArray,
+) -> tuple[FloatArray, FloatArray]:
+    """Step 5: ``d = c0 U0 + c1 U1`` with ``c = sin(w omega) / sin(omega)`` on the (frame,
+    bone) where the direction is slerped, ``c = w`` on the others.
+
+    ``sin`` runs only where ``0 < w0 < 1``: at a weight of 0 the slerp coefficient is
+    ``sin(0) = 0``, at a weight of 1 it is ``at_one``, and ``w * at_one`` gives both (and
+    ``w`` where ``at_one = 1``), with the same rounding as the sine would. ``at_one``,
+    ``omega``, ``inv_sin`` and ``slerp`` are per (frame, bone), ``w0, w1`` per (frame,
+    pair) with ``counts`` pairs per bone.
+    """
+    if not slerp.any():
+        return w0, w1
+    one = _each(at_one, counts)
+    c0 = w0 * one
+    c1 = w1 * one
+    inside = np.multiply(w0, w1) > 0.0  # 0 < w0 < 1 (w1 = 1 - w0)
+    if not slerp.all():
+        inside &= _each(slerp, counts)
+    idx = np.flatnonzero(inside)
+    if idx.size:
+        # omega and 1/sin(omega) of each of these pairs: idx runs through the (frame,
+        # bone) cells in order, each repeated as many times as it has such pairs
+        if counts.size == 1:
+            per_cell = np.count_nonzero(inside, axis=1)
+        else:
+            starts = np.r_[0, np.cumsum(counts[:-1])]
+            per_cell = np.add.reduceat(inside, starts, axis=1, dtype=np.int64).ravel()
+        om = np.repeat(omega.ravel(), per_cell)
+        isn = np.repeat(inv_sin.ravel(), per_cell)
+        for w, c in ((w0, c0), (w1, c1)):
+            v = np.take(w, idx)
+            v *= om
+            np.sin(v, out=v)
+            v *= isn
+            c.ravel()[idx] = v
+    return c0, c1
 
 
 def object_weights(X: FloatArray) -> FloatArray:

@@ -89,6 +89,14 @@ def dense_groups(
     return Groups(W=W, mask=mask, centroid_weights=np.ascontiguousarray((W * inv).T))
 
 
+def bbox_diagonal(V: FloatArray) -> float:
+    """Length of the diagonal of the bounding box of the ``(n,3)`` points ``V`` (the
+    extremes taken one coordinate at a time: many times faster than ``V.min(axis=0)``)."""
+    lo = np.array([V[:, c].min() for c in range(V.shape[1])])
+    hi = np.array([V[:, c].max() for c in range(V.shape[1])])
+    return float(np.linalg.norm(hi - lo))
+
+
 def _unit(v: FloatArray, tol: float | FloatArray) -> FloatArray:
     """Normalize along the last axis; vectors not longer than ``tol`` become 0."""
     norm = np.linalg.norm(v, axis=-1, keepdims=True)
@@ -265,8 +273,7 @@ def displacement_weights(
     everyone = bool(groups.mask[:, used].all())
     if G == 0:
         return np.zeros((T, n), dtype=np.float64)
-    lo, hi = X[0].min(axis=0), X[0].max(axis=0)
-    scale = float(np.linalg.norm(hi - lo)) or 1.0
+    scale = bbox_diagonal(X[0]) or 1.0
     centroids = np.matmul(Cw, X)  # (T,G,3)
     planes = secant_planes(
         centroids,
@@ -321,6 +328,64 @@ def _pairs(
     return vv, gg, ww, starts
 
 
+class VertexSums:
+    """Per-vertex sums of values given per (vertex, bone) pair, with the rounding of
+    ``np.add.reduceat`` over the pairs sorted by vertex (stable).
+
+    ``reduceat`` adds a vertex's first pair to the sum of the others taken in order,
+    ``a + ((b + c) + d)``; here that is one gather per rank of a pair among its vertex's
+    pairs (a vertex has a few bones), so the sums are the same numbers for a fraction of
+    the cost. Vertices with more than 8 pairs (where ``reduceat`` sums pairwise) use
+    ``reduceat`` itself.
+
+    Parameters
+    ----------
+    vertices : (P,) int array
+        Vertex of each pair.
+    pairs : (Q,) int array, optional
+        The pairs to sum (indices into ``vertices``, in the order ``reduceat`` would see
+        them for a vertex); all of them by default.
+    """
+
+    #: Most pairs of one vertex summed by ranks (beyond, ``reduceat`` sums pairwise).
+    MAX_RANKS = 8
+
+    def __init__(self, vertices: IntArray, pairs: IntArray | None = None) -> None:
+        vertices = np.asarray(vertices, dtype=np.int64)
+        if pairs is None:
+            pairs = np.arange(vertices.size)
+        order = pairs[np.argsort(vertices[pairs], kind="stable")]
+        sv = vertices[order]
+        start = np.flatnonzero(np.r_[True, sv[1:] != sv[:-1]]) if sv.size else sv
+        counts = np.diff(np.r_[start, sv.size])
+        #: Vertices with at least one pair, ascending: the columns of :meth:`__call__`.
+        self.owners: IntArray = sv[start]
+        self._order, self._start = order, start
+        self._by_rank = bool(sv.size) and int(counts.max()) <= self.MAX_RANKS
+        if not self._by_rank:
+            return
+        rank = np.arange(sv.size) - np.repeat(start, counts)
+        self._first = order[start]  # each owner's first pair
+        self._multi = np.flatnonzero(counts > 1)  # owners with more pairs
+        # rank r >= 1: the pairs, and where their vertices are among ``_multi``
+        self._rest = [
+            (order[rank == r], np.flatnonzero(counts[self._multi] > r))
+            for r in range(1, int(counts.max()))  # a loop over the bones of one vertex
+        ]
+
+    def __call__(self, D: FloatArray) -> FloatArray:
+        """``(t, owners)`` sums of the ``(t, P)`` per-pair values ``D``."""
+        if not self._by_rank:
+            return np.add.reduceat(np.take(D, self._order, axis=1), self._start, axis=1)
+        total = np.take(D, self._first, axis=1)
+        if self._multi.size:
+            rest = np.take(D, self._rest[0][0], axis=1)
+            for pr, pos in self._rest[1:]:
+                rest[:, pos] += np.take(D, pr, axis=1)
+            total[:, self._multi] += rest
+        return total
+
+
 def _sparse_weights(
     X: FloatArray,
     pairs: tuple[IntArray, IntArray, FloatArray, IntArray],
@@ -334,27 +399,31 @@ def _sparse_weights(
 ) -> FloatArray:
     """:func:`displacement_weights` on (vertex, bone) pairs: the same Eqs. (1)-(3) and
     blend, for skeletons where each vertex has a few of many bones. Pairs are sorted by
-    bone, so per-bone sums (centroids) and maxima (Eq. 3) are ``reduceat`` over runs."""
+    bone, so per-bone sums (centroids) and maxima (Eq. 3) are ``reduceat`` over runs, and
+    per-bone values are repeated over the bone's pairs."""
     T, n, _ = X.shape
     vv, gg, ww, starts = pairs
     P = vv.size
     used = gg[starts]
     G = used.size
-    seg = np.repeat(np.arange(G), np.diff(np.r_[starts, P]))  # pair -> used group
-    cw = ww / np.add.reduceat(ww, starts)[seg]  # centroid weights, per group summing to 1
-    lo, hi = X[0].min(axis=0), X[0].max(axis=0)
-    scale = float(np.linalg.norm(hi - lo)) or 1.0
-    vorder = np.argsort(vv, kind="stable")
-    vstart = np.flatnonzero(np.r_[True, vv[vorder][1:] != vv[vorder][:-1]])
-    owners = vv[vorder][vstart]
-    XT = np.ascontiguousarray(X.transpose(0, 2, 1))  # (T,3,n): gathers along the last axis
+    counts = np.diff(np.r_[starts, P])
+    cw = ww / np.repeat(np.add.reduceat(ww, starts), counts)  # per group, summing to 1
+    scale = bbox_diagonal(X[0]) or 1.0
+    sums = VertexSums(vv)
+
+    def each(v: FloatArray) -> FloatArray:  # a (t,G) value for each pair: (t,P)
+        return np.repeat(v, counts, axis=1)
+
+    # (t,3,P) positions of the pairs' vertices, gathered from the (t, 3n) rows of X
+    cols = 3 * vv[None] + np.arange(3)[:, None]
+    X2 = X.reshape(T, 3 * n)
     step = max(1, chunk_bytes * 16 // max(1, 8 * 4 * P))
     whole = step >= T
     C = np.empty((T, 3, G))
     XP = None
     for t0 in range(0, T, step):
         t1 = min(T, t0 + step)
-        Xp = np.take(XT[t0:t1], vv, axis=2)  # (t,3,P)
+        Xp = np.take(X2[t0:t1], cols, axis=1)  # (t,3,P)
         if whole:
             XP = Xp
         C[t0:t1] = np.add.reduceat(Xp * cw, starts, axis=2)  # weighted centroids
@@ -367,22 +436,25 @@ def _sparse_weights(
         collinearity=collinearity,
         scale=scale,
     )
-    NT = np.ascontiguousarray(planes.normals.transpose(2, 0, 1))  # (3,T,G)
+    N = planes.normals
     out = np.zeros((T, n), dtype=np.float64)
     for t0 in range(0, T, step):
         t1 = min(T, t0 + step)
-        Xp = XP if XP is not None else np.take(XT[t0:t1], vv, axis=2)
-        D = Xp[:, 0] * np.take(NT[0, t0:t1], seg, axis=1)  # p_i . n_hat_g
-        D += Xp[:, 1] * np.take(NT[1, t0:t1], seg, axis=1)
-        D += Xp[:, 2] * np.take(NT[2, t0:t1], seg, axis=1)
-        D -= np.take(planes.offsets[t0:t1], seg, axis=1)  # Eq. (2)
+        f = slice(t0, t1)
+        Xp = XP if XP is not None else np.take(X2[f], cols, axis=1)
+        D = Xp[:, 0] * each(N[f, :, 0])  # p_i . n_hat_g
+        tmp = Xp[:, 1] * each(N[f, :, 1])
+        D += tmp
+        np.multiply(Xp[:, 2], each(N[f, :, 2]), out=tmp)
+        D += tmp
+        D -= each(planes.offsets[f])  # Eq. (2)
         peak = np.maximum.reduceat(np.abs(D), starts, axis=1)
         s = np.divide(
-            planes.omega[t0:t1], peak, out=np.zeros_like(peak), where=peak > EPS * scale
+            planes.omega[f], peak, out=np.zeros_like(peak), where=peak > EPS * scale
         )  # Eq. (3)
         D *= ww
-        D *= np.take(s, seg, axis=1)
-        out[t0:t1, owners] = np.add.reduceat(np.take(D, vorder, axis=1), vstart, axis=1)
+        D *= each(s)
+        out[f, sums.owners] = sums(D)
     return out
 
 
@@ -523,8 +595,7 @@ def naive_weights(
     delta : (T,n) float64 array in [-1, 1]
     """
     X = np.asarray(X, dtype=np.float64)
-    lo, hi = X[0].min(axis=0), X[0].max(axis=0)
-    scale = float(np.linalg.norm(hi - lo)) or 1.0
+    scale = bbox_diagonal(X[0]) or 1.0
     out = np.empty(X.shape[:2], dtype=np.float64)
     V = velocities(X, fps=1.0, method=velocity)
     v_hat = _unit(V, EPS * scale)
