@@ -76,7 +76,7 @@ def _key_positions(X: FloatArray, key: IntArray, vertex: IntArray) -> FloatArray
     T, n = X.shape[:2]
     flat = X.reshape(T * n, 3)
     e = np.clip(key, 0, T - 1)
-    P = np.take(flat, e * n + vertex, axis=0)  # a flat gather: faster than X[e, vertex]
+    P: FloatArray = np.take(flat, e * n + vertex, axis=0)  # flat: faster than X[e, vertex]
     outside = np.flatnonzero(key != e)
     if outside.size:
         a = np.abs(key[outside] - e[outside]).astype(np.float64)[:, None]

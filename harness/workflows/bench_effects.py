@@ -12,8 +12,8 @@
   cylinder, PLY frames written (the way ``smear bake`` runs it, the effects' files on the
   writer thread while the PLYs are written), each into a new folder (a first bake, no
   earlier files to replace): the bake with the effect's style minus the
-  bake with the identity style, per frame; the styles' runs interleaved, min and median of
-  ``repeat`` differences.
+  bake with the identity style, per frame; the styles' runs interleaved, the minimum of
+  ``repeat`` bakes minus the plain bake's minimum, and the same with medians.
 * **render**: one smeared frame (the Knight's ``2H_Melee_Attack_Spin`` frame 30 from the
   shared assets, else the middle frame of ``builtin:capsule_bend``), default studio scene
   and ``default`` preset at 512x512: the frame alone, with its multiples, and with its
@@ -121,10 +121,12 @@ def bench_whole_bake(*, quick: bool, repeat: int) -> dict[str, Any]:
                 if i:
                     seconds[k].append(time.perf_counter() - t0)
                 shutil.rmtree(folder)
-    out: dict[str, Any] = {"plain_s": _stats(seconds["plain"])}
-    for k in BAKE_STYLES:
-        added = [1e3 * (a - b) / T for a, b in zip(seconds[k], seconds["plain"], strict=True)]
-        out[k] = {"added_ms_per_frame": _stats(added), "bake_s": _stats(seconds[k])}
+    plain = _stats(seconds["plain"])
+    out: dict[str, Any] = {"plain_s": plain}
+    for k in BAKE_STYLES:  # min against min, median against median (noise cancels less)
+        st = _stats(seconds[k])
+        added = {q: 1e3 * (st[q] - plain[q]) / T for q in ("min", "median")}
+        out[k] = {"added_ms_per_frame": added, "bake_s": st}
     return out
 
 
