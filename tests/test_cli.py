@@ -139,6 +139,7 @@ def test_fps_relabels_caches(tmp_path):
         load_animation(tmp_path / "a.npz", clip="x")
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 def test_demo_quick(tmp_path):
     from harness.render.images import read_image
     from harness.render.video import video_info

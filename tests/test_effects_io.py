@@ -175,6 +175,7 @@ def test_render_draws_the_effects_unless_told_not_to(bake_dir: Path, tmp_path: P
     assert res.exit_code == 2 and "--effects" in res.output
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 def test_bench_effects_quick_reports_both_effects() -> None:
     from harness.io.effects_npz import lines_arrays, multiples_arrays
     from harness.procedural import two_bone_cylinder

@@ -277,6 +277,7 @@ def test_every_asset_round_trips(tmp_path: Path, rel: str) -> None:
             assert (got.texture is None) == (want.texture is None or data.uv is None)
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 @pytest.mark.assets
 def test_knight_spin_export_keeps_materials_and_hierarchy(tmp_path: Path) -> None:
     # (its time is measured by `smear bench --export`, not asserted here)

@@ -265,6 +265,7 @@ def test_vertex_normals_by_hand_and_against_smear() -> None:
 # ----------------------------------------------------------------------------- assets
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 @pytest.mark.assets
 def test_knight_spin_parts_hierarchy_uvs_materials(tmp_path: Path) -> None:
     knight = _asset("KayKit_Knight/Knight.glb")

@@ -107,6 +107,7 @@ def test_segfaulting_job_is_recorded_and_the_run_goes_on(tmp_path, func):
     assert pd.read_parquet(out / "metrics.parquet")["job_id"].nunique() == len(good)
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 def test_killing_a_worker_mid_batch_is_recorded(tmp_path):
     cfg_path = _config(tmp_path, "wait_for_kill")
     cfg = load_run_config(cfg_path)
@@ -154,6 +155,7 @@ function = "plugin.py:wait_for_kill"
 """
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
 def test_signal_to_the_main_process_stops_its_workers(tmp_path, sig):
     cfg_path = _config(tmp_path, "", _TWO_SLOW)
@@ -209,6 +211,7 @@ def test_same_file_name_in_two_folders_gives_two_rows(tmp_path):
 # ----------------------------------------------------------------------------- Dask
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 def test_dask_without_workers_times_out_clearly(tmp_path):
     distributed = pytest.importorskip("distributed")
     cfg = load_run_config(_config(tmp_path, "segv"))

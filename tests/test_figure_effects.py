@@ -85,6 +85,7 @@ def test_effects_figure_quick(tmp_path):
     assert "effects_thrown" in r.output
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 def test_shared_subject_render_matches_own_render():
     """A multiples panel drawn over the original's render equals the panel rendered alone."""
     spec = load_figure(FIGURE_DIR / "effects_thrown.toml")

@@ -91,6 +91,7 @@ def test_quick_figure_renders(tmp_path, name):
         assert_shows_subject(cell, f"{name} panel {i} ({spec.panels[i].show})")
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 def test_quick_video_figure_and_cli(tmp_path):
     r = CliRunner().invoke(
         main, ["figures", "--quick", "--only", "stepped", "--out", str(tmp_path)]

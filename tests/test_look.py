@@ -134,6 +134,7 @@ def test_denoised_frame_buffers_and_noise(capsule):
     assert err_den < 0.5 * err_raw, (err_den, err_raw)
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 @needs_oidn
 def test_denoised_render_is_deterministic(capsule, tmp_path):
     r = _capsule_renderer(capsule, DENOISED)

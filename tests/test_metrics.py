@@ -185,6 +185,7 @@ def test_noisy_sphere_matches_bruteforce() -> None:
     np.testing.assert_array_equal(pairs, M.self_intersecting_pairs_bruteforce(V, F))
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 @pytest.mark.assets
 @pytest.mark.skipif(not KNIGHT.is_file(), reason=f"{KNIGHT} not found")
 def test_knight_frame_matches_bruteforce() -> None:

@@ -178,6 +178,7 @@ print("DIGEST", image_digest(render_frames(res.positions[20:21], anim.F, spec=sp
 """
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 def test_determinism_across_processes(capsule):
     root = Path(__file__).resolve().parents[1]
     out = [

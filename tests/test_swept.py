@@ -341,6 +341,7 @@ def _assert_sdf_near_igl(anim: AnimatedMesh, frame: int, grid_res: int) -> float
     return d / h
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 @pytest.mark.parametrize("case", ["tumbling bar", "thrown, coarse"])
 def test_sdf_within_a_cell_of_igl_on_rigid_motion(case):
     if case == "tumbling bar":
@@ -403,6 +404,7 @@ def test_affine_runs_split_a_bending_capsule_and_keep_a_rigid_bar_whole(spinning
         assert np.linalg.norm(fitted - P[r.poses], axis=2).max() <= 0.25 * h
 
 
+@pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 def test_runs_stay_near_evaluating_every_pose():
     """A bending capsule: runs of poses through one pose's grid against every pose
     evaluated (``affine_tol=0``): within the tolerance plus the interpolation error."""
