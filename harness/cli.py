@@ -907,6 +907,12 @@ def demo(out_dir: str, quick: bool, quality: str | None, no_denoise: bool) -> No
     is_flag=True,
     help="Also time whole commands: start-up, a cylinder bake, a batch re-run.",
 )
+@click.option(
+    "--scale",
+    "with_scale",
+    is_flag=True,
+    help="Also bake the cylinder at 31k-1M vertices x 100-500 frames: seconds, peak memory.",
+)
 @click.option("--variant", help="Mitsuba variant for --render, --quality and --effects.")
 def bench(
     quick: bool,
@@ -920,6 +926,7 @@ def bench(
     with_effects: bool,
     with_export: bool,
     with_commands: bool,
+    with_scale: bool,
     variant: str | None,
 ) -> None:
     """Time the weights pre-process and stylize+stretch; measure peak memory."""
@@ -965,6 +972,12 @@ def bench(
 
         e2e_result = run_e2e_bench(quick=quick, repeat=1 if quick else repeat)
         click.echo(format_e2e_report(e2e_result))
+    scale_result = None
+    if with_scale:
+        from harness.workflows.bench_scale import format_scale_report, run_scale_bench
+
+        scale_result = run_scale_bench(quick=quick)
+        click.echo(format_scale_report(scale_result))
     batch_result = None
     if with_batch:
         from harness.workflows.bench import format_batch_report, run_batch_bench
@@ -990,6 +1003,8 @@ def bench(
             data["export"] = export_rows
         if e2e_result is not None:
             data["e2e"] = e2e_result
+        if scale_result is not None:
+            data["scale"] = scale_result
         write_json(json_path, data)
 
 
