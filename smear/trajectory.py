@@ -207,9 +207,24 @@ def stretch(
             _five_key_weights(beta[r, v0:v1], basis[:, :m], weights[:, :m])
             np.einsum("mj,mj->j", weights[:, :m], keys, out=oflat[r, cols])
     # Vertices moved by a frame or more leave the five-frame window: evaluate them exactly.
-    r_far, v_far = np.nonzero(np.abs(beta) >= 1.0)
+    r_far, v_far = _far_pairs(beta)
     _exact_far(X, out, f_all, r_far, v_far, beta[r_far, v_far])
     return out
+
+
+def _far_pairs(beta: FloatArray) -> tuple[IntArray, IntArray]:
+    """Rows and columns where ``|beta| >= 1``, found a row at a time in one buffer (no
+    temporary the size of ``beta``: most rows have none)."""
+    buf = np.empty(beta.shape[1])
+    rows, cols = [], []
+    for r in range(beta.shape[0]):  # a loop over frames, each row vectorized
+        far = np.flatnonzero(np.abs(beta[r], out=buf) >= 1.0)
+        if far.size:
+            rows.append(np.full(far.size, r, dtype=np.int64))
+            cols.append(far)
+    if not rows:
+        return np.empty(0, np.int64), np.empty(0, np.int64)
+    return np.concatenate(rows), np.concatenate(cols)
 
 
 def _exact_far(
@@ -406,6 +421,6 @@ def stretch_scaled(
     else:
         for k in range(K):
             beta = a[k] * g
-            r_k, v_k = np.nonzero(np.abs(beta) >= 1.0)
+            r_k, v_k = _far_pairs(beta)
             _exact_far(X, oflat, f_all, r_k, v_k, beta[r_k, v_k], row=K, col=k)
     return out
