@@ -273,6 +273,12 @@ def _style_from_options(
     metavar="FORMAT[,FORMAT...]",
     help="Also export into OUT/export/: usd, gltf, pc2.",
 )
+@click.option(
+    "--chunk-frames",
+    type=click.IntRange(min=1),
+    metavar="N",
+    help="Stretch and write N frames at a time (bounded memory; the same files).",
+)
 def bake(
     input_path: str,
     out_dir: str,
@@ -294,6 +300,7 @@ def bake(
     no_ply: bool,
     ascii_ply: bool,
     export_formats: str | None,
+    chunk_frames: int | None,
 ) -> None:
     """Smear INPUT and write per-frame PLY meshes, smear.npz and manifest.json."""
     from harness.render.scene import load_scene
@@ -346,6 +353,7 @@ def bake(
         extra=options,
         scene=load_scene(scene_file) if scene_file else None,
         export=exports,
+        chunk_frames=chunk_frames,
     )
     t = result.timings
     click.echo(
@@ -913,6 +921,12 @@ def demo(out_dir: str, quick: bool, quality: str | None, no_denoise: bool) -> No
     is_flag=True,
     help="Also bake the cylinder at 31k-1M vertices x 100-500 frames: seconds, peak memory.",
 )
+@click.option(
+    "--chunk-frames",
+    type=click.IntRange(min=1),
+    metavar="N",
+    help="With --scale: bake N frames at a time (smear bake --chunk-frames).",
+)
 @click.option("--variant", help="Mitsuba variant for --render, --quality and --effects.")
 def bench(
     quick: bool,
@@ -927,6 +941,7 @@ def bench(
     with_export: bool,
     with_commands: bool,
     with_scale: bool,
+    chunk_frames: int | None,
     variant: str | None,
 ) -> None:
     """Time the weights pre-process and stylize+stretch; measure peak memory."""
@@ -976,7 +991,7 @@ def bench(
     if with_scale:
         from harness.workflows.bench_scale import format_scale_report, run_scale_bench
 
-        scale_result = run_scale_bench(quick=quick)
+        scale_result = run_scale_bench(quick=quick, chunk_frames=chunk_frames)
         click.echo(format_scale_report(scale_result))
     batch_result = None
     if with_batch:

@@ -213,6 +213,7 @@ def smear_animation(
     precomputed: Weights | None = None,
     effects: Effects | None = None,
     camera: FloatArray | None = None,
+    positions: bool = True,
 ) -> SmearResult:
     """Smear frames of an animated mesh: weights (Sec. 2.1), style and stretch (Sec. 2.2).
 
@@ -230,12 +231,18 @@ def smear_animation(
         Camera-to-world matrix per frame: weights and trajectories are computed in the
         camera's frame and the results mapped back (:mod:`smear.camera`); ``precomputed``
         weights must then come from the camera-space input.
+    positions : bool
+        False skips the stretch of Eq. (6): ``positions`` is then ``(0, n, 3)`` and the
+        caller stretches chunks of frames with :func:`stretch_frames` (each frame is
+        computed on its own, so the chunks hold the same numbers).
 
     Returns
     -------
     SmearResult
     """
     if camera is not None:
+        if not positions:
+            raise ValueError("camera-space smears map their positions back: positions=True")
         res = smear_animation(
             to_camera_space(anim, camera),
             weights=weights,
@@ -255,17 +262,19 @@ def smear_animation(
     )
     styled = stylize(style or Style(), ctx)
     eff = effects or Effects()
-    if eff.elongate:
-        positions = stretch_frames(anim.X, styled.beta, styled.frames)
+    if not positions:
+        P = np.empty((0, anim.n_vertices, 3), dtype=np.float64)
+    elif eff.elongate:
+        P = stretch_frames(anim.X, styled.beta, styled.frames)
     else:
-        positions = np.array(anim.X[styled.frames], dtype=np.float64)
+        P = np.array(anim.X[styled.frames], dtype=np.float64)
     mult, lines = (
         apply_effects(anim.X, anim.F, styled.beta, styled.frames, eff, ctx=ctx)
         if eff.any
         else (None, None)
     )
     return SmearResult(
-        positions=positions,
+        positions=P,
         delta_hat=w.delta_hat,
         delta_bar=w.delta_bar,
         beta=styled.beta,
@@ -295,7 +304,9 @@ def result_to_world(res: SmearResult, camera: FloatArray) -> SmearResult:
     )
 
 
-def stretch_frames(X: FloatArray, beta: FloatArray, frames: IntArray) -> FloatArray:
+def stretch_frames(
+    X: FloatArray, beta: FloatArray, frames: IntArray, *, out: FloatArray | None = None
+) -> FloatArray:
     """Stretched positions for output frames that start from ``frames`` (Eq. 6).
 
     Each distinct start frame is stretched once and repeated for the output frames that
@@ -304,16 +315,21 @@ def stretch_frames(X: FloatArray, beta: FloatArray, frames: IntArray) -> FloatAr
     Parameters
     ----------
     X : (T,n,3) float64 array
-    beta : (T,n) float64 array, one row per output frame
-    frames : (T,) int64 array
+    beta : (S,n) float64 array, one row per output frame
+    frames : (S,) int64 array
+    out : (S,n,3) float64 array, optional
+        Where to write the result (a buffer reused across chunks of frames).
 
     Returns
     -------
-    (T,n,3) float64 array
+    (S,n,3) float64 array
     """
-    T = X.shape[0]
-    if np.array_equal(frames, np.arange(T)):
-        return stretch(X, beta)
+    frames = np.asarray(frames, dtype=np.int64)
     kept, first = np.unique(frames, return_index=True)
+    if kept.size == frames.size and np.array_equal(kept, frames):  # no frame held
+        return stretch(X, beta, frames=None if kept.size == X.shape[0] else frames, out=out)
     stretched = stretch(X, beta[first], frames=kept)
-    return stretched[np.searchsorted(kept, frames)]
+    if out is None:
+        return stretched[np.searchsorted(kept, frames)]
+    np.take(stretched, np.searchsorted(kept, frames), axis=0, out=out)
+    return out

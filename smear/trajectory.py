@@ -143,6 +143,7 @@ def stretch(
     *,
     frames: IntArray | None = None,
     block: int = 8192,
+    out: FloatArray | None = None,
 ) -> FloatArray:
     """Stretched positions ``p'_i(f) = Q(i, f, beta_i(f))``, Eq. (6).
 
@@ -157,11 +158,13 @@ def stretch(
         Stepped timing passes the kept frames here.
     block : int
         Vertices processed together (a cache-size choice; any value gives the same result).
+    out : (S,n,3) float64 C-contiguous array, optional
+        Where to write the result (e.g. a buffer reused across chunks of frames).
 
     Returns
     -------
     Xs : (S,n,3) float64 array
-        ``beta = 0`` returns ``X[frames]`` exactly and ``beta = 1`` returns
+        ``out`` when given. ``beta = 0`` returns ``X[frames]`` exactly and ``beta = 1`` returns
         ``X[frames + 1]`` exactly.
 
     Notes
@@ -183,7 +186,10 @@ def stretch(
         raise ValueError("beta contains NaN or infinite values")
     if f_all.size and (f_all.min() < 0 or f_all.max() >= T):
         raise ValueError(f"frames must lie in [0, {T})")
-    out = np.empty((f_all.size, n, 3), dtype=np.float64)
+    if out is None:
+        out = np.empty((f_all.size, n, 3), dtype=np.float64)
+    elif out.shape != (f_all.size, n, 3) or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ValueError(f"out must be a C-contiguous float64 array of shape ({f_all.size},{n},3)")
     flat = X.reshape(T, 3 * n)
     oflat = out.reshape(f_all.size, 3 * n)
     # Rows near the ends read phantom keys: build their five key frames once.

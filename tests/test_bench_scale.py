@@ -157,3 +157,14 @@ def test_cli_bench_scale_quick(tmp_path):
         (3_000, 60),
     ]
     assert all(c["peak_rss_bytes"] > 0 for c in scale["cases"])
+
+
+def test_scale_bench_with_chunks_bakes_in_chunks() -> None:
+    from harness.workflows.bench_scale import format_scale_report, run_scale_bench
+
+    r = run_scale_bench(cases=((3_000, 20),), chunk_frames=4)
+    (row,) = r["cases"]
+    # the child's own bake manifest says it baked 4 frames at a time
+    assert r["chunk_frames"] == 4 and row["chunk_frames"] == 4
+    assert row["ply_files"] == 20 and row["frames"] == 20
+    assert "--chunk-frames 4" in format_scale_report(r).splitlines()[0]

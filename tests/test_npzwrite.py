@@ -66,3 +66,43 @@ def test_same_arrays_same_bytes_and_file_objects(tmp_path: Path) -> None:
 def test_objects_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="Python objects"):
         save_npz(tmp_path / "o.npz", {"x": np.array([{}, 1], dtype=object)})
+
+
+def test_blocks_of_rows_and_a_read_only_map(tmp_path: Path) -> None:
+    from harness.io.npzwrite import map_npz_array, npz_writer
+
+    rng = np.random.default_rng(8)
+    whole = rng.random((10, 4, 3))
+    path = tmp_path / "s.npz"
+    with npz_writer(path) as w:
+        entry = w.begin("positions", np.float64, whole.shape)
+        for r0 in (0, 3, 4, 9):  # uneven blocks
+            entry.write(whole[r0 : {0: 3, 3: 4, 4: 9, 9: 10}[r0]])
+        entry.close()
+        w.write("faces", np.arange(6).reshape(2, 3))
+        w.write("empty", np.zeros((0, 3)))
+    with np.load(path) as z:
+        assert z["positions"].tobytes() == whole.tobytes() and z["faces"].shape == (2, 3)
+    mapped = map_npz_array(path, "positions")
+    assert isinstance(mapped, np.memmap) and not mapped.flags.writeable
+    np.testing.assert_array_equal(mapped, whole)
+    assert map_npz_array(path, "empty").shape == (0, 3)
+    with pytest.raises(KeyError):
+        map_npz_array(path, "nothing")
+    save_npz(tmp_path / "c.npz", {"x": whole}, compress=True)
+    with pytest.raises(ValueError, match="compressed"):
+        map_npz_array(tmp_path / "c.npz", "x")
+
+
+def test_blocks_must_continue_and_complete_the_array(tmp_path: Path) -> None:
+    from harness.io.npzwrite import npz_writer
+
+    with npz_writer(tmp_path / "b.npz") as w:
+        entry = w.begin("a", np.float64, (4, 3))
+        with pytest.raises(ValueError, match="does not continue"):
+            entry.write(np.zeros((2, 2)))
+        entry.write(np.zeros((3, 3)))
+        with pytest.raises(ValueError, match="does not continue"):
+            entry.write(np.zeros((2, 3)))  # past the 4 rows
+        with pytest.raises(ValueError, match="3 of 4 rows"):
+            entry.close()

@@ -151,3 +151,20 @@ def test_trajectory_points_mixed_inner_and_end_segments_against_explicit_keys():
         P = [key(s - 1 + m, v[j]) for m in range(4)]
         ref = catmull_rom(*P, np.array(tau[j] - s))
         np.testing.assert_allclose(got[j], ref, atol=1e-12, err_msg=f"tau={tau[j]}")
+
+
+def test_stretch_into_a_given_buffer_and_frames_in_chunks():
+    from smear.pipeline import stretch_frames
+
+    X = _curvy(T=9, n=30)
+    rng = np.random.default_rng(2)
+    beta = rng.uniform(-2.0, 2.0, size=(9, 30))
+    whole = stretch(X, beta)
+    buf = np.full((4, 30, 3), np.nan)
+    got = stretch_frames(X, beta[3:7], np.arange(3, 7), out=buf)
+    assert got is buf and buf.tobytes() == whole[3:7].tobytes()  # the same bits, in place
+    held = np.array([2, 2, 5, 8])  # stepped timing: a frame held twice
+    ref = stretch_frames(X, beta[[2, 2, 5, 8]], held)
+    assert stretch_frames(X, beta[[2, 2, 5, 8]], held, out=buf).tobytes() == ref.tobytes()
+    with pytest.raises(ValueError, match="C-contiguous"):
+        stretch(X, beta, out=np.empty((9, 30, 3))[:, ::-1])

@@ -56,8 +56,37 @@ def _put(fh: IO[bytes], a: NDArray[Any]) -> None:
         fh.write(raw[i : i + CHUNK])
 
 
+class NpzEntry:
+    """An array being added to an archive a block of rows (first axis) at a time
+    (:meth:`NpzWriter.begin`): :meth:`write` the blocks in order, then :meth:`close`."""
+
+    def __init__(self, fh: IO[bytes], name: str, dtype: np.dtype[Any], shape: tuple[int, ...]):
+        self._fh, self.name, self.dtype, self.shape = fh, name, dtype, shape
+        self.rows = 0
+
+    def write(self, block: ArrayLike) -> None:
+        """Append the next rows (a ``(k, *shape[1:])`` block)."""
+        b = np.asarray(block, dtype=self.dtype)
+        if b.shape[1:] != self.shape[1:] or self.rows + b.shape[0] > self.shape[0]:
+            raise ValueError(
+                f"{self.name}: a block of shape {b.shape} does not continue an array of "
+                f"shape {self.shape} after {self.rows} rows"
+            )
+        if not b.flags.c_contiguous:
+            b = b.copy(order="C")
+        _put(self._fh, b)
+        self.rows += b.shape[0]
+
+    def close(self) -> None:
+        """End the entry; an error if fewer rows than its shape were written."""
+        self._fh.close()
+        if self.rows != self.shape[0]:
+            raise ValueError(f"{self.name}: {self.rows} of {self.shape[0]} rows were written")
+
+
 class NpzWriter:
-    """An open archive (from :func:`npz_writer`): :meth:`write` adds an array."""
+    """An open archive (from :func:`npz_writer`): :meth:`write` adds an array,
+    :meth:`begin` an array given in blocks of rows."""
 
     def __init__(self, zf: zipfile.ZipFile, compress: bool) -> None:
         self._zf = zf
@@ -71,6 +100,14 @@ class NpzWriter:
         with self._zf.open(_info(name, self._compress), "w", force_zip64=True) as fh:
             _header(a.dtype, a.shape, fh)
             _put(fh, a)
+
+    def begin(self, name: str, dtype: np.dtype[Any] | type, shape: tuple[int, ...]) -> NpzEntry:
+        """Start the array ``name`` of ``shape``; no other entry may be written until the
+        returned :class:`NpzEntry` is closed."""
+        dt = np.dtype(dtype)
+        fh = self._zf.open(_info(name, self._compress), "w", force_zip64=True)
+        _header(dt, tuple(shape), fh)
+        return NpzEntry(fh, name, dt, tuple(int(x) for x in shape))
 
 
 @contextmanager
@@ -94,3 +131,41 @@ def save_npz(
     with npz_writer(target, compress=compress) as w:
         for name, a in arrays.items():
             w.write(name, a)
+
+
+def map_npz_array(path: str | os.PathLike[str], name: str) -> NDArray[Any]:
+    """The array ``name`` of the uncompressed NPZ file ``path``, memory-mapped read-only
+    (a stored entry's bytes lie contiguous in the file): nothing is read until used.
+
+    Raises
+    ------
+    KeyError
+        No such array.
+    ValueError
+        The entry is compressed, or not an ``.npy`` array numpy can map.
+    """
+    with zipfile.ZipFile(path) as zf:
+        info = zf.getinfo(f"{name}.npy")
+        if info.compress_type != zipfile.ZIP_STORED:
+            raise ValueError(f"{path}: {name} is compressed; only stored arrays can be mapped")
+        with open(path, "rb") as fh:
+            fh.seek(info.header_offset)
+            local = fh.read(30)
+            if local[:4] != b"PK\x03\x04":
+                raise ValueError(f"{path}: {name}: no local file header at its offset")
+            name_len = int.from_bytes(local[26:28], "little")
+            extra_len = int.from_bytes(local[28:30], "little")
+            fh.seek(info.header_offset + 30 + name_len + extra_len)
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+            else:
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+            offset = fh.tell()
+    if dtype.hasobject:
+        raise ValueError(f"{path}: {name} holds Python objects")
+    if not all(shape):  # an empty array: nothing to map
+        return np.empty(shape, dtype=dtype)
+    return np.memmap(
+        path, dtype=dtype, mode="r", offset=offset, shape=shape, order="F" if fortran else "C"
+    )

@@ -44,7 +44,7 @@ from harness.io.atomic import staged_output
 from harness.io.effects_npz import LINES_FILE, MULTIPLES_FILE, lines_arrays, multiples_arrays
 from harness.io.load import source_checksum
 from harness.io.manifest import base_manifest, write_json
-from harness.io.npzwrite import save_npz
+from harness.io.npzwrite import map_npz_array, npz_writer, save_npz
 from harness.io.ply import write_ply, write_ply_sequence
 from harness.styles import (
     StyleSpec,
@@ -57,7 +57,7 @@ from harness.styles import (
 )
 from smear import AnimatedMesh, SmearResult, compute_weights, smear_animation
 from smear.camera import to_camera_space
-from smear.pipeline import result_to_world
+from smear.pipeline import result_to_world, stretch_frames
 
 
 @dataclass(frozen=True)
@@ -82,6 +82,7 @@ def bake(
     extra: dict[str, Any] | None = None,
     scene: Any = None,
     export: tuple[str, ...] = (),
+    chunk_frames: int | None = None,
 ) -> BakeResult:
     """Smear ``anim`` with ``style`` and write the results into ``out_dir``.
 
@@ -110,6 +111,11 @@ def bake(
     export : tuple of str
         Interchange formats (``usd``, ``gltf``, ``pc2``) also written, into ``export/``
         (:mod:`harness.workflows.export`); timed as ``export_<format>``.
+    chunk_frames : int, optional
+        Stretch and write the frames this many at a time: the smeared positions of the
+        whole clip are never in memory (the weights and the style still are), the files
+        hold the same bytes as without it, and the result's ``positions`` is a read-only
+        memory map of ``smear.npz``. Not with camera-space styles.
 
     Returns
     -------
@@ -122,8 +128,18 @@ def bake(
         another run, or holds the output of another command.
     """
     out = Path(out_dir)
+    if chunk_frames is not None and (
+        isinstance(chunk_frames, bool) or not isinstance(chunk_frames, int) or chunk_frames < 1
+    ):
+        raise ValueError(f"chunk_frames must be an integer >= 1, got {chunk_frames!r}")
+    spec = style or default_style_spec()
+    if chunk_frames is not None and spec.weights.camera_space:
+        raise InputError(
+            spec.source,
+            f"style {spec.name!r} smears in camera space, which bakes the whole clip at "
+            "once: drop --chunk-frames (or camera_space)",
+        )
     with staged_output(out, owned=BAKE_OUTPUTS, command="bake") as stage:
-        spec = style or default_style_spec()
         camera = None
         if spec.weights.camera_space:
             from harness.render.camera_space import scene_camera
@@ -149,8 +165,13 @@ def bake(
                 binary=binary,
                 progress=progress,
                 load_seconds=load_seconds,
-                extra=extra,
+                extra=extra
+                if chunk_frames is None
+                else {**(extra or {}), "chunk_frames": chunk_frames},
+                chunk=chunk_frames,
             )
+        if chunk_frames is not None:  # the positions as written, read when used
+            res = res._replace(positions=map_npz_array(stage / "smear.npz", "positions"))
         if export:
             from harness.io.export.source import export_data
             from harness.workflows.export import default_path, export_bake
@@ -175,11 +196,10 @@ def bake(
 BAKE_OUTPUTS = ("frames", "smear.npz", "multiples.npz", "lines.npz", "export", "manifest.json")
 
 
-def _write_smear_npz(out: Path, res: SmearResult, anim: AnimatedMesh) -> float:
-    """Write ``smear.npz`` (the smeared result of ``anim``) into ``out``; the seconds."""
+def _smear_arrays(res: SmearResult, anim: AnimatedMesh) -> dict[str, Any]:
+    """The arrays of ``smear.npz`` but ``positions``, in the file's order after it."""
     identity = bool(np.array_equal(res.frames, np.arange(res.delta_bar.shape[0])))
-    arrays = {
-        "positions": res.positions,
+    return {
         "faces": anim.F,
         "weights": res.delta_bar if identity else res.delta_bar[res.frames],
         "beta": res.beta,
@@ -188,7 +208,134 @@ def _write_smear_npz(out: Path, res: SmearResult, anim: AnimatedMesh) -> float:
         "times": anim.times,
         "fps": np.float64(anim.fps),
     }
-    return _write_npz(out / "smear.npz", arrays)
+
+
+def _write_smear_npz(out: Path, res: SmearResult, anim: AnimatedMesh) -> float:
+    """Write ``smear.npz`` (the smeared result of ``anim``) into ``out``; the seconds."""
+    return _write_npz(out / "smear.npz", {"positions": res.positions, **_smear_arrays(res, anim)})
+
+
+class _StreamedNpz:
+    """``smear.npz`` written by the writer thread while the frames are stretched in
+    chunks: :meth:`open`, :meth:`put` for each chunk of positions, :meth:`finish`; each
+    call is submitted to the one writer thread, so they run in order."""
+
+    def __init__(self, path: Path, shape: tuple[int, ...], rest: dict[str, Any]) -> None:
+        self.path, self.shape, self.rest = path, shape, rest
+        self.seconds = 0.0
+
+    def open(self) -> None:
+        t0 = time.perf_counter()
+        self._ctx = npz_writer(self.path)
+        self._w = self._ctx.__enter__()
+        self._entry = self._w.begin("positions", np.float64, self.shape)
+        self.seconds += time.perf_counter() - t0
+
+    def put(self, block: NDArray[np.float64]) -> None:
+        t0 = time.perf_counter()
+        self._entry.write(block)
+        self.seconds += time.perf_counter() - t0
+
+    def finish(self) -> float:
+        t0 = time.perf_counter()
+        self._entry.close()
+        for name, a in self.rest.items():
+            self._w.write(name, a)
+        self._ctx.__exit__(None, None, None)
+        self.seconds += time.perf_counter() - t0
+        return self.seconds
+
+    def abandon(self) -> None:
+        """Close the file after an error (the staging folder is discarded)."""
+        ctx = getattr(self, "_ctx", None)
+        if ctx is not None:
+            try:
+                ctx.__exit__(None, None, None)
+            except Exception:  # the first error is the one raised
+                pass
+
+
+def _stream_frames(
+    out: Path,
+    writer: ThreadPoolExecutor,
+    anim: AnimatedMesh,
+    res: SmearResult,
+    *,
+    spec: StyleSpec,
+    chunk: int,
+    write_frames: bool,
+    binary: bool,
+    progress: bool,
+    delta_out: NDArray[np.float64],
+) -> tuple[float, float, list[str]]:
+    """Stretch the output frames ``chunk`` at a time (Eq. 6, each frame on its own, so
+    the same numbers as the whole clip at once) and write each chunk's PLY files here and
+    its rows of ``smear.npz`` on the writer thread: at most two chunks of positions exist
+    at a time. Returns the seconds spent stretching, the largest displacement and the
+    files written."""
+    S = res.beta.shape[0]
+    npz = _StreamedNpz(out / "smear.npz", (S, anim.n_vertices, 3), _smear_arrays(res, anim))
+    pending = writer.submit(npz.open)
+    frame_dir = out / "frames"
+    names = [f"frame_{f:04d}.ply" for f in range(S)]
+    if write_frames:
+        frame_dir.mkdir(exist_ok=True)
+    stretch_s, max_disp = 0.0, 0.0
+    # two buffers in turn: one being written by the writer thread while the next chunk is
+    # stretched into the other (no fresh allocation per chunk)
+    width = min(chunk, S)
+    buffers = [np.empty((width, anim.n_vertices, 3)) for _ in range(min(2, -(-S // width)))]
+    try:
+        with tqdm(
+            total=S, desc="writing frames", unit="frame", disable=not progress, leave=False
+        ) as bar:
+            for i, c0 in enumerate(range(0, S, chunk)):
+                c = slice(c0, min(S, c0 + chunk))
+                t0 = time.perf_counter()
+                # this buffer's last write (two chunks back) was waited for a chunk ago
+                P = buffers[i % 2][: c.stop - c0]
+                if spec.elongate:
+                    stretch_frames(anim.X, res.beta[c], res.frames[c], out=P)
+                else:
+                    np.take(anim.X, res.frames[c], axis=0, out=P)
+                stretch_s += time.perf_counter() - t0
+                if not np.isfinite(P).all():
+                    raise InputError(
+                        anim.source,
+                        f"smearing with style {spec.name!r} ({spec.source}) gave NaN or "
+                        "infinite positions (an input of absurd scale, or a style's factors "
+                        "too large)",
+                    )
+                pending.result()  # the previous chunk is written: at most two in memory
+                pending = writer.submit(npz.put, P)
+                max_disp = max(max_disp, _max_displacement(P, anim.X, res.frames[c]))
+                if write_frames:
+                    props = {"delta": delta_out[c], "beta": res.beta[c]}
+                    paths = [frame_dir / name for name in names[c]]
+                    if binary:
+                        write_ply_sequence(
+                            paths, P, anim.F, vertex_properties=props, on_frame=bar.update
+                        )
+                    else:
+                        for i, path in enumerate(paths):
+                            write_ply(
+                                path,
+                                P[i],
+                                anim.F,
+                                vertex_properties={k: a[i] for k, a in props.items()},
+                                binary=False,
+                            )
+                            bar.update()
+                else:
+                    bar.update(c.stop - c0)
+            pending.result()
+            writer.submit(npz.finish).result()
+    except BaseException:
+        pending.cancel()
+        writer.submit(npz.abandon).result()
+        raise
+    files = [f"frames/{name}" for name in names] if write_frames else []
+    return stretch_s, max_disp, files
 
 
 def _write_npz(path: Path, arrays: dict[str, Any]) -> float:
@@ -210,9 +357,12 @@ def _bake_into(
     load_seconds: float | None,
     extra: dict[str, Any] | None,
     camera: NDArray[np.float64] | None = None,
+    chunk: int | None = None,
 ) -> tuple[SmearResult, dict[str, float], list[str]]:
     """The work of :func:`bake`, written into the (staging) folder ``out``; ``writer``
-    takes the checksum and ``smear.npz``."""
+    takes the checksum and ``smear.npz``. With ``chunk``, the frames are stretched and
+    written that many at a time (:func:`_stream_frames`) and the result's ``positions``
+    is empty."""
     checksum = writer.submit(source_checksum, anim)
     timings: dict[str, float] = {}
     if load_seconds is not None:
@@ -233,6 +383,7 @@ def _bake_into(
             style=build_style(spec, anim),
             precomputed=weights,
             effects=replace(effects, multiples=None, lines=None),
+            positions=chunk is None,
         )
     check_beta(spec, res.beta)
     if not np.isfinite(res.positions).all():
@@ -244,18 +395,37 @@ def _bake_into(
     timings["stylize_stretch"] = time.perf_counter() - t0
     # smear.npz is written by the writer thread while this one computes the effects (in
     # world space; in camera space it waits for the mapping back) and writes the PLYs
-    npz_done = None if camera is not None else writer.submit(_write_smear_npz, out, res, anim)
+    streamed = chunk is not None
+    npz_done = None
+    if camera is None and not streamed:
+        npz_done = writer.submit(_write_smear_npz, out, res, anim)
     if effects.any:
         res = apply_style_effects(anim, spec, effects, res, timings)
     if camera is not None:  # back to world space, each frame with its camera
         res = result_to_world(res, camera)
         anim = world_anim
         npz_done = writer.submit(_write_smear_npz, out, res, anim)
-    multiples_res, lines_res = res.multiples, res.lines
-
-    t0 = time.perf_counter()
     identity = bool(np.array_equal(res.frames, np.arange(res.delta_bar.shape[0])))
     delta_out = res.delta_bar if identity else res.delta_bar[res.frames]
+    if streamed:  # the frames a chunk at a time (smear.npz with them)
+        assert chunk is not None
+        t0 = time.perf_counter()
+        stretch_s, max_disp, files = _stream_frames(
+            out,
+            writer,
+            anim,
+            res,
+            spec=spec,
+            chunk=chunk,
+            write_frames=write_frames,
+            binary=binary,
+            progress=progress,
+            delta_out=delta_out,
+        )
+        timings["stylize_stretch"] += stretch_s
+        timings["write"] = time.perf_counter() - t0 - stretch_s
+        files.append("smear.npz")
+    multiples_res, lines_res = res.multiples, res.lines
     # then the effects' files, also while this thread writes the PLY files
     effect_files = [
         (name, writer.submit(_write_npz, out / name, arrays))
@@ -265,8 +435,10 @@ def _bake_into(
         )
         if arrays is not None
     ]
-    files: list[str] = []
-    if write_frames:
+    if not streamed:
+        t0 = time.perf_counter()
+        files = []
+    if write_frames and not streamed:
         frame_dir = out / "frames"
         frame_dir.mkdir(exist_ok=True)
         names = [f"frame_{f:04d}.ply" for f in range(anim.n_frames)]
@@ -296,9 +468,11 @@ def _bake_into(
                     binary=False,
                 )
         files.extend(f"frames/{name}" for name in names)
-    npz_done.result()  # the writer thread's smear.npz (its errors are raised here)
-    files.append("smear.npz")
-    timings["write"] = time.perf_counter() - t0
+    if npz_done is not None:  # the writer thread's smear.npz (its errors are raised here)
+        npz_done.result()
+        files.append("smear.npz")
+        timings["write"] = time.perf_counter() - t0
+        max_disp = _max_displacement(res.positions, anim.X, res.frames)
     for name, done in effect_files:  # seconds of each file on the writer thread
         timings[f"write_{name.split('.')[0]}"] = done.result()
         files.append(name)
@@ -342,7 +516,7 @@ def _bake_into(
             "stats": {
                 "delta_bar_range": [float(res.delta_bar.min()), float(res.delta_bar.max())],
                 "beta_range": [float(res.beta.min()), float(res.beta.max())],
-                "max_displacement": _max_displacement(res.positions, anim.X, res.frames),
+                "max_displacement": max_disp,
             },
         }
     )

@@ -129,7 +129,9 @@ def _rss(pid: int) -> int | None:
     return None
 
 
-def _run_case(n: int, frames: int, folder: Path, budget: int) -> dict[str, Any]:
+def _run_case(
+    n: int, frames: int, folder: Path, budget: int, chunk: int | None = None
+) -> dict[str, Any]:
     """Run one case in a new process, killed if its resident memory passes ``budget``."""
     out_file, err_file = folder / "child.json", folder / "child.err"
     cmd = [
@@ -139,6 +141,7 @@ def _run_case(n: int, frames: int, folder: Path, budget: int) -> dict[str, Any]:
         str(n),
         str(frames),
         str(folder / "bake"),
+        *([str(chunk)] if chunk else []),
     ]
     seen = 0
     with out_file.open("w") as out, err_file.open("w") as err:
@@ -192,12 +195,15 @@ def _estimate(positions: int, done: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def run_scale_bench(
-    *, quick: bool = False, cases: tuple[tuple[int, int], ...] | None = None
+    *,
+    quick: bool = False,
+    cases: tuple[tuple[int, int], ...] | None = None,
+    chunk_frames: int | None = None,
 ) -> dict[str, Any]:
     """Run every case that fits (see the module notes); one row per case, in the order of
     ``cases`` (default :data:`CASES`, :data:`QUICK_CASES` with ``quick``), those skipped
     with a ``note``. The cases run from the smallest positions array up, so that each
-    estimate comes from smaller cases."""
+    estimate comes from smaller cases. ``chunk_frames`` bakes with ``--chunk-frames``."""
     asked = cases if cases is not None else (QUICK_CASES if quick else CASES)
     sizes = {n: _mesh_size(n) for n in sorted({n for n, _ in asked})}
     order = sorted(range(len(asked)), key=lambda i: (asked[i][1] * sizes[asked[i][0]][0], i))
@@ -234,7 +240,7 @@ def run_scale_bench(
             )
         else:
             with tempfile.TemporaryDirectory(prefix="smear-scale-") as tmp:
-                measured = _run_case(n_asked, frames, Path(tmp), budget)
+                measured = _run_case(n_asked, frames, Path(tmp), budget, chunk_frames)
             if "note" not in measured and (
                 measured["vertices"] != n or measured["frames"] != frames
             ):
@@ -248,6 +254,7 @@ def run_scale_bench(
         "cases": [r for r in rows if r is not None],
         "tmp_dir": str(tmp_root),
         "tmp_in_memory": in_memory,
+        "chunk_frames": chunk_frames,
     }
 
 
@@ -257,9 +264,11 @@ def format_scale_report(r: dict[str, Any]) -> str:
         f"{'case':<10}{'vertices':>10}{'frames':>7}{'positions':>11}{'build':>7}{'weights':>8}"
         f"{'styl+str':>9}{'write':>7}{'total':>7}{'written':>10}{'peak RSS':>10}{'peak/pos':>9}"
     )
+    chunk = r.get("chunk_frames")
+    how = f", --chunk-frames {chunk}" if chunk else ""
     lines = [
-        "scale: `smear bake` of the two-bone cylinder (identity style, PLY frames written), "
-        "each case in a new process; seconds per stage, peak resident memory",
+        f"scale: `smear bake` of the two-bone cylinder (identity style, PLY frames written{how}"
+        "), each case in a new process; seconds per stage, peak resident memory",
         head,
         "-" * len(head),
     ]
@@ -307,7 +316,7 @@ def _peak_rss() -> int:
     return _ru_maxrss()
 
 
-def _measure(n: int, frames: int, out_dir: str) -> dict[str, Any]:
+def _measure(n: int, frames: int, out_dir: str, chunk: int | None = None) -> dict[str, Any]:
     """One case, in this (new) process: see the module notes."""
     from harness.procedural import two_bone_cylinder
     from harness.styles import default_style_spec
@@ -317,7 +326,14 @@ def _measure(n: int, frames: int, out_dir: str) -> dict[str, Any]:
     t0 = time.perf_counter()
     anim = two_bone_cylinder(n_vertices=n, n_frames=frames)
     build_s = time.perf_counter() - t0
-    res = bake(anim, out_dir, style=default_style_spec(), write_frames=True, load_seconds=build_s)
+    res = bake(
+        anim,
+        out_dir,
+        style=default_style_spec(),
+        write_frames=True,
+        load_seconds=build_s,
+        chunk_frames=chunk,
+    )
     total_s = time.perf_counter() - t0
     written = sum(p.stat().st_size for p in Path(out_dir).rglob("*") if p.is_file())
     t = res.timings
@@ -331,6 +347,9 @@ def _measure(n: int, frames: int, out_dir: str) -> dict[str, Any]:
         "total_s": total_s,
         "bytes_written": written,
         "ply_files": len(list((Path(out_dir) / "frames").glob("*.ply"))),
+        "chunk_frames": json.loads((Path(out_dir) / "manifest.json").read_text())
+        .get("options", {})
+        .get("chunk_frames"),
         "baseline_rss_bytes": baseline,
         "peak_rss_bytes": _peak_rss(),
         "ru_maxrss_bytes": _ru_maxrss(),
@@ -338,4 +357,5 @@ def _measure(n: int, frames: int, out_dir: str) -> dict[str, Any]:
 
 
 if __name__ == "__main__":  # pragma: no cover (run by run_scale_bench)
-    print(json.dumps(_measure(int(sys.argv[1]), int(sys.argv[2]), sys.argv[3])))
+    chunk = int(sys.argv[4]) if len(sys.argv) > 4 else None
+    print(json.dumps(_measure(int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], chunk)))
