@@ -117,6 +117,11 @@ def _scheduler_option(ctx: click.Context, param: click.Parameter, value: str | N
     return value.strip()
 
 
+def _chunk_frames_option(help_text: str) -> Any:
+    """``--chunk-frames N`` (an integer >= 1), as ``smear bake`` and ``smear bench`` take it."""
+    return click.option("--chunk-frames", type=click.IntRange(min=1), metavar="N", help=help_text)
+
+
 def _frames_option(value: str | None) -> tuple[int | None, int | None] | None:
     if value is None:
         return None
@@ -273,12 +278,7 @@ def _style_from_options(
     metavar="FORMAT[,FORMAT...]",
     help="Also export into OUT/export/: usd, gltf, pc2.",
 )
-@click.option(
-    "--chunk-frames",
-    type=click.IntRange(min=1),
-    metavar="N",
-    help="Stretch and write N frames at a time (bounded memory; the same files).",
-)
+@_chunk_frames_option("Stretch and write N frames at a time (bounded memory; the same files).")
 def bake(
     input_path: str,
     out_dir: str,
@@ -921,12 +921,7 @@ def demo(out_dir: str, quick: bool, quality: str | None, no_denoise: bool) -> No
     is_flag=True,
     help="Also bake the cylinder at 31k-1M vertices x 100-500 frames: seconds, peak memory.",
 )
-@click.option(
-    "--chunk-frames",
-    type=click.IntRange(min=1),
-    metavar="N",
-    help="With --scale: bake N frames at a time (smear bake --chunk-frames).",
-)
+@_chunk_frames_option("With --scale: bake N frames at a time (smear bake --chunk-frames).")
 @click.option("--variant", help="Mitsuba variant for --render, --quality and --effects.")
 def bench(
     quick: bool,
