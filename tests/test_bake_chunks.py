@@ -126,3 +126,13 @@ def test_cli_chunk_frames_bakes_the_same_files(tmp_path: Path) -> None:
         )
         assert res.exit_code == 0, res.output
     assert _files(tmp_path / "w") == _files(tmp_path / "c")
+
+
+def test_chunked_bake_exports_the_same_files(anim, tmp_path: Path) -> None:
+    # the exporters read the result's positions: a map of smear.npz in a chunked bake
+    bake(anim, tmp_path / "w", write_frames=False, export=("pc2", "gltf"))
+    bake(anim, tmp_path / "c", write_frames=False, export=("pc2", "gltf"), chunk_frames=6)
+    w, c = _files(tmp_path / "w"), _files(tmp_path / "c")
+    exported = sorted(k for k in w if k.startswith("export/"))
+    assert len(exported) == 3  # .pc2, its .obj, .glb
+    assert sorted(c) == sorted(w) and all(c[k] == w[k] for k in w)
