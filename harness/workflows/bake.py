@@ -317,12 +317,12 @@ def _stream_frames(
                             paths, P, anim.F, vertex_properties=props, on_frame=bar.update
                         )
                     else:
-                        for i, path in enumerate(paths):
+                        for j, path in enumerate(paths):
                             write_ply(
                                 path,
-                                P[i],
+                                P[j],
                                 anim.F,
-                                vertex_properties={k: a[i] for k, a in props.items()},
+                                vertex_properties={k: a[j] for k, a in props.items()},
                                 binary=False,
                             )
                             bar.update()
