@@ -1,12 +1,11 @@
-"""NPZ files written the fast way: each array's buffer goes to the file in one write.
+"""NPZ files written without copies, with fixed timestamps, and streamed by rows.
 
 :func:`numpy.savez` writes an uncompressed archive through :mod:`zipfile` with
 ``numpy.lib.format.write_array``, which copies a C-contiguous array into 16 MiB ``bytes``
-chunks before each write (fresh allocations that page-fault on this kind of machine). Here
-the ``.npy`` header is written with :mod:`numpy.lib.format`'s public header writer and the
-array's own memory is handed to the ZIP entry as one ``memoryview``: :mod:`zipfile` computes
-its CRC-32 and writes it with no copy (both release the GIL, so a writer thread overlaps
-with numpy work on the main one).
+chunks before each write. Here the ``.npy`` header is written with :mod:`numpy.lib.format`'s
+public header writer and the array's own memory is handed to the ZIP entry in 1 MiB
+``memoryview`` slices: :mod:`zipfile` computes their CRC-32 and writes them with no copy
+(both release the GIL, so a writer thread overlaps with numpy work on the main one).
 
 The result is an ordinary ``.npz`` (ZIP64 entries, stored or deflated), read by
 :func:`numpy.load` and checked by ``zipfile``'s CRC test. Entries carry a fixed timestamp
@@ -18,8 +17,7 @@ from __future__ import annotations
 
 import os
 import zipfile
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Mapping
 from typing import IO, Any
 
 import numpy as np
@@ -48,9 +46,12 @@ CHUNK = 1 << 20
 
 
 def _put(fh: IO[bytes], a: NDArray[Any]) -> None:
-    """Write the C-contiguous ``a``'s bytes to ``fh`` in :data:`CHUNK` slices, no copy."""
+    """Write ``a``'s bytes in C order to ``fh`` in :data:`CHUNK` slices (no copy when it
+    is C-contiguous)."""
     if not a.size:
         return
+    if not a.flags.c_contiguous:
+        a = a.copy(order="C")
     raw = memoryview(a.reshape(-1)).cast("B")
     for i in range(0, raw.nbytes, CHUNK):
         fh.write(raw[i : i + CHUNK])
@@ -72,8 +73,6 @@ class NpzEntry:
                 f"{self.name}: a block of shape {b.shape} does not continue an array of "
                 f"shape {self.shape} after {self.rows} rows"
             )
-        if not b.flags.c_contiguous:
-            b = b.copy(order="C")
         _put(self._fh, b)
         self.rows += b.shape[0]
 
@@ -85,18 +84,27 @@ class NpzEntry:
 
 
 class NpzWriter:
-    """An open archive (from :func:`npz_writer`): :meth:`write` adds an array,
-    :meth:`begin` an array given in blocks of rows."""
+    """An NPZ archive open for writing at ``target`` (a path or a binary file object),
+    deflated at ``compresslevel`` (zlib's default when None) with ``compress``:
+    :meth:`write` adds an array, :meth:`begin` an array given in blocks of rows,
+    :meth:`close` ends the file (also a context manager)."""
 
-    def __init__(self, zf: zipfile.ZipFile, compress: bool) -> None:
-        self._zf = zf
+    def __init__(
+        self,
+        target: str | os.PathLike[str] | IO[bytes],
+        *,
+        compress: bool = False,
+        compresslevel: int | None = None,
+    ) -> None:
+        mode = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
+        self._zf = zipfile.ZipFile(
+            target, "w", compression=mode, allowZip64=True, compresslevel=compresslevel
+        )
         self._compress = compress
 
     def write(self, name: str, array: ArrayLike) -> None:
-        """Add ``array`` as ``name`` (its buffer in one write when it is C-contiguous)."""
+        """Add ``array`` as ``name``."""
         a = np.asarray(array)
-        if not a.flags.c_contiguous:
-            a = a.copy(order="C")
         with self._zf.open(_info(name, self._compress), "w", force_zip64=True) as fh:
             _header(a.dtype, a.shape, fh)
             _put(fh, a)
@@ -109,15 +117,25 @@ class NpzWriter:
         _header(dt, tuple(shape), fh)
         return NpzEntry(fh, name, dt, tuple(int(x) for x in shape))
 
+    def close(self) -> None:
+        """Write the archive's directory and close the file."""
+        self._zf.close()
 
-@contextmanager
+    def __enter__(self) -> NpzWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def npz_writer(
-    target: str | os.PathLike[str] | IO[bytes], *, compress: bool = False
-) -> Iterator[NpzWriter]:
-    """An NPZ archive open for writing at ``target`` (a path or a binary file object)."""
-    mode = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
-    with zipfile.ZipFile(target, "w", compression=mode, allowZip64=True) as zf:
-        yield NpzWriter(zf, compress)
+    target: str | os.PathLike[str] | IO[bytes],
+    *,
+    compress: bool = False,
+    compresslevel: int | None = None,
+) -> NpzWriter:
+    """An NPZ archive open for writing at ``target`` (``with npz_writer(path) as w:``)."""
+    return NpzWriter(target, compress=compress, compresslevel=compresslevel)
 
 
 def save_npz(
@@ -125,10 +143,11 @@ def save_npz(
     arrays: Mapping[str, ArrayLike],
     *,
     compress: bool = False,
+    compresslevel: int | None = None,
 ) -> None:
     """Write ``arrays`` (in their order) as an NPZ file, like :func:`numpy.savez` (or
-    ``savez_compressed``) but with one write per array and fixed entry timestamps."""
-    with npz_writer(target, compress=compress) as w:
+    ``savez_compressed``) but without copies and with fixed entry timestamps."""
+    with npz_writer(target, compress=compress, compresslevel=compresslevel) as w:
         for name, a in arrays.items():
             w.write(name, a)
 

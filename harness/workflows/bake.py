@@ -44,7 +44,7 @@ from harness.io.atomic import staged_output
 from harness.io.effects_npz import LINES_FILE, MULTIPLES_FILE, lines_arrays, multiples_arrays
 from harness.io.load import source_checksum
 from harness.io.manifest import base_manifest, write_json
-from harness.io.npzwrite import map_npz_array, npz_writer, save_npz
+from harness.io.npzwrite import NpzWriter, map_npz_array, npz_writer, save_npz
 from harness.io.ply import write_ply, write_ply_sequence
 from harness.styles import (
     StyleSpec,
@@ -222,37 +222,59 @@ class _StreamedNpz:
 
     def __init__(self, path: Path, shape: tuple[int, ...], rest: dict[str, Any]) -> None:
         self.path, self.shape, self.rest = path, shape, rest
-        self.seconds = 0.0
+        self._w: NpzWriter | None = None
 
     def open(self) -> None:
-        t0 = time.perf_counter()
-        self._ctx = npz_writer(self.path)
-        self._w = self._ctx.__enter__()
+        self._w = npz_writer(self.path)
         self._entry = self._w.begin("positions", np.float64, self.shape)
-        self.seconds += time.perf_counter() - t0
 
     def put(self, block: NDArray[np.float64]) -> None:
-        t0 = time.perf_counter()
         self._entry.write(block)
-        self.seconds += time.perf_counter() - t0
 
-    def finish(self) -> float:
-        t0 = time.perf_counter()
+    def finish(self) -> None:
+        assert self._w is not None
         self._entry.close()
         for name, a in self.rest.items():
             self._w.write(name, a)
-        self._ctx.__exit__(None, None, None)
-        self.seconds += time.perf_counter() - t0
-        return self.seconds
+        self._w.close()
 
     def abandon(self) -> None:
         """Close the file after an error (the staging folder is discarded)."""
-        ctx = getattr(self, "_ctx", None)
-        if ctx is not None:
+        if self._w is not None:
             try:
-                ctx.__exit__(None, None, None)
+                self._w.close()
             except Exception:  # the first error is the one raised
                 pass
+
+
+def _check_positions(P: NDArray[np.float64], anim: AnimatedMesh, spec: StyleSpec) -> None:
+    """Refuse smeared positions that are not finite, naming the style and its file."""
+    if not np.isfinite(P).all():
+        raise InputError(
+            anim.source,
+            f"smearing with style {spec.name!r} ({spec.source}) gave NaN or infinite "
+            "positions (an input of absurd scale, or a style's factors too large)",
+        )
+
+
+def _write_frames(
+    paths: list[Path],
+    P: NDArray[np.float64],
+    F: NDArray[Any],
+    props: dict[str, NDArray[np.float64]],
+    *,
+    binary: bool,
+    bar: Any,
+) -> None:
+    """The PLY files of the frames ``P`` (one per path), ``bar`` updated after each."""
+    if binary:
+        write_ply_sequence(paths, P, F, vertex_properties=props, on_frame=bar.update)
+        return
+    for j, path in enumerate(paths):
+        write_ply(
+            path, P[j], F, vertex_properties={k: a[j] for k, a in props.items()}, binary=False
+        )
+        bar.update()
 
 
 def _stream_frames(
@@ -299,33 +321,14 @@ def _stream_frames(
                 else:
                     np.take(anim.X, res.frames[c], axis=0, out=P)
                 stretch_s += time.perf_counter() - t0
-                if not np.isfinite(P).all():
-                    raise InputError(
-                        anim.source,
-                        f"smearing with style {spec.name!r} ({spec.source}) gave NaN or "
-                        "infinite positions (an input of absurd scale, or a style's factors "
-                        "too large)",
-                    )
+                _check_positions(P, anim, spec)
                 pending.result()  # the previous chunk is written: at most two in memory
                 pending = writer.submit(npz.put, P)
                 max_disp = max(max_disp, _max_displacement(P, anim.X, res.frames[c]))
                 if write_frames:
                     props = {"delta": delta_out[c], "beta": res.beta[c]}
                     paths = [frame_dir / name for name in names[c]]
-                    if binary:
-                        write_ply_sequence(
-                            paths, P, anim.F, vertex_properties=props, on_frame=bar.update
-                        )
-                    else:
-                        for j, path in enumerate(paths):
-                            write_ply(
-                                path,
-                                P[j],
-                                anim.F,
-                                vertex_properties={k: a[j] for k, a in props.items()},
-                                binary=False,
-                            )
-                            bar.update()
+                    _write_frames(paths, P, anim.F, props, binary=binary, bar=bar)
                 else:
                     bar.update(c.stop - c0)
             pending.result()
@@ -386,12 +389,7 @@ def _bake_into(
             positions=chunk is None,
         )
     check_beta(spec, res.beta)
-    if not np.isfinite(res.positions).all():
-        raise InputError(
-            anim.source,
-            f"smearing with style {spec.name!r} ({spec.source}) gave NaN or infinite "
-            "positions (an input of absurd scale, or a style's factors too large)",
-        )
+    _check_positions(res.positions, anim, spec)
     timings["stylize_stretch"] = time.perf_counter() - t0
     # smear.npz is written by the writer thread while this one computes the effects (in
     # world space; in camera space it waits for the mapping back) and writes the PLYs
@@ -443,30 +441,12 @@ def _bake_into(
         frame_dir.mkdir(exist_ok=True)
         names = [f"frame_{f:04d}.ply" for f in range(anim.n_frames)]
         props = {"delta": delta_out, "beta": res.beta}
-        if binary:
-            with tqdm(
-                total=len(names),
-                desc="writing frames",
-                unit="frame",
-                disable=not progress,
-                leave=False,
-            ) as bar:
-                write_ply_sequence(
-                    [frame_dir / name for name in names],
-                    res.positions,
-                    anim.F,
-                    vertex_properties=props,
-                    on_frame=bar.update,
-                )
-        else:
-            for f, name in enumerate(tqdm(names, desc="writing frames", disable=not progress)):
-                write_ply(
-                    frame_dir / name,
-                    res.positions[f],
-                    anim.F,
-                    vertex_properties={k: a[f] for k, a in props.items()},
-                    binary=False,
-                )
+        with tqdm(
+            total=len(names), desc="writing frames", unit="frame", disable=not progress, leave=False
+        ) as bar:
+            _write_frames(
+                [frame_dir / n for n in names], res.positions, anim.F, props, binary=binary, bar=bar
+            )
         files.extend(f"frames/{name}" for name in names)
     if npz_done is not None:  # the writer thread's smear.npz (its errors are raised here)
         npz_done.result()

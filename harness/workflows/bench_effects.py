@@ -40,19 +40,23 @@ from harness.io.effects_npz import lines_arrays, multiples_arrays
 from harness.io.load import load_animation
 from harness.io.npzwrite import save_npz
 from harness.procedural import two_bone_cylinder
-from smear import Effects, Lines, Multiples, smear_animation
+from harness.styles import build_effects, parse_style
+from smear import smear_animation
 from smear.effects import apply_effects
 
 #: Targets of issue 10 (2 cores): ms per frame each effect adds to a bake, and the largest
 #: ratio of a frame rendered with multiples to the plain frame.
 TARGETS = {"bake_ms_per_frame": 5.0, "render_ratio": 2.0}
-EFFECTS = {
+#: The effects measured, as style tables: the whole-bake measurement bakes them, the others
+#: use their :class:`smear.Effects` (:data:`EFFECTS`).
+BAKE_STYLES = {
     # ghosts from the elongated surface: offsets up to 2 beta, many past the five-frame window
-    "multiples": Effects(elongate=True, multiples=Multiples(copies=4)),
+    "multiples": {"ops": [{"op": "multiples", "copies": 4}]},
     # ghosts alone (the study's multiples condition): offsets within beta
-    "mult_alone": Effects(elongate=False, multiples=Multiples(copies=4)),
-    "lines": Effects(elongate=True, lines=Lines(count=200)),
+    "mult_alone": {"elongate": False, "ops": [{"op": "multiples", "copies": 4}]},
+    "lines": {"ops": [{"op": "lines", "count": 200}]},
 }
+EFFECTS = {k: build_effects(parse_style(v, source=f"bench:{k}")) for k, v in BAKE_STYLES.items()}
 
 
 def _stats(xs: list[float]) -> dict[str, float]:
@@ -92,17 +96,8 @@ def bench_bake(*, quick: bool, repeat: int) -> dict[str, Any]:
     return out
 
 
-#: Style tables of the whole-bake measurement (the identity style plus one effect).
-BAKE_STYLES = {
-    "multiples": {"ops": [{"op": "multiples", "copies": 4}]},
-    "mult_alone": {"elongate": False, "ops": [{"op": "multiples", "copies": 4}]},
-    "lines": {"ops": [{"op": "lines", "count": 200}]},
-}
-
-
 def bench_whole_bake(*, quick: bool, repeat: int) -> dict[str, Any]:
     """Milliseconds per frame each effect adds to a whole bake (PLYs written)."""
-    from harness.styles import parse_style
     from harness.workflows.bake import bake
 
     n, T = (3_000, 20) if quick else (31_000, 100)

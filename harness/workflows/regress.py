@@ -81,7 +81,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import html
-import io
 import json
 import logging
 import math
@@ -90,7 +89,6 @@ import re
 import time
 import tomllib
 import traceback
-import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -101,6 +99,7 @@ from numpy.typing import NDArray
 
 from harness.errors import InputError
 from harness.io.manifest import dumps_json, jsonable
+from harness.io.npzwrite import save_npz
 from harness.styles import StyleSpec, parse_style
 
 log = logging.getLogger(__name__)
@@ -897,14 +896,7 @@ def _render_case(
 def _write_npz(path: Path, arrays: Mapping[str, NDArray[Any]]) -> None:
     """A compressed NPZ with fixed timestamps: the same arrays give the same bytes."""
     tmp = path.with_name(path.name + ".tmp")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=9) as zf:
-        for key in sorted(arrays):
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.ascontiguousarray(arrays[key]), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, buf.getvalue(), compresslevel=9)
+    save_npz(tmp, {k: arrays[k] for k in sorted(arrays)}, compress=True, compresslevel=9)
     os.replace(tmp, path)
 
 
