@@ -3,8 +3,9 @@
 The RT filter runs in HDR mode on the linear beauty, guided by an albedo and a normal
 buffer from a separate, cheap AOV pass (:mod:`harness.render.mitsuba_backend`). With
 ``prefilter`` the two auxiliary buffers are first denoised on their own (OIDN's
-recommended prefiltering, ``cleanAux``), which keeps more detail at a small cost; the
-``final`` quality preset does that.
+recommended prefiltering, ``cleanAux``), which keeps more detail: +0.9 dB on the 64-spp
+Knight frame of ``smear bench --quality``, for three filter runs instead of one (about
+2.4 s more per 512x512 frame on 2 cores), so no quality preset does it.
 
 OIDN on the CPU is deterministic: the same inputs give bit-identical outputs, whatever the
 number of threads (tested). When the binding is missing or its device cannot be created,

@@ -18,6 +18,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.render.denoise import denoise, denoiser_status
+from harness.render.integrator import NAME as STUDIO
+from harness.render.integrator import register as register_studio
+from harness.render.integrator import studio_integrator_reason
 from harness.render.scene import (
     CameraPose,
     SceneSpec,
@@ -160,6 +163,7 @@ _warned: set[str] = set()
 #: Distance of each light from the subject's center, in bounding radii: close enough for
 #: a gentle falloff across the floor (a darker foreground and edges); the rim sits
 #: between the subject and the sweep's wall.
+_warned_spp: set[int] = set()
 _LIGHT_DISTANCE = {"key": 4.0, "fill": 4.0, "rim": 2.2}
 
 
@@ -178,6 +182,9 @@ class MitsubaRenderer:
     vertex_colors : bool
         Create a per-vertex color attribute used as reflectance (weight views); with
         ``material.unlit_weights`` the painted values are shown exactly, unshaded.
+    integrator : {"auto", "path"}
+        ``auto``: :mod:`harness.render.integrator`'s ``studio_direct`` where it applies,
+        else Mitsuba's ``path``; ``path`` always (references, comparisons).
 
     Attributes
     ----------
@@ -185,6 +192,8 @@ class MitsubaRenderer:
         Whether frames are denoised (``render.denoise`` and OIDN available).
     denoise_note : str
         Which denoiser, or why frames are not denoised.
+    integrator_note : str
+        Which integrator renders the beauty, and why.
     spp : int
         Samples per pixel the sampler really takes (``render.spp`` rounded as it needs).
     last : FrameBuffers or None
@@ -196,6 +205,7 @@ class MitsubaRenderer:
     extent: FloatArray
     variant: str | None = None
     vertex_colors: bool = False
+    integrator: str = "auto"
     setup_seconds: float = field(default=0.0, init=False)
     timings: list[FrameTiming] = field(default_factory=list, init=False)
 
@@ -215,12 +225,26 @@ class MitsubaRenderer:
         self._flat = self.vertex_colors and spec.material.unlit_weights
         scene: dict[str, Any] = {"type": "scene"}
         backdrop = spec.ground.enabled and r.background != "transparent"
-        scene["integrator"] = {
-            "type": "path",
-            "max_depth": int(r.max_depth),
-            # lights are never seen directly; with a backdrop the sky is not either
-            "hide_emitters": bool(r.background == "transparent" or backdrop),
-        }
+        # lights are never seen directly; with a backdrop the sky is not either
+        hide = bool(r.background == "transparent" or backdrop)
+        if self.integrator not in ("auto", "path"):
+            raise ValueError(f"integrator must be 'auto' or 'path', got {self.integrator!r}")
+        studio, self.integrator_note = studio_integrator_reason(
+            variant=str(mi.variant()),
+            max_depth=int(r.max_depth),
+            opaque=all(p.opacity >= 1.0 for p in self.parts),
+        )
+        if self.integrator == "path":
+            studio, self.integrator_note = False, "path (requested)"
+        if studio:
+            register_studio(mi)
+            scene["integrator"] = {"type": STUDIO, "hide_emitters": hide}
+        else:
+            scene["integrator"] = {
+                "type": "path",
+                "max_depth": int(r.max_depth),
+                "hide_emitters": hide,
+            }
         filt = {"box": "box", "gaussian": "gaussian", "tent": "tent"}[r.filter]
         scene["sensor"] = self._sensor_dict(filt)
         self._add_environment(scene)
@@ -239,6 +263,15 @@ class MitsubaRenderer:
         self.spp = int(self.scene.sensors()[0].sampler().sample_count())
         if self.spp != r.spp:
             log.info("%s sampler: %d spp rounded to %d", r.sampler, r.spp, self.spp)
+        if self.spp & (self.spp - 1) and self.spp not in _warned_spp:
+            # measured: 49 spp differ by 1-2 ulps from one render to the next, 64 do not
+            _warned_spp.add(self.spp)
+            log.warning(
+                "%d spp is not a power of two: Mitsuba then adds the samples into the film "
+                "in no fixed order, so repeated renders may differ in their last bits "
+                "(4, 16, 64 ... give bit-identical images)",
+                self.spp,
+            )
         self._flat_scene = self._build_flat_scene(filt) if self._flat else None
         self.denoised = False
         self.denoise_note = "off (render.denoise = false)"

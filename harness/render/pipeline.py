@@ -114,6 +114,7 @@ class RenderResult:
     variant_reason: str = ""
     denoised: bool = False
     denoise_note: str = ""
+    integrator: str = ""
     spp: int = 0
 
     def render_info(self) -> dict[str, Any]:
@@ -124,6 +125,7 @@ class RenderResult:
             "spp_used": self.spp,
             "denoised": self.denoised,
             "denoiser": self.denoise_note,
+            "integrator": self.integrator,
         }
 
 
@@ -210,6 +212,7 @@ def render_frames(
         variant_reason=r.choice.reason,
         denoised=r.denoised,
         denoise_note=r.denoise_note,
+        integrator=r.integrator_note,
         spp=r.spp,
     )
     per_frame = []

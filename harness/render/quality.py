@@ -9,7 +9,7 @@ preset     spp    aux_spp  denoise  prefilter  resolution  figure scale
 =========  =====  =======  =======  =========  ==========  ============
 draft      4      1        yes      no         256         0.5
 default    16     4        yes      no         512         1
-final      64     16       yes      yes        1024        2 (>= 1024)
+final      64     16       yes      no         1024        2 (>= 1024)
 =========  =====  =======  =======  =========  ==========  ============
 """
 
@@ -52,7 +52,7 @@ class Quality:
 PRESETS: dict[str, Quality] = {
     "draft": Quality("draft", 4, 1, True, False, 256, 0.5),
     "default": Quality("default", 16, 4, True, False, 512, 1.0),
-    "final": Quality("final", 64, 16, True, True, 1024, 2.0, min_panel=1024),
+    "final": Quality("final", 64, 16, True, False, 1024, 2.0, min_panel=1024),
 }
 
 QUALITY_NAMES = tuple(PRESETS)

@@ -5,7 +5,8 @@ clay studio scene, default :class:`~harness.render.scene.SceneSpec`, 512x512); w
 shared assets, the middle frame of ``builtin:capsule_bend`` (and the case name says so).
 In a fresh subprocess (so that the timings are the renders' own):
 
-* **reference**: a 4096-spp raw render (no denoising) of exactly the same scene, as 64
+* **reference**: a 4096-spp raw render (no denoising) of exactly the same scene by
+  Mitsuba's ``path`` integrator (:data:`REFERENCE_INTEGRATOR`, whatever the presets use), as 64
   passes of 64 spp with the scene's own sampler (multijitter by default) and seeds
   ``REFERENCE_SEED + pass`` (apart from the seeds the presets use, so that their noise is
   not correlated with it), averaged (the box filter makes the average of equal passes the
@@ -57,6 +58,9 @@ REFERENCE_PASS_SPP = 64
 REFERENCE_SEED = 1_000_000
 #: Render keys that the reference does not share with the presets (not in its cache key).
 SAMPLING_KEYS = ("spp", "aux_spp", "denoise", "aux_prefilter", "seed", "seed_policy", "sampler")
+#: The reference is Mitsuba's own path tracer (with the scene's ``max_depth``), whatever
+#: integrator the presets use, so a bias of theirs would show as a PSNR ceiling.
+REFERENCE_INTEGRATOR = "path"
 #: Bumped when the way the reference is made changes (invalidates the cached files).
 KEY_VERSION = 1
 #: Targets (512x512, 2 cores): minimum PSNR (dB) and maximum warm median seconds per preset,
@@ -171,6 +175,7 @@ def reference_key(
             "pass_spp": REFERENCE_PASS_SPP,
             "sampler": spec.render.sampler,
             "seed": REFERENCE_SEED,
+            "integrator": REFERENCE_INTEGRATOR,
         },
     }
 
@@ -183,7 +188,15 @@ def _key_name(key: dict[str, Any]) -> str:
 # ----------------------------------------------------------------------------- measurement
 
 
-def _renderer(spec: Any, V: FloatArray, F: NDArray[np.int64], cam: Any, variant: str | None) -> Any:
+def _renderer(
+    spec: Any,
+    V: FloatArray,
+    F: NDArray[np.int64],
+    cam: Any,
+    variant: str | None,
+    *,
+    integrator: str = "auto",
+) -> Any:
     from harness.render.mitsuba_backend import MitsubaRenderer, single_part
 
     r = MitsubaRenderer(
@@ -191,6 +204,7 @@ def _renderer(spec: Any, V: FloatArray, F: NDArray[np.int64], cam: Any, variant:
         parts=[single_part(F, V.shape[0], color=spec.material.color)],
         extent=V,
         variant=variant,
+        integrator=integrator,
     )
     r.set_positions(V)
     r.set_camera(cam)
@@ -252,7 +266,7 @@ def _reference(
         }
     )
     t0 = time.perf_counter()
-    r = _renderer(spec, V, F, cam, variant)
+    r = _renderer(spec, V, F, cam, variant, integrator=REFERENCE_INTEGRATOR)
     acc: FloatArray | None = None
     for k in range(passes):
         r.render(frame=k)
@@ -327,6 +341,7 @@ def _measure(*, quick: bool, variant: str | None, cache_dir: Path, repeat: int) 
             "aux_prefilter": q.aux_prefilter,
             "denoised": bool(r.denoised),
             "denoise_note": r.denoise_note,
+            "integrator": r.integrator_note,
             "setup_s": r.setup_seconds,
             "first_s": first_s,
             "first_stages": first,
@@ -471,8 +486,8 @@ def format_quality_report(d: dict[str, Any]) -> str:
     passes = ref.get("passes")
     split = f"{passes} passes of {ref['pass_spp']} spp, " if passes else ""
     lines.append(
-        f"  reference: {ref['spp_used']} spp raw ({split}{ref['sampler']} sampler, seeds from "
-        f"{ref['seed']}), {source} ({took})"
+        f"  reference: {ref['spp_used']} spp raw, {REFERENCE_INTEGRATOR} integrator ({split}"
+        f"{ref['sampler']} sampler, seeds from {ref['seed']}), {source} ({took})"
     )
     lines.append(f"    {ref['path']}")
     lines.append(
@@ -508,7 +523,7 @@ def format_quality_report(d: dict[str, Any]) -> str:
             f"{p['first_s']:>7.2f} {p['setup_s']:>7.2f}"
         )
         extra = f", aux {p['aux_spp']} spp" + (" prefiltered" if p["aux_prefilter"] else "")
-        notes.append(f"    {name}: {p['denoise_note']}{extra}")
+        notes.append(f"    {name}: {p.get('integrator', '?')}; {p['denoise_note']}{extra}")
     lines += notes + warnings
     n_runs = next(iter(d["presets"].values()))["warm_runs"]
     lines.append(

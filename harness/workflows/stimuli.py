@@ -1332,6 +1332,7 @@ def _renderer_info(renderer: Any) -> dict[str, Any]:
         "spp_used": renderer.spp,
         "denoised": renderer.denoised,
         "denoiser": renderer.denoise_note,
+        "integrator": renderer.integrator_note,
     }
 
 

@@ -1,0 +1,152 @@
+"""``studio_direct`` (every light sampled at every hit) against Mitsuba's ``path``.
+
+Both integrate the same direct light (``max_depth = 2``, hidden emitters), so converged
+renders must agree; at equal samples ``studio_direct`` must be clearly less noisy (it does
+not choose one light per sample). Images are 48x48 so the tests stay fast.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness.io.load import load_animation
+from harness.render.integrator import studio_integrator_reason
+from harness.render.mitsuba_backend import MitsubaRenderer, RenderPart, single_part
+from harness.render.scene import SceneSpec, camera_path
+from harness.workflows.bench_quality import psnr
+from smear import smear_animation
+
+SIZE = 48
+RAW = {"denoise": False, "width": SIZE, "height": SIZE, "seed": 0}
+
+
+@pytest.fixture(scope="module")
+def pose():
+    anim = load_animation("builtin:capsule_bend")
+    V = smear_animation(anim).positions[20]
+    return V, anim.F
+
+
+def _renderer(pose, spec, *, integrator="auto", parts=None):
+    V, F = pose
+    r = MitsubaRenderer(
+        spec=spec,
+        parts=parts or [single_part(F, V.shape[0], color=spec.material.color)],
+        extent=V,
+        integrator=integrator,
+    )
+    r.set_positions(V)
+    r.set_camera(camera_path(V[None], spec.camera, aspect=1.0)[0])
+    return r
+
+
+def _mean_image(r, passes):
+    return np.mean([r.render(frame=k) for k in range(passes)], axis=0, dtype=np.float64)
+
+
+@pytest.fixture(scope="module")
+def converged(pose):
+    """Each integrator at 1024 spp (16 passes of 64, seeds 0..15)."""
+    spec = SceneSpec().replace(render=RAW | {"spp": 64, "seed_policy": "frame"})
+    out = {}
+    for name in ("auto", "path"):
+        r = _renderer(pose, spec, integrator=name)
+        out[name] = (_mean_image(r, 16), r.integrator_note)
+    return out
+
+
+def test_studio_is_chosen_for_direct_light(converged):
+    assert converged["auto"][1].startswith("studio_direct")
+    assert converged["path"][1] == "path (requested)"
+
+
+def test_studio_and_path_converge_to_the_same_image(converged):
+    studio, path = converged["auto"][0], converged["path"][0]
+    # the same film sample positions: the same coverage
+    np.testing.assert_array_equal(studio[..., 3], path[..., 3])
+    rgb_s, rgb_p = studio[..., :3], path[..., :3]
+    assert abs(rgb_s.mean() / rgb_p.mean() - 1.0) < 0.01
+    # what is left is the path image's own noise at 1024 spp
+    assert psnr(rgb_s, rgb_p) > 40.0
+
+
+def test_studio_is_less_noisy_at_equal_samples(pose, converged):
+    """Against the converged path image, 16 spp of studio_direct beat 16 spp of path by
+    several dB (one light sampled at random per sample is most of path's noise here)."""
+    spec = SceneSpec().replace(render=RAW | {"spp": 16})
+    ref = converged["path"][0][..., :3]
+    scores = {}
+    for name in ("auto", "path"):
+        img = _renderer(pose, spec, integrator=name).render(frame=0)
+        scores[name] = psnr(img[..., :3], ref)
+    assert scores["auto"] > scores["path"] + 3.0, scores
+
+
+def test_studio_render_is_deterministic(pose):
+    spec = SceneSpec().replace(render=RAW | {"spp": 4, "seed": 3})
+    a = _renderer(pose, spec).render(frame=0)
+    b = _renderer(pose, spec).render(frame=0)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_transparent_background_has_the_same_alpha(pose):
+    spec = SceneSpec().replace(render=RAW | {"spp": 4, "background": "transparent"})
+    s = _renderer(pose, spec).render(frame=0)
+    p = _renderer(pose, spec, integrator="path").render(frame=0)
+    np.testing.assert_array_equal(s[..., 3], p[..., 3])
+    assert (s[..., 3] == 0).mean() > 0.3  # the subject does not fill the frame
+    assert np.all(s[s[..., 3] == 0][:, :3] == 0)  # nothing behind: black, transparent
+
+
+def test_visible_sky_is_shown_like_path(pose):
+    """No backdrop and a visible environment: pixels that miss everything show the sky,
+    and every pixel is covered."""
+    spec = SceneSpec().replace(
+        render=RAW | {"spp": 4}, ground={"enabled": False}, camera={"elevation": -20.0}
+    )
+    s = _renderer(pose, spec)
+    assert s.integrator_note.startswith("studio_direct")
+    si = s.render(frame=0)
+    p = _renderer(pose, spec, integrator="path").render(frame=0)
+    np.testing.assert_array_equal(si[..., 3], np.ones((SIZE, SIZE), np.float32))
+    np.testing.assert_array_equal(p[..., 3], si[..., 3])
+    # looking up, the top row sees only sky (above the horizon): the same radiance with
+    # either integrator
+    np.testing.assert_allclose(si[0, :, :3], p[0, :, :3], rtol=1e-5)
+    assert si[0, :, :3].min() > 0.0
+
+
+def test_other_cases_keep_path(pose):
+    V, F = pose
+    deep = SceneSpec().replace(render=RAW | {"spp": 1, "max_depth": 3})
+    assert _renderer(pose, deep).integrator_note.startswith("path (max_depth = 3")
+    see_through = [
+        single_part(F, V.shape[0], color=(0.8, 0.8, 0.8)),
+        RenderPart("overlay", np.arange(V.shape[0]), F, opacity=0.5),
+    ]
+    spec = SceneSpec().replace(render=RAW | {"spp": 1})
+    r = _renderer(pose, spec, parts=see_through)
+    assert r.integrator_note.startswith("path (a see-through part")
+    ok, why = studio_integrator_reason(variant="scalar_rgb", max_depth=2, opaque=True)
+    assert not ok and why.startswith("path (scalar variant")
+    ok, _ = studio_integrator_reason(variant="cuda_ad_rgb", max_depth=2, opaque=True)
+    assert ok
+    with pytest.raises(ValueError, match="integrator must be"):
+        _renderer(pose, spec, integrator="bdpt")
+
+
+def test_spp_not_a_power_of_two_is_warned(pose, caplog):
+    """Mitsuba accumulates such sample counts in no fixed order (measured: 49 spp differ
+    by an ulp between two renders, 64 do not), so the user is told once."""
+    import logging
+
+    spec = SceneSpec().replace(render=RAW | {"spp": 9, "width": 16, "height": 16})
+    with caplog.at_level(logging.WARNING, logger="harness.render.mitsuba_backend"):
+        _renderer(pose, spec)
+    assert any("9 spp is not a power of two" in m for m in caplog.messages)
+    caplog.clear()
+    spec = SceneSpec().replace(render=RAW | {"spp": 16, "width": 16, "height": 16})
+    with caplog.at_level(logging.WARNING, logger="harness.render.mitsuba_backend"):
+        _renderer(pose, spec)
+    assert not any("power of two" in m for m in caplog.messages)
