@@ -114,7 +114,7 @@ def _render_demo(
     from harness.render.quality import apply_quality
     from harness.render.scene import SceneSpec
 
-    size = 64 if quick else 352
+    size = 64 if quick else 320
     spec = SceneSpec().replace(render={"width": size, "height": size}, camera={"azimuth": 20.0})
     spec = apply_quality(spec, "draft" if quick else quality, figure=not quick)
     spec = spec.replace(render={"denoise": denoise})
