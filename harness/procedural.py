@@ -210,7 +210,11 @@ def _linear_blend_skinning(rest: FloatArray, skinning: FloatArray, skin: SkinWei
     np.add.at(
         W, (np.repeat(np.arange(n), skin.n_influences), skin.indices.ravel()), skin.weights.ravel()
     )
-    X = np.zeros((skinning.shape[0], n, 3), dtype=np.float64)
+    T = skinning.shape[0]
+    X = np.zeros((T, n, 3), dtype=np.float64)
+    # frames a block at a time (about 32 MB of temporaries), so that a long clip of a large
+    # mesh is built with little more memory than its positions
+    step = max(1, (1 << 22) // max(1, 3 * n))
     for b in range(B):
         rows = np.flatnonzero(W[:, b])  # only the vertices bone b influences
         if rows.size == 0:
@@ -219,10 +223,12 @@ def _linear_blend_skinning(rest: FloatArray, skinning: FloatArray, skin: SkinWei
         sel = (
             slice(int(rows[0]), int(rows[-1]) + 1) if rows[-1] - rows[0] + 1 == rows.size else rows
         )
-        posed = np.matmul(rest[sel], skinning[:, b, :3, :3].transpose(0, 2, 1))
-        posed += skinning[:, b, None, :3, 3]
-        posed *= W[sel, b][None, :, None]
-        X[:, sel] += posed
+        for t0 in range(0, T, step):
+            t = slice(t0, min(T, t0 + step))
+            posed = np.matmul(rest[sel], skinning[t, b, :3, :3].transpose(0, 2, 1))
+            posed += skinning[t, b, None, :3, 3]
+            posed *= W[sel, b][None, :, None]
+            X[t, sel] += posed
     return X
 
 

@@ -326,16 +326,28 @@ def stylize(style: Style, ctx: StyleContext) -> Stylized:
     -------
     Stylized
         ``beta`` per output frame and the frame each output frame starts from. With a
-        :class:`Stepped` operation, held frames repeat the kept frame's ``beta``.
+        :class:`Stepped` operation, held frames repeat the kept frame's ``beta``. A style
+        of no operations (or only :class:`Identity`) returns ``delta_bar`` itself as a
+        read-only ``beta``, not a copy.
 
     Raises
     ------
     StyleError
         When an operation produces NaN or infinite values, naming the operation.
     """
-    beta = np.array(ctx.delta_bar, dtype=np.float64, copy=True)
-    T = beta.shape[0]
+    T = np.shape(ctx.delta_bar)[0]
     frames = np.arange(T, dtype=np.int64)
+    if all(isinstance(op, Identity) for op in style.operations):
+        # beta = delta_bar: the same numbers, shared (read-only) rather than copied, so a
+        # long clip does not hold a third (T,n) array for nothing
+        beta = np.asarray(ctx.delta_bar, dtype=np.float64).view()
+        beta.flags.writeable = False
+        if not np.isfinite(beta).all():
+            raise StyleError(
+                f"style {style.name!r}: the weights (delta_bar) hold NaN or infinite values"
+            )
+        return Stylized(beta=beta, frames=frames)
+    beta = np.array(ctx.delta_bar, dtype=np.float64, copy=True)
     # An overflow is reported below as a StyleError naming the operation, not as a warning.
     with np.errstate(over="ignore", invalid="ignore"):
         for op in style.operations:

@@ -57,6 +57,10 @@ def test_chunked_bake_writes_the_same_bytes(anim, tmp_path: Path, style: str) ->
         # the result's positions: a read-only map of smear.npz, the whole bake's numbers
         assert isinstance(res.result.positions, np.memmap)
         np.testing.assert_array_equal(res.result.positions, whole.result.positions)
+        # delta_hat is let go once written (read back from the file) unless frames are held
+        held = not np.array_equal(whole.result.frames, np.arange(anim.n_frames))
+        assert isinstance(res.result.delta_hat, np.memmap) != held
+        np.testing.assert_array_equal(res.result.delta_hat, whole.result.delta_hat)
         assert res.files == whole.files
         m = json.loads((out / "manifest.json").read_text())
         w = json.loads((tmp_path / "whole" / "manifest.json").read_text())

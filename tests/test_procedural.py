@@ -305,3 +305,22 @@ def test_load_builtin_unknown_name_lists_valid_ones() -> None:
 def test_too_few_frames_is_an_error(n_frames: int) -> None:
     with pytest.raises(ValueError, match="n_frames"):
         load_builtin("thrown", n_frames=n_frames)
+
+
+def test_large_mesh_is_built_a_block_of_frames_at_a_time() -> None:
+    """Past about 4M numbers per frame block the skinning runs on blocks of frames (so a
+    long clip of a large mesh needs little more memory than its positions); the frames
+    of every block are the same linear blend skinning."""
+    from harness.procedural import two_bone_cylinder
+
+    anim = two_bone_cylinder(n_vertices=120_000, n_frames=30)  # blocks of 11 frames
+    assert (1 << 22) // (3 * anim.n_vertices) < anim.n_frames
+    skel, skin = anim.skeleton, anim.skin
+    assert skel is not None and skin is not None and skel.world is not None
+    skinning = skel.world @ np.linalg.inv(two_bone_rest_world())
+    rest_h = np.concatenate([anim.rest, np.ones((anim.n_vertices, 1))], axis=1)
+    for f in (0, 10, 11, 21, 22, 29):  # both sides of each block boundary
+        M = skinning[f][skin.indices]
+        posed = np.einsum("nkij,nj->nki", M[..., :3, :], rest_h)
+        X = (skin.weights[..., None] * posed).sum(axis=1)
+        np.testing.assert_allclose(anim.X[f], X, rtol=0, atol=1e-12)

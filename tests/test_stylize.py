@@ -48,6 +48,11 @@ def test_identity_is_delta_bar():
     np.testing.assert_array_equal(out.beta, ctx.delta_bar)
     np.testing.assert_array_equal(out.frames, np.arange(6))
     np.testing.assert_array_equal(stylize(Style(), ctx).beta, ctx.delta_bar)
+    # shared, not copied (a long clip holds no third (T,n) array), and read-only
+    assert np.shares_memory(out.beta, ctx.delta_bar) and not out.beta.flags.writeable
+    scaled = stylize(Style((Identity(), Scale(2.0))), ctx)
+    assert not np.shares_memory(scaled.beta, ctx.delta_bar)
+    np.testing.assert_array_equal(scaled.beta, 2.0 * ctx.delta_bar)
 
 
 def test_scale_lengths_and_clamps():

@@ -158,6 +158,8 @@ def source_checksum(anim: AnimatedMesh) -> str:
                     h.update(block)
     else:
         h.update(src.encode())
-        h.update(np.ascontiguousarray(anim.X).tobytes())
-        h.update(np.ascontiguousarray(anim.F).tobytes())
+        # the arrays' own buffers, not a bytes copy (a copy of a long clip's positions
+        # was the largest allocation of a bake of a built-in)
+        h.update(memoryview(np.ascontiguousarray(anim.X)).cast("B"))
+        h.update(memoryview(np.ascontiguousarray(anim.F)).cast("B"))
     return h.hexdigest()

@@ -172,6 +172,8 @@ def bake(
             )
         if chunk_frames is not None:  # the positions as written, read when used
             res = res._replace(positions=map_npz_array(stage / "smear.npz", "positions"))
+            if res.delta_hat.shape[0] == 0:  # not kept in memory (see _bake_into)
+                res = res._replace(delta_hat=map_npz_array(stage / "smear.npz", "delta_hat"))
         if export:
             from harness.io.export.source import export_data
             from harness.workflows.export import default_path, export_bake
@@ -197,13 +199,14 @@ BAKE_OUTPUTS = ("frames", "smear.npz", "multiples.npz", "lines.npz", "export", "
 
 
 def _smear_arrays(res: SmearResult, anim: AnimatedMesh) -> dict[str, Any]:
-    """The arrays of ``smear.npz`` but ``positions``, in the file's order after it."""
+    """The arrays of ``smear.npz`` but ``positions``, in the file's order (``positions``
+    comes last, so that a chunked bake can write these first and stream the frames)."""
     identity = bool(np.array_equal(res.frames, np.arange(res.delta_bar.shape[0])))
-    return {
+    return {  # delta_hat first: a chunked bake lets it go as soon as it is written
+        "delta_hat": res.delta_hat if identity else res.delta_hat[res.frames],
         "faces": anim.F,
         "weights": res.delta_bar if identity else res.delta_bar[res.frames],
         "beta": res.beta,
-        "delta_hat": res.delta_hat if identity else res.delta_hat[res.frames],
         "frames": res.frames,
         "times": anim.times,
         "fps": np.float64(anim.fps),
@@ -212,20 +215,30 @@ def _smear_arrays(res: SmearResult, anim: AnimatedMesh) -> dict[str, Any]:
 
 def _write_smear_npz(out: Path, res: SmearResult, anim: AnimatedMesh) -> float:
     """Write ``smear.npz`` (the smeared result of ``anim``) into ``out``; the seconds."""
-    return _write_npz(out / "smear.npz", {"positions": res.positions, **_smear_arrays(res, anim)})
+    return _write_npz(out / "smear.npz", {**_smear_arrays(res, anim), "positions": res.positions})
 
 
 class _StreamedNpz:
     """``smear.npz`` written by the writer thread while the frames are stretched in
-    chunks: :meth:`open`, :meth:`put` for each chunk of positions, :meth:`finish`; each
-    call is submitted to the one writer thread, so they run in order."""
+    chunks: :meth:`start` (the first array), :meth:`open` (the other arrays but
+    ``positions``; each is forgotten once written), :meth:`put` for each chunk of
+    positions, :meth:`finish`; each call is submitted to the one writer
+    thread, so they run in order."""
 
     def __init__(self, path: Path, shape: tuple[int, ...], rest: dict[str, Any]) -> None:
         self.path, self.shape, self.rest = path, shape, rest
         self._w: NpzWriter | None = None
 
-    def open(self) -> None:
+    def start(self) -> None:
+        """Create the file and write its first array (``delta_hat``), then let it go."""
         self._w = npz_writer(self.path)
+        name = next(iter(self.rest))
+        self._w.write(name, self.rest.pop(name))
+
+    def open(self) -> None:
+        assert self._w is not None
+        for name in list(self.rest):
+            self._w.write(name, self.rest.pop(name))  # written: need not stay in memory
         self._entry = self._w.begin("positions", np.float64, self.shape)
 
     def put(self, block: NDArray[np.float64]) -> None:
@@ -234,8 +247,6 @@ class _StreamedNpz:
     def finish(self) -> None:
         assert self._w is not None
         self._entry.close()
-        for name, a in self.rest.items():
-            self._w.write(name, a)
         self._w.close()
 
     def abandon(self) -> None:
@@ -289,14 +300,22 @@ def _stream_frames(
     binary: bool,
     progress: bool,
     delta_out: NDArray[np.float64],
+    npz: _StreamedNpz,
 ) -> tuple[float, float, list[str]]:
     """Stretch the output frames ``chunk`` at a time (Eq. 6, each frame on its own, so
     the same numbers as the whole clip at once) and write each chunk's PLY files here and
     its rows of ``smear.npz`` on the writer thread: at most two chunks of positions exist
-    at a time. Returns the seconds spent stretching, the largest displacement and the
-    files written."""
+    at a time. ``npz`` holds the file's other arrays (:func:`_smear_arrays`), written
+    first and then let go; ``res`` need not hold ``delta_hat`` (``npz`` has it). Returns
+    the seconds spent stretching, the largest displacement and the files written."""
     S = res.beta.shape[0]
-    npz = _StreamedNpz(out / "smear.npz", (S, anim.n_vertices, 3), _smear_arrays(res, anim))
+    try:
+        # delta_hat written (and let go) before the chunk buffers exist: the bake's peak
+        # is then the input, delta_hat and delta_bar, whichever way it goes
+        writer.submit(npz.start).result()
+    except BaseException:
+        writer.submit(npz.abandon).result()
+        raise
     pending = writer.submit(npz.open)
     frame_dir = out / "frames"
     names = [f"frame_{f:04d}.ply" for f in range(S)]
@@ -408,6 +427,14 @@ def _bake_into(
     if streamed:  # the frames a chunk at a time (smear.npz with them)
         assert chunk is not None
         t0 = time.perf_counter()
+        # delta_hat is only written: once the writer thread has it in smear.npz, no
+        # (T,n) copy of it stays in memory while the frames are stretched (the result
+        # gets the file's array back, memory-mapped, like its positions)
+        S = res.beta.shape[0]
+        npz = _StreamedNpz(out / "smear.npz", (S, anim.n_vertices, 3), _smear_arrays(res, anim))
+        if identity:  # (with held frames the file has delta_hat of the output frames)
+            res = res._replace(delta_hat=np.empty((0, anim.n_vertices)))
+        del weights
         stretch_s, max_disp, files = _stream_frames(
             out,
             writer,
@@ -419,6 +446,7 @@ def _bake_into(
             binary=binary,
             progress=progress,
             delta_out=delta_out,
+            npz=npz,
         )
         timings["stylize_stretch"] += stretch_s
         timings["write"] = time.perf_counter() - t0 - stretch_s
