@@ -53,9 +53,9 @@ def register(mi: Any) -> None:
     variant = str(mi.variant())
     if variant in _REGISTERED:
         return
-    dr = __import__("drjit")
+    import drjit as dr
 
-    class StudioDirect(mi.SamplingIntegrator):  # type: ignore[misc,name-defined]
+    class StudioDirect(mi.SamplingIntegrator):
         def __init__(self, props: Any) -> None:
             super().__init__(props)
             self.hide_emitters = bool(props.get("hide_emitters", True))

@@ -159,11 +159,11 @@ def tone_map(rgb: NDArray[np.float32], *, exposure: float, tone: str) -> NDArray
 
 
 _warned: set[str] = set()
+_warned_spp: set[int] = set()  # sample counts already warned about (not powers of two)
 
 #: Distance of each light from the subject's center, in bounding radii: close enough for
 #: a gentle falloff across the floor (a darker foreground and edges); the rim sits
 #: between the subject and the sweep's wall.
-_warned_spp: set[int] = set()
 _LIGHT_DISTANCE = {"key": 4.0, "fill": 4.0, "rim": 2.2}
 
 
