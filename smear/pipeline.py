@@ -111,13 +111,18 @@ class SmearResult(NamedTuple):
     lines: LinesResult | None = None
 
 
-def compute_weights(anim: AnimatedMesh, options: WeightOptions | None = None) -> Weights:
+def compute_weights(
+    anim: AnimatedMesh, options: WeightOptions | None = None, *, scale: float | None = None
+) -> Weights:
     """Displacement weights of an animated mesh, Eqs. (1)-(4).
 
     Parameters
     ----------
     anim : AnimatedMesh
     options : WeightOptions, optional
+    scale : float, optional
+        The mesh's size for the zero tolerances (default: the bounding-box diagonal of
+        the first frame; :mod:`smear.chunks` passes a clip's to each of its windows).
 
     Returns
     -------
@@ -130,7 +135,7 @@ def compute_weights(anim: AnimatedMesh, options: WeightOptions | None = None) ->
             f"{anim.source}: prune needs a skeleton and skinning weights, the input has none"
         )
     if opt.method == "naive":
-        delta_hat = naive_weights(anim.X, anim.F, velocity=opt.velocity)
+        delta_hat = naive_weights(anim.X, anim.F, velocity=opt.velocity, scale=scale)
     elif opt.method == "ribbon" and skeletal:
         assert anim.skeleton is not None and anim.skin is not None
         delta_hat = ribbon_weights(
@@ -141,6 +146,7 @@ def compute_weights(anim: AnimatedMesh, options: WeightOptions | None = None) ->
             tails=anim.skeleton.tails,
             parents=anim.skeleton.parents,
             pruned=_pruned(anim, opt.prune),
+            scale=scale,
         )
     elif opt.method == "ribbon":
         delta_hat = object_weights(anim.X)
@@ -160,6 +166,7 @@ def compute_weights(anim: AnimatedMesh, options: WeightOptions | None = None) ->
             velocity=opt.velocity,
             bone_axis=opt.bone_axis,
             collinearity=opt.collinearity,
+            scale=scale,
         )
     elif opt.per_part:
         assert anim.part_ids is not None
@@ -168,9 +175,10 @@ def compute_weights(anim: AnimatedMesh, options: WeightOptions | None = None) ->
             skin_indices=anim.part_ids[:, None],
             skin_weights=np.ones((anim.n_vertices, 1)),
             velocity=opt.velocity,
+            scale=scale,
         )
     else:
-        delta_hat = displacement_weights(anim.X, velocity=opt.velocity)
+        delta_hat = displacement_weights(anim.X, velocity=opt.velocity, scale=scale)
     return Weights(delta_hat=delta_hat, delta_bar=temporal_smoothing(delta_hat, k=opt.smoothing))
 
 

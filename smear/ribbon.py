@@ -59,7 +59,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from smear.weights import VertexSums, bbox_diagonal
+from smear.weights import VertexSums, mesh_scale
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -149,6 +149,7 @@ def ribbon_weights(
     parents: IntArray,
     pruned: BoolArray | None = None,
     chunk_bytes: int = 1 << 22,
+    scale: float | None = None,
 ) -> FloatArray:
     """Ribbon displacement weights ``delta_hat_i(f)`` (see the module notes), ``(T,n)``.
 
@@ -168,6 +169,9 @@ def ribbon_weights(
         taken on chunks of frames (each still holding enough frames for every bone to
         have about MIN_BLOCK numbers), the per-pair steps on blocks of at most
         SUB_BLOCK numbers per array.
+    scale : float, optional
+        The mesh's size for the zero tolerances (default: the bounding-box diagonal of
+        ``X[0]``; a window of a longer clip passes its clip's).
 
     Returns
     -------
@@ -200,7 +204,7 @@ def ribbon_weights(
     out = np.zeros((T, n), dtype=np.float64)
     if gg.size == 0:
         return out
-    tol = EPS * (bbox_diagonal(X[0]) or 1.0)
+    tol = EPS * mesh_scale(X, scale)
 
     # per bone and frame: steps 1-3
     U0, n0 = _normalized(forward_velocity(H))

@@ -55,6 +55,10 @@ class StyleContext:
         Finite difference for :attr:`speeds`.
     attributes : mapping str -> (n,...) array
         Per-vertex data of the input (e.g. painted weights stored in the file).
+    first, peak_speed, frame_speeds : optional
+        For a window of a longer clip (:mod:`smear.chunks`): the clip's first frame
+        ``(n,3)``, its largest speed, and the speeds of the window's frames ``(T,n)``
+        (computed with the frames around it), used instead of what ``X`` alone gives.
     """
 
     delta_bar: FloatArray
@@ -62,16 +66,30 @@ class StyleContext:
     fps: float = 24.0
     velocity: VelocityMethod = "central"
     attributes: Mapping[str, NDArray[Any]] = field(default_factory=dict)
+    first: FloatArray | None = None
+    peak_speed: float | None = None
+    frame_speeds: FloatArray | None = None
 
     @cached_property
     def speeds(self) -> FloatArray:
         """``||v_i(f)||`` in scene units per second, ``(T,n)``."""
+        if self.frame_speeds is not None:
+            return self.frame_speeds
         return speeds(self.X, fps=self.fps, method=self.velocity)
 
     @property
     def first_frame(self) -> FloatArray:
         """Positions at the first frame ``p_i(f0)``, ``(n,3)``."""
+        if self.first is not None:
+            return np.asarray(self.first, dtype=np.float64)
         return np.asarray(self.X[0], dtype=np.float64)
+
+    @property
+    def largest_speed(self) -> float:
+        """The largest speed of the animation (the clip's, for a window)."""
+        if self.peak_speed is not None:
+            return float(self.peak_speed)
+        return float(self.speeds.max())
 
 
 class Stylized(NamedTuple):
@@ -162,7 +180,7 @@ class Speed:
         s = ctx.speeds
         gain = self.alpha
         if self.normalize:
-            peak = float(s.max())
+            peak = ctx.largest_speed
             gain = self.alpha / peak if peak > 0 else 0.0
         beta *= s
         beta *= gain

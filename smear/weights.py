@@ -97,6 +97,14 @@ def bbox_diagonal(V: FloatArray) -> float:
     return float(np.linalg.norm(hi - lo))
 
 
+def mesh_scale(X: FloatArray, scale: float | None = None) -> float:
+    """``scale`` if given, else the bounding-box diagonal of the first frame ``X[0]`` (1
+    for a mesh of one point): the size zero tolerances are relative to."""
+    if scale is not None:
+        return float(scale)
+    return bbox_diagonal(np.asarray(X[0], dtype=np.float64)) or 1.0
+
+
 def _unit(v: FloatArray, tol: float | FloatArray) -> FloatArray:
     """Normalize along the last axis; vectors not longer than ``tol`` become 0."""
     norm = np.linalg.norm(v, axis=-1, keepdims=True)
@@ -194,6 +202,7 @@ def displacement_weights(
     bone_axis: bool = True,
     collinearity: bool = True,
     chunk_bytes: int = 1 << 21,
+    scale: float | None = None,
 ) -> FloatArray:
     """Per-vertex displacement weights ``delta_hat_i(f)`` (Eqs. 1-3, skinning blend).
 
@@ -226,6 +235,10 @@ def displacement_weights(
         of many bones (``4 P < n B`` for ``P`` weighted (vertex, bone) pairs), the same
         equations run on the pairs alone (:func:`_sparse_weights`), in chunks of frames of
         about ``16 chunk_bytes``.
+    scale : float, optional
+        The mesh's size, to which the zero tolerances are relative: by default the
+        bounding-box diagonal of ``X[0]`` (a window of a longer clip passes its clip's,
+        so that the window's frames get the clip's numbers).
 
     Returns
     -------
@@ -260,6 +273,7 @@ def displacement_weights(
                 bone_axis=bone_axis,
                 collinearity=collinearity,
                 chunk_bytes=chunk_bytes,
+                scale=scale,
             )
             np.clip(out, -1.0, 1.0, out=out)  # only rounding can leave [-1, 1]
             return out
@@ -273,7 +287,7 @@ def displacement_weights(
     everyone = bool(groups.mask[:, used].all())
     if G == 0:
         return np.zeros((T, n), dtype=np.float64)
-    scale = bbox_diagonal(X[0]) or 1.0
+    scale = mesh_scale(X, scale)
     centroids = np.matmul(Cw, X)  # (T,G,3)
     planes = secant_planes(
         centroids,
@@ -396,6 +410,7 @@ def _sparse_weights(
     bone_axis: bool,
     collinearity: bool,
     chunk_bytes: int,
+    scale: float | None = None,
 ) -> FloatArray:
     """:func:`displacement_weights` on (vertex, bone) pairs: the same Eqs. (1)-(3) and
     blend, for skeletons where each vertex has a few of many bones. Pairs are sorted by
@@ -408,7 +423,7 @@ def _sparse_weights(
     G = used.size
     counts = np.diff(np.r_[starts, P])
     cw = ww / np.repeat(np.add.reduceat(ww, starts), counts)  # per group, summing to 1
-    scale = bbox_diagonal(X[0]) or 1.0
+    scale = mesh_scale(X, scale)
     sums = VertexSums(vv)
 
     def each(v: FloatArray) -> FloatArray:  # a (t,G) value for each pair: (t,P)
@@ -576,7 +591,11 @@ def vertex_normals(V: FloatArray, F: IntArray) -> FloatArray:
 
 
 def naive_weights(
-    X: FloatArray, F: IntArray, *, velocity: VelocityMethod = "central"
+    X: FloatArray,
+    F: IntArray,
+    *,
+    velocity: VelocityMethod = "central",
+    scale: float | None = None,
 ) -> FloatArray:
     """Naive displacement weights ``delta_i = n_hat_i . v_hat_i`` ([JK05], paper Sec. 2.1).
 
@@ -589,13 +608,15 @@ def naive_weights(
     X : (T,n,3) float64 array
     F : (m,3) int64 array
     velocity : {"central", "forward"}
+    scale : float, optional
+        As in :func:`displacement_weights`.
 
     Returns
     -------
     delta : (T,n) float64 array in [-1, 1]
     """
     X = np.asarray(X, dtype=np.float64)
-    scale = bbox_diagonal(X[0]) or 1.0
+    scale = mesh_scale(X, scale)
     out = np.empty(X.shape[:2], dtype=np.float64)
     V = velocities(X, fps=1.0, method=velocity)
     v_hat = _unit(V, EPS * scale)

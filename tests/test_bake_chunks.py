@@ -19,7 +19,18 @@ from harness.workflows import bake as bake_module
 from harness.workflows.bake import bake
 
 STYLES = {
+    # frame-local styles: weights and styles computed a chunk at a time too
     "identity": None,
+    "frame_local": {
+        "ops": [
+            {"op": "speed", "alpha": 2.0, "normalize": True},
+            {"op": "noise", "scale": 0.2, "weight": 2.0},
+            {"op": "clamp", "keep": "past"},
+        ]
+    },
+    "ribbon_k3": {"weights": {"method": "ribbon", "smoothing": 3}},
+    "naive_forward": {"weights": {"method": "naive", "velocity": "forward"}},
+    # the others: weights of the whole clip, frames stretched and written by chunks
     # held frames (stepped timing) and a long stretch: far vertices leave the window
     "stepped_long": {"ops": [{"op": "scale", "length": 3.0}, {"op": "stepped", "every": 3}]},
     "effects": {"ops": [{"op": "multiples", "copies": 3}, {"op": "lines", "count": 20}]},
@@ -140,3 +151,26 @@ def test_chunked_bake_exports_the_same_files(anim, tmp_path: Path) -> None:
     exported = sorted(k for k in w if k.startswith("export/"))
     assert len(exported) == 3  # .pc2, its .obj, .glb
     assert sorted(c) == sorted(w) and all(c[k] == w[k] for k in w)
+
+
+@pytest.mark.parametrize("style", ["identity", "frame_local", "ribbon_k3"])
+def test_frame_local_styles_never_hold_the_whole_clips_weights(
+    anim, tmp_path: Path, style: str, monkeypatch
+) -> None:
+    """A frame-local style's chunked bake computes its weights by chunks (smear.chunks):
+    the whole clip's weights are never computed, and the files are the whole bake's."""
+    spec = None if STYLES[style] is None else parse_style(STYLES[style], source=f"t:{style}")
+    bake(anim, tmp_path / "whole", style=spec)
+
+    def whole_clip(*args, **kwargs):
+        raise AssertionError("compute_weights on the whole clip")
+
+    monkeypatch.setattr(bake_module, "compute_weights", whole_clip)
+    res = bake(anim, tmp_path / "c3", style=spec, chunk_frames=3)
+    assert _files(tmp_path / "c3") == _files(tmp_path / "whole")
+    assert not list((tmp_path / "c3").glob(".*.rows"))  # the raw row files are gone
+    for name in ("delta_bar", "beta", "delta_hat"):
+        assert isinstance(getattr(res.result, name), np.memmap), name
+    w = json.loads((tmp_path / "whole" / "manifest.json").read_text())
+    m = json.loads((tmp_path / "c3" / "manifest.json").read_text())
+    assert m["stats"] == w["stats"]

@@ -55,8 +55,9 @@ from harness.styles import (
     default_style_spec,
     style_errors,
 )
-from smear import AnimatedMesh, SmearResult, compute_weights, smear_animation
+from smear import AnimatedMesh, SmearResult, Style, compute_weights, smear_animation
 from smear.camera import to_camera_space
+from smear.chunks import chunkable, clip_stats, iter_chunks
 from smear.pipeline import result_to_world, stretch_frames
 
 
@@ -172,8 +173,14 @@ def bake(
             )
         if chunk_frames is not None:  # the positions as written, read when used
             res = res._replace(positions=map_npz_array(stage / "smear.npz", "positions"))
+            npz_path = stage / "smear.npz"
             if res.delta_hat.shape[0] == 0:  # not kept in memory (see _bake_into)
-                res = res._replace(delta_hat=map_npz_array(stage / "smear.npz", "delta_hat"))
+                res = res._replace(delta_hat=map_npz_array(npz_path, "delta_hat"))
+            if res.delta_bar.shape[0] == 0:  # computed by chunks (_bake_by_chunks)
+                res = res._replace(
+                    delta_bar=map_npz_array(npz_path, "weights"),
+                    beta=map_npz_array(npz_path, "beta"),
+                )
         if export:
             from harness.io.export.source import export_data
             from harness.workflows.export import default_path, export_bake
@@ -218,6 +225,47 @@ def _write_smear_npz(out: Path, res: SmearResult, anim: AnimatedMesh) -> float:
     return _write_npz(out / "smear.npz", {**_smear_arrays(res, anim), "positions": res.positions})
 
 
+class _RowFile:
+    """A ``(T,n)`` float64 array kept in a raw file of the staging folder while a chunked
+    bake computes it (rows appended in order), read back a slice of rows at a time
+    (never memory-mapped: rows read are not kept resident)."""
+
+    def __init__(self, path: Path, n: int) -> None:
+        self.path, self.n, self.rows = path, n, 0
+        self._fh = open(path, "w+b")  # closed (and the file removed) by close()
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.rows, self.n)
+
+    def append(self, rows: NDArray[np.float64]) -> None:
+        a = np.ascontiguousarray(rows, dtype=np.float64)
+        self._fh.write(memoryview(a).cast("B"))
+        self.rows += a.shape[0]
+
+    def __getitem__(self, sl: slice) -> NDArray[np.float64]:
+        start, stop, _ = sl.indices(self.rows)
+        return self._read(start, max(start, stop), np.empty((max(0, stop - start), self.n)))
+
+    def _read(self, start: int, stop: int, out: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Rows ``[start, stop)`` into ``out`` (a file object of its own per call)."""
+        self._fh.flush()
+        with open(self.path, "rb") as fh:
+            fh.seek(8 * start * self.n)
+            fh.readinto(memoryview(out[: stop - start]).cast("B"))
+        return out[: stop - start]
+
+    def blocks(self, rows: int) -> Any:
+        """The rows, ``rows`` at a time, in one reused buffer."""
+        buf = np.empty((min(rows, self.rows), self.n))
+        for r0 in range(0, self.rows, rows):
+            yield self._read(r0, min(self.rows, r0 + rows), buf)
+
+    def close(self) -> None:
+        self._fh.close()
+        self.path.unlink(missing_ok=True)
+
+
 class _StreamedNpz:
     """``smear.npz`` written by the writer thread while the frames are stretched in
     chunks: :meth:`start` (the first array), :meth:`open` (the other arrays but
@@ -233,13 +281,23 @@ class _StreamedNpz:
         """Create the file and write its first array (``delta_hat``), then let it go."""
         self._w = npz_writer(self.path)
         name = next(iter(self.rest))
-        self._w.write(name, self.rest.pop(name))
+        self._put(name, self.rest.pop(name))
 
     def open(self) -> None:
         assert self._w is not None
         for name in list(self.rest):
-            self._w.write(name, self.rest.pop(name))  # written: need not stay in memory
+            self._put(name, self.rest.pop(name))  # written: need not stay in memory
         self._entry = self._w.begin("positions", np.float64, self.shape)
+
+    def _put(self, name: str, a: Any) -> None:
+        assert self._w is not None
+        if not isinstance(a, _RowFile):
+            self._w.write(name, a)
+            return
+        entry = self._w.begin(name, np.float64, a.shape)  # rows copied from the raw file
+        for block in a.blocks(max(1, (1 << 21) // max(1, a.n))):
+            entry.write(block)
+        entry.close()
 
     def put(self, block: NDArray[np.float64]) -> None:
         self._entry.write(block)
@@ -360,6 +418,94 @@ def _stream_frames(
     return stretch_s, max_disp, files
 
 
+def _bake_by_chunks(
+    out: Path,
+    writer: ThreadPoolExecutor,
+    anim: AnimatedMesh,
+    *,
+    spec: StyleSpec,
+    style: Style,
+    chunk: int,
+    write_frames: bool,
+    binary: bool,
+    progress: bool,
+    timings: dict[str, float],
+) -> tuple[SmearResult, list[str], float, dict[str, list[float]]]:
+    """A chunked bake whose weights and style are computed a chunk at a time as well
+    (:mod:`smear.chunks`; a frame-local style, no effects): no ``(T,n)`` array of the
+    whole clip is held. First pass: the clip's global values and, chunk by chunk,
+    ``delta_hat``, ``delta_bar`` and ``beta`` into raw files of the staging folder; then
+    :func:`_stream_frames` writes ``smear.npz`` (those arrays copied in, in the whole
+    bake's order) and stretches the frames, reading the rows it needs back. The result's
+    arrays are empty (:func:`bake` maps them from ``smear.npz``). Returns it, the files,
+    the largest displacement and the weights' ranges."""
+    T, n = anim.n_frames, anim.n_vertices
+    t0 = time.perf_counter()
+    stats = clip_stats(anim, spec.weights, style)
+    parts = {k: _RowFile(out / f".{k}.rows", n) for k in ("delta_hat", "weights", "beta")}
+    lo = {"weights": np.inf, "beta": np.inf}
+    hi = {"weights": -np.inf, "beta": -np.inf}
+    try:
+        chunks = iter_chunks(anim, chunk, options=spec.weights, style=style, stats=stats)
+        while True:
+            with style_errors(spec):  # errors of the style name its file
+                ch = next(chunks, None)
+            if ch is None:
+                break
+            check_beta(spec, ch.beta)
+            for name, rows in (("delta_hat", ch.delta_hat), ("weights", ch.delta_bar)):
+                parts[name].append(rows)
+            parts["beta"].append(ch.beta)
+            for name, rows in (("weights", ch.delta_bar), ("beta", ch.beta)):
+                lo[name] = min(lo[name], float(rows.min()))
+                hi[name] = max(hi[name], float(rows.max()))
+        timings["weights"] = time.perf_counter() - t0
+        frames = np.arange(T, dtype=np.int64)
+        empty = np.empty((0, n))
+        res = SmearResult(
+            positions=np.empty((0, n, 3)),
+            delta_hat=empty,
+            delta_bar=empty,
+            beta=parts["beta"],  # a _RowFile: rows read back by slices
+            frames=frames,
+        )
+        rest: dict[str, Any] = {  # _smear_arrays' names and order (tests: the same bytes)
+            "delta_hat": parts["delta_hat"],
+            "faces": anim.F,
+            "weights": parts["weights"],
+            "beta": parts["beta"],
+            "frames": frames,
+            "times": anim.times,
+            "fps": np.float64(anim.fps),
+        }
+        npz = _StreamedNpz(out / "smear.npz", (T, n, 3), rest)
+        t1 = time.perf_counter()
+        stretch_s, max_disp, files = _stream_frames(
+            out,
+            writer,
+            anim,
+            res,
+            spec=spec,
+            chunk=chunk,
+            write_frames=write_frames,
+            binary=binary,
+            progress=progress,
+            delta_out=parts["weights"],
+            npz=npz,
+        )
+    finally:
+        for part in parts.values():
+            part.close()
+    timings["stylize_stretch"] = stretch_s
+    timings["write"] = time.perf_counter() - t1 - stretch_s
+    files.append("smear.npz")
+    ranges = {
+        "delta_bar_range": [lo["weights"], hi["weights"]],
+        "beta_range": [lo["beta"], hi["beta"]],
+    }
+    return res, files, max_disp, ranges
+
+
 def _write_npz(path: Path, arrays: dict[str, Any]) -> float:
     """Write ``arrays`` as the NPZ file ``path``; the seconds it took."""
     t0 = time.perf_counter()
@@ -393,64 +539,87 @@ def _bake_into(
     if camera is not None:  # camera-space smears: computed in the camera's frame
         anim = to_camera_space(anim, camera)
 
-    t0 = time.perf_counter()
-    weights = compute_weights(anim, spec.weights)
-    timings["weights"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
     effects = build_effects(spec)
-    with style_errors(spec):  # errors of the style name its file
-        res = smear_animation(
-            anim,
-            weights=spec.weights,
-            style=build_style(spec, anim),
-            precomputed=weights,
-            effects=replace(effects, multiples=None, lines=None),
-            positions=chunk is None,
-        )
-    check_beta(spec, res.beta)
-    _check_positions(res.positions, anim, spec)
-    timings["stylize_stretch"] = time.perf_counter() - t0
-    # smear.npz is written by the writer thread while this one computes the effects (in
-    # world space; in camera space it waits for the mapping back) and writes the PLYs
-    streamed = chunk is not None
-    npz_done = None
-    if camera is None and not streamed:
-        npz_done = writer.submit(_write_smear_npz, out, res, anim)
-    if effects.any:
-        res = apply_style_effects(anim, spec, effects, res, timings)
-    if camera is not None:  # back to world space, each frame with its camera
-        res = result_to_world(res, camera)
-        anim = world_anim
-        npz_done = writer.submit(_write_smear_npz, out, res, anim)
-    identity = bool(np.array_equal(res.frames, np.arange(res.delta_bar.shape[0])))
-    delta_out = res.delta_bar if identity else res.delta_bar[res.frames]
-    if streamed:  # the frames a chunk at a time (smear.npz with them)
+    by_chunks = None  # a frame-local style: weights and styles a chunk at a time too
+    if chunk is not None and camera is None and not effects.any:
+        with style_errors(spec):
+            style = build_style(spec, anim)
+        if chunkable(style)[0]:
+            by_chunks = style
+    ranges: dict[str, list[float]] | None = None
+    if by_chunks is not None:
         assert chunk is not None
-        t0 = time.perf_counter()
-        # delta_hat is only written: once the writer thread has it in smear.npz, no
-        # (T,n) copy of it stays in memory while the frames are stretched (the result
-        # gets the file's array back, memory-mapped, like its positions)
-        S = res.beta.shape[0]
-        npz = _StreamedNpz(out / "smear.npz", (S, anim.n_vertices, 3), _smear_arrays(res, anim))
-        if identity:  # (with held frames the file has delta_hat of the output frames)
-            res = res._replace(delta_hat=np.empty((0, anim.n_vertices)))
-        del weights
-        stretch_s, max_disp, files = _stream_frames(
+        res, files, max_disp, ranges = _bake_by_chunks(
             out,
             writer,
             anim,
-            res,
             spec=spec,
+            style=by_chunks,
             chunk=chunk,
             write_frames=write_frames,
             binary=binary,
             progress=progress,
-            delta_out=delta_out,
-            npz=npz,
+            timings=timings,
         )
-        timings["stylize_stretch"] += stretch_s
-        timings["write"] = time.perf_counter() - t0 - stretch_s
-        files.append("smear.npz")
+        streamed, npz_done = True, None
+    else:
+        t0 = time.perf_counter()
+        weights = compute_weights(anim, spec.weights)
+        timings["weights"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        with style_errors(spec):  # errors of the style name its file
+            res = smear_animation(
+                anim,
+                weights=spec.weights,
+                style=build_style(spec, anim),
+                precomputed=weights,
+                effects=replace(effects, multiples=None, lines=None),
+                positions=chunk is None,
+            )
+        check_beta(spec, res.beta)
+        _check_positions(res.positions, anim, spec)
+        timings["stylize_stretch"] = time.perf_counter() - t0
+        # smear.npz is written by the writer thread while this one computes the effects (in
+        # world space; in camera space it waits for the mapping back) and writes the PLYs
+        streamed = chunk is not None
+        npz_done = None
+        if camera is None and not streamed:
+            npz_done = writer.submit(_write_smear_npz, out, res, anim)
+        if effects.any:
+            res = apply_style_effects(anim, spec, effects, res, timings)
+        if camera is not None:  # back to world space, each frame with its camera
+            res = result_to_world(res, camera)
+            anim = world_anim
+            npz_done = writer.submit(_write_smear_npz, out, res, anim)
+        identity = bool(np.array_equal(res.frames, np.arange(res.delta_bar.shape[0])))
+        delta_out = res.delta_bar if identity else res.delta_bar[res.frames]
+        if streamed:  # the frames a chunk at a time (smear.npz with them)
+            assert chunk is not None
+            t0 = time.perf_counter()
+            # delta_hat is only written: once the writer thread has it in smear.npz, no
+            # (T,n) copy of it stays in memory while the frames are stretched (the result
+            # gets the file's array back, memory-mapped, like its positions)
+            S = res.beta.shape[0]
+            npz = _StreamedNpz(out / "smear.npz", (S, anim.n_vertices, 3), _smear_arrays(res, anim))
+            if identity:  # (with held frames the file has delta_hat of the output frames)
+                res = res._replace(delta_hat=np.empty((0, anim.n_vertices)))
+            del weights
+            stretch_s, max_disp, files = _stream_frames(
+                out,
+                writer,
+                anim,
+                res,
+                spec=spec,
+                chunk=chunk,
+                write_frames=write_frames,
+                binary=binary,
+                progress=progress,
+                delta_out=delta_out,
+                npz=npz,
+            )
+            timings["stylize_stretch"] += stretch_s
+            timings["write"] = time.perf_counter() - t0 - stretch_s
+            files.append("smear.npz")
     multiples_res, lines_res = res.multiples, res.lines
     # then the effects' files, also while this thread writes the PLY files
     effect_files = [
@@ -522,8 +691,16 @@ def _bake_into(
             "outputs": files,
             "timings_s": timings,
             "stats": {
-                "delta_bar_range": [float(res.delta_bar.min()), float(res.delta_bar.max())],
-                "beta_range": [float(res.beta.min()), float(res.beta.max())],
+                **(
+                    ranges
+                    or {
+                        "delta_bar_range": [
+                            float(res.delta_bar.min()),
+                            float(res.delta_bar.max()),
+                        ],
+                        "beta_range": [float(res.beta.min()), float(res.beta.max())],
+                    }
+                ),
                 "max_displacement": max_disp,
             },
         }

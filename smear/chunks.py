@@ -1,0 +1,234 @@
+"""Weights and styles of a long clip, a chunk of frames at a time (bounded memory).
+
+Every stage of the method is local in time. ``delta_hat(f)`` (Eqs. 1-3) needs the
+positions and bones of frames ``f - 1 .. f + 1`` (the velocities), ``delta_bar(f)``
+(Eq. 4) the ``delta_hat`` of ``f - k .. f + k``, and a frame-local style the same frame
+(speeds: ``f - 1 .. f + 1``). So the weights of output frames ``[c0, c1)`` computed on the
+window ``[c0 - k - 1, c1 + k + 1)`` of the clip (clipped to its ends, where the clip's own
+end rules apply) are the clip's numbers, bit for bit, provided the window is given the
+clip's *global* values, gathered by a cheap first pass (:func:`clip_stats`):
+
+* the mesh size (bounding-box diagonal of the clip's first frame), which the zero
+  tolerances of every weight method are relative to;
+* the first frame's positions, on which :class:`~smear.stylize.Noise` is evaluated;
+* the largest speed of the clip, for :class:`~smear.stylize.Speed` with ``normalize``
+  (computed a block of frames at a time, never as a ``(T,n)`` array).
+
+Styles made of frame-local operations are chunked (:func:`chunkable`): ``identity``,
+``scale``, ``lengths``, ``clamp``, ``speed``, ``noise``, ``painted``. Stepped timing (an
+output frame shows an earlier kept frame) and custom functions (which may look at the
+whole clip) are not; the caller then works on the whole clip.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterator
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from smear.animation import AnimatedMesh, Skeleton
+from smear.pipeline import WeightOptions, compute_weights
+from smear.stylize import (
+    Clamp,
+    Identity,
+    Lengths,
+    Noise,
+    Painted,
+    Scale,
+    Speed,
+    Style,
+    StyleContext,
+    stylize,
+)
+from smear.velocity import speeds
+from smear.weights import mesh_scale, temporal_smoothing
+
+FloatArray = NDArray[np.float64]
+
+#: Operations whose ``beta`` at a frame depends only on that frame (and its speed).
+FRAME_LOCAL = (Identity, Scale, Lengths, Clamp, Speed, Noise, Painted)
+
+
+class ClipStats(NamedTuple):
+    """The clip's global values a window needs (see the module notes)."""
+
+    scale: float
+    first_frame: FloatArray
+    peak_speed: float | None
+
+
+class Chunk(NamedTuple):
+    """Rows ``[start, stop)`` of the clip's ``delta_hat``, ``delta_bar`` and ``beta``."""
+
+    start: int
+    stop: int
+    delta_hat: FloatArray
+    delta_bar: FloatArray
+    beta: FloatArray
+
+
+def chunkable(style: Style) -> tuple[bool, str]:
+    """``(ok, why not)``: whether ``style`` can be applied a window at a time."""
+    for op in style.operations:
+        if not isinstance(op, FRAME_LOCAL):
+            return False, f"{type(op).__name__.lower()} is not frame-local"
+    return True, ""
+
+
+def weights_halo(options: WeightOptions) -> int:
+    """Frames a window needs on each side of its rows: ``k`` (Eq. 4) plus one (the
+    velocities)."""
+    return int(options.smoothing) + 1
+
+
+def window_animation(anim: AnimatedMesh, start: int, stop: int) -> AnimatedMesh:
+    """Frames ``[start, stop)`` of ``anim`` (at least 2), the same mesh and skin."""
+    if not 0 <= start < stop <= anim.n_frames or stop - start < 2:
+        raise ValueError(f"window [{start}, {stop}) of a {anim.n_frames}-frame clip")
+    sk = anim.skeleton
+    skeleton = None
+    if sk is not None:
+        skeleton = Skeleton(
+            joint_names=sk.joint_names,
+            parents=sk.parents,
+            heads=sk.heads[start:stop],
+            tails=sk.tails[start:stop],
+            world=None if sk.world is None else sk.world[start:stop],
+        )
+    return dataclasses.replace(
+        anim,
+        X=anim.X[start:stop],
+        times=anim.times[start:stop],
+        skeleton=skeleton,
+        cameras={},
+    )
+
+
+def clip_stats(
+    anim: AnimatedMesh, options: WeightOptions, style: Style, *, block: int = 16
+) -> ClipStats:
+    """The first pass: mesh size and first frame, and the peak speed when a
+    :class:`Speed` op normalizes (``block`` frames at a time, each with its neighbours)."""
+    peak = None
+    if any(isinstance(op, Speed) and op.normalize for op in style.operations):
+        T = anim.n_frames
+        peak = 0.0
+        for f0 in range(0, T, block):
+            f1 = min(T, f0 + block)
+            a, b = max(0, f0 - 1), min(T, f1 + 1)
+            s = speeds(anim.X[a:b], fps=anim.fps, method=options.velocity)[f0 - a : f1 - a]
+            peak = max(peak, float(s.max()))
+    first = np.asarray(anim.X[0], dtype=np.float64)
+    return ClipStats(scale=mesh_scale(anim.X), first_frame=first, peak_speed=peak)
+
+
+def iter_chunks(
+    anim: AnimatedMesh,
+    chunk: int,
+    *,
+    options: WeightOptions,
+    style: Style,
+    stats: ClipStats,
+) -> Iterator[Chunk]:
+    """:func:`smear_chunk` for ``[0, chunk), [chunk, 2 chunk), ...``, computing each
+    frame's ``delta_hat`` once: the ``2k`` frames of ``delta_hat`` that two consecutive
+    chunks' smoothing windows share are carried over, so a chunk costs its own frames
+    plus two (the velocities at the ends of the frames it adds), not ``2k + 2`` more."""
+    ok, why = chunkable(style)
+    if not ok:
+        raise ValueError(f"style {style.name!r} cannot be computed in chunks: {why}")
+    if options.camera_space:
+        raise ValueError("camera-space weights: pass the clip in camera space")
+    if int(chunk) != chunk or chunk < 1:
+        raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
+    T, k = anim.n_frames, int(options.smoothing)
+    raw = dataclasses.replace(options, smoothing=0)
+    have0, have = 0, np.empty((0, anim.n_vertices))  # delta_hat of frames [have0, ...)
+    for c0 in range(0, T, chunk):
+        c1 = min(T, c0 + chunk)
+        lo, hi = max(0, c0 - k), min(T, c1 + k)  # the delta_hat the smoothing reads
+        have = have[lo - have0 :]
+        have0 = lo
+        new0 = have0 + have.shape[0]
+        if new0 < hi:  # the frames not computed yet, with one more on each side
+            a, b = max(0, new0 - 1), min(T, hi + 1)
+            if b - a < 2:
+                a = max(0, b - 2)
+            dh = compute_weights(window_animation(anim, a, b), raw, scale=stats.scale)
+            have = np.concatenate([have, dh.delta_hat[new0 - a : hi - a]])
+        delta_bar = temporal_smoothing(have, k=k)[c0 - lo : c1 - lo]
+        yield Chunk(
+            c0,
+            c1,
+            have[c0 - lo : c1 - lo],
+            delta_bar,
+            _style_rows(anim, c0, c1, delta_bar, options=options, style=style, stats=stats),
+        )
+
+
+def _style_rows(
+    anim: AnimatedMesh,
+    start: int,
+    stop: int,
+    delta_bar: FloatArray,
+    *,
+    options: WeightOptions,
+    style: Style,
+    stats: ClipStats,
+) -> FloatArray:
+    """``beta`` of frames ``[start, stop)`` from their ``delta_bar`` (Eq. 5)."""
+    T = anim.n_frames
+    frame_speeds = None
+    if any(isinstance(op, Speed) for op in style.operations):
+        s0, s1 = max(0, start - 1), min(T, stop + 1)
+        frame_speeds = speeds(anim.X[s0:s1], fps=anim.fps, method=options.velocity)
+        frame_speeds = frame_speeds[start - s0 : stop - s0]
+    ctx = StyleContext(
+        delta_bar=delta_bar,
+        X=anim.X[start:stop],
+        fps=anim.fps,
+        velocity=options.velocity,
+        attributes=anim.attributes,
+        first=stats.first_frame,
+        peak_speed=stats.peak_speed,
+        frame_speeds=frame_speeds,
+    )
+    return np.asarray(stylize(style, ctx).beta, dtype=np.float64)
+
+
+def smear_chunk(
+    anim: AnimatedMesh,
+    start: int,
+    stop: int,
+    *,
+    options: WeightOptions,
+    style: Style,
+    stats: ClipStats,
+) -> Chunk:
+    """Weights (Eqs. 1-4) and ``beta`` (Eq. 5) of the clip's frames ``[start, stop)``,
+    computed on a window around them: the same numbers as the whole clip's.
+
+    Raises
+    ------
+    ValueError
+        The style is not frame-local (:func:`chunkable`), or the options smear in camera
+        space (the caller maps the clip first).
+    """
+    ok, why = chunkable(style)
+    if not ok:
+        raise ValueError(f"style {style.name!r} cannot be computed in chunks: {why}")
+    if options.camera_space:
+        raise ValueError("camera-space weights: pass the clip in camera space")
+    T = anim.n_frames
+    h = weights_halo(options)
+    a, b = max(0, start - h), min(T, stop + h)
+    if b - a < 2:  # a one-frame clip cannot happen (T >= 2); keep the window valid
+        a, b = max(0, b - 2), max(b, 2)
+    w = compute_weights(window_animation(anim, a, b), options, scale=stats.scale)
+    rows = slice(start - a, stop - a)
+    delta_bar = w.delta_bar[rows]
+    beta = _style_rows(anim, start, stop, delta_bar, options=options, style=style, stats=stats)
+    return Chunk(start, stop, w.delta_hat[rows], delta_bar, beta)
