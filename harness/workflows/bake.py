@@ -55,7 +55,7 @@ from harness.styles import (
     default_style_spec,
     style_errors,
 )
-from smear import AnimatedMesh, SmearResult, Style, compute_weights, smear_animation
+from smear import AnimatedMesh, Identity, SmearResult, Style, compute_weights, smear_animation
 from smear.camera import to_camera_space
 from smear.chunks import chunkable, clip_stats, iter_chunks
 from smear.pipeline import result_to_world, stretch_frames
@@ -443,6 +443,11 @@ def _bake_by_chunks(
     t0 = time.perf_counter()
     stats = clip_stats(anim, spec.weights, style)
     parts = {k: _RowFile(out / f".{k}.rows", n) for k in ("delta_hat", "weights", "beta")}
+    # beta = delta_bar (a style of no operations but identity): one row file for both
+    same = all(isinstance(op, Identity) for op in style.operations)
+    if same:
+        parts["beta"].close()
+        parts["beta"] = parts["weights"]
     lo = {"weights": np.inf, "beta": np.inf}
     hi = {"weights": -np.inf, "beta": -np.inf}
     try:
@@ -455,7 +460,8 @@ def _bake_by_chunks(
             check_beta(spec, ch.beta)
             for name, rows in (("delta_hat", ch.delta_hat), ("weights", ch.delta_bar)):
                 parts[name].append(rows)
-            parts["beta"].append(ch.beta)
+            if not same:
+                parts["beta"].append(ch.beta)
             for name, rows in (("weights", ch.delta_bar), ("beta", ch.beta)):
                 lo[name] = min(lo[name], float(rows.min()))
                 hi[name] = max(hi[name], float(rows.max()))
@@ -494,7 +500,7 @@ def _bake_by_chunks(
             npz=npz,
         )
     finally:
-        for part in parts.values():
+        for part in {id(p): p for p in parts.values()}.values():
             part.close()
     timings["stylize_stretch"] = stretch_s
     timings["write"] = time.perf_counter() - t1 - stretch_s
