@@ -278,7 +278,7 @@ def _style_from_options(
     metavar="FORMAT[,FORMAT...]",
     help="Also export into OUT/export/: usd, gltf, pc2.",
 )
-@_chunk_frames_option("Stretch and write N frames at a time (bounded memory; the same files).")
+@_chunk_frames_option("Bake N frames at a time (bounded memory; the same files).")
 def bake(
     input_path: str,
     out_dir: str,

@@ -113,10 +113,11 @@ def bake(
         Interchange formats (``usd``, ``gltf``, ``pc2``) also written, into ``export/``
         (:mod:`harness.workflows.export`); timed as ``export_<format>``.
     chunk_frames : int, optional
-        Stretch and write the frames this many at a time: the smeared positions of the
-        whole clip are never in memory (the weights and the style still are), the files
-        hold the same bytes as without it, and the result's ``positions`` is a read-only
-        memory map of ``smear.npz``. Not with camera-space styles.
+        Bake this many frames at a time: the smeared positions of the whole clip are never
+        in memory, nor, for a frame-local style without effects (:mod:`smear.chunks`), its
+        weights and ``beta``; the files hold the same bytes as without it, and the
+        result's ``positions`` (and the arrays not kept) are read-only memory maps of
+        ``smear.npz``. Not with camera-space styles.
 
     Returns
     -------
