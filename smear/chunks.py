@@ -78,6 +78,15 @@ def chunkable(style: Style) -> tuple[bool, str]:
     return True, ""
 
 
+def _check(style: Style, options: WeightOptions) -> None:
+    """Refuse what cannot be computed a window at a time."""
+    ok, why = chunkable(style)
+    if not ok:
+        raise ValueError(f"style {style.name!r} cannot be computed in chunks: {why}")
+    if options.camera_space:
+        raise ValueError("camera-space weights: pass the clip in camera space")
+
+
 def weights_halo(options: WeightOptions) -> int:
     """Frames a window needs on each side of its rows: ``k`` (Eq. 4) plus one (the
     velocities)."""
@@ -137,11 +146,7 @@ def iter_chunks(
     frame's ``delta_hat`` once: the ``2k`` frames of ``delta_hat`` that two consecutive
     chunks' smoothing windows share are carried over, so a chunk costs its own frames
     plus two (the velocities at the ends of the frames it adds), not ``2k + 2`` more."""
-    ok, why = chunkable(style)
-    if not ok:
-        raise ValueError(f"style {style.name!r} cannot be computed in chunks: {why}")
-    if options.camera_space:
-        raise ValueError("camera-space weights: pass the clip in camera space")
+    _check(style, options)
     if int(chunk) != chunk or chunk < 1:
         raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
     T, k = anim.n_frames, int(options.smoothing)
@@ -217,11 +222,7 @@ def smear_chunk(
         The style is not frame-local (:func:`chunkable`), or the options smear in camera
         space (the caller maps the clip first).
     """
-    ok, why = chunkable(style)
-    if not ok:
-        raise ValueError(f"style {style.name!r} cannot be computed in chunks: {why}")
-    if options.camera_space:
-        raise ValueError("camera-space weights: pass the clip in camera space")
+    _check(style, options)
     T = anim.n_frames
     h = weights_halo(options)
     a, b = max(0, start - h), min(T, stop + h)

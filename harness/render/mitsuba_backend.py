@@ -229,13 +229,14 @@ class MitsubaRenderer:
         hide = bool(r.background == "transparent" or backdrop)
         if self.integrator not in ("auto", "path"):
             raise ValueError(f"integrator must be 'auto' or 'path', got {self.integrator!r}")
-        studio, self.integrator_note = studio_integrator_reason(
-            variant=str(mi.variant()),
-            max_depth=int(r.max_depth),
-            opaque=all(p.opacity >= 1.0 for p in self.parts),
-        )
         if self.integrator == "path":
             studio, self.integrator_note = False, "path (requested)"
+        else:
+            studio, self.integrator_note = studio_integrator_reason(
+                variant=str(mi.variant()),
+                max_depth=int(r.max_depth),
+                opaque=all(p.opacity >= 1.0 for p in self.parts),
+            )
         if studio:
             register_studio(mi)
             scene["integrator"] = {"type": STUDIO, "hide_emitters": hide}

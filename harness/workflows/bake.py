@@ -207,15 +207,30 @@ BAKE_OUTPUTS = ("frames", "smear.npz", "multiples.npz", "lines.npz", "export", "
 
 
 def _smear_arrays(res: SmearResult, anim: AnimatedMesh) -> dict[str, Any]:
-    """The arrays of ``smear.npz`` but ``positions``, in the file's order (``positions``
-    comes last, so that a chunked bake can write these first and stream the frames)."""
+    """The arrays of ``smear.npz`` but ``positions`` (:func:`_npz_entries`) of a result."""
     identity = bool(np.array_equal(res.frames, np.arange(res.delta_bar.shape[0])))
-    return {  # delta_hat first: a chunked bake lets it go as soon as it is written
-        "delta_hat": res.delta_hat if identity else res.delta_hat[res.frames],
+    return _npz_entries(
+        anim,
+        delta_hat=res.delta_hat if identity else res.delta_hat[res.frames],
+        weights=res.delta_bar if identity else res.delta_bar[res.frames],
+        beta=res.beta,
+        frames=res.frames,
+    )
+
+
+def _npz_entries(
+    anim: AnimatedMesh, *, delta_hat: Any, weights: Any, beta: Any, frames: Any
+) -> dict[str, Any]:
+    """``smear.npz`` but ``positions``, in the file's order (``positions`` comes last, so
+    that a chunked bake can write these first and stream the frames; ``delta_hat`` first,
+    so that it can let it go as soon as it is written). The ``(S,n)`` entries may be
+    arrays or a chunked bake's row files."""
+    return {
+        "delta_hat": delta_hat,
         "faces": anim.F,
-        "weights": res.delta_bar if identity else res.delta_bar[res.frames],
-        "beta": res.beta,
-        "frames": res.frames,
+        "weights": weights,
+        "beta": beta,
+        "frames": frames,
         "times": anim.times,
         "fps": np.float64(anim.fps),
     }
@@ -233,7 +248,8 @@ class _RowFile:
 
     def __init__(self, path: Path, n: int) -> None:
         self.path, self.n, self.rows = path, n, 0
-        self._fh = open(path, "w+b")  # closed (and the file removed) by close()
+        # unbuffered (rows are written a chunk at a time): a read sees every row written
+        self._fh = open(path, "wb", buffering=0)  # closed, and the file removed, by close()
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -250,7 +266,6 @@ class _RowFile:
 
     def _read(self, start: int, stop: int, out: NDArray[np.float64]) -> NDArray[np.float64]:
         """Rows ``[start, stop)`` into ``out`` (a file object of its own per call)."""
-        self._fh.flush()
         with open(self.path, "rb") as fh:
             fh.seek(8 * start * self.n)
             fh.readinto(memoryview(out[: stop - start]).cast("B"))
@@ -394,8 +409,10 @@ def _stream_frames(
                 t0 = time.perf_counter()
                 # this buffer's last write (two chunks back) was waited for a chunk ago
                 P = buffers[i % 2][: c.stop - c0]
+                # read once, and only when used: a chunked bake's rows come from a file
+                beta = res.beta[c] if spec.elongate or write_frames else None
                 if spec.elongate:
-                    stretch_frames(anim.X, res.beta[c], res.frames[c], out=P)
+                    stretch_frames(anim.X, beta, res.frames[c], out=P)
                 else:
                     np.take(anim.X, res.frames[c], axis=0, out=P)
                 stretch_s += time.perf_counter() - t0
@@ -404,7 +421,7 @@ def _stream_frames(
                 pending = writer.submit(npz.put, P)
                 max_disp = max(max_disp, _max_displacement(P, anim.X, res.frames[c]))
                 if write_frames:
-                    props = {"delta": delta_out[c], "beta": res.beta[c]}
+                    props = {"delta": delta_out[c], "beta": beta}
                     paths = [frame_dir / name for name in names[c]]
                     _write_frames(paths, P, anim.F, props, binary=binary, bar=bar)
                 else:
@@ -476,15 +493,13 @@ def _bake_by_chunks(
             beta=parts["beta"],  # a _RowFile: rows read back by slices
             frames=frames,
         )
-        rest: dict[str, Any] = {  # _smear_arrays' names and order (tests: the same bytes)
-            "delta_hat": parts["delta_hat"],
-            "faces": anim.F,
-            "weights": parts["weights"],
-            "beta": parts["beta"],
-            "frames": frames,
-            "times": anim.times,
-            "fps": np.float64(anim.fps),
-        }
+        rest = _npz_entries(
+            anim,
+            delta_hat=parts["delta_hat"],
+            weights=parts["weights"],
+            beta=parts["beta"],
+            frames=frames,
+        )
         npz = _StreamedNpz(out / "smear.npz", (T, n, 3), rest)
         t1 = time.perf_counter()
         stretch_s, max_disp, files = _stream_frames(
