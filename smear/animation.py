@@ -27,9 +27,32 @@ class AnimationError(ValueError):
 
 
 def _frozen(a: NDArray[Any]) -> NDArray[Any]:
+    """``a`` C-contiguous and read-only: ``a`` itself, or a view of it, when it is already
+    C-contiguous (a memory-mapped array stays mapped), else a copy."""
     a = np.ascontiguousarray(a)
     a.setflags(write=False)
     return a
+
+
+#: Bytes of positions checked for finiteness at a time (a few frames; the check's
+#: temporary is an eighth of it), so the check never allocates a ``(T,n,3)`` array.
+FINITE_BLOCK_BYTES = 1 << 22
+
+
+def _check_finite_positions(X: FloatArray, where: str) -> None:
+    """Raise :class:`AnimationError` naming the first frame and vertex of ``X`` ``(T,n,3)``
+    that is NaN or infinite; ``X`` is checked a block of frames at a time."""
+    T, n, _ = X.shape
+    step = max(1, FINITE_BLOCK_BYTES // (n * 3 * X.itemsize))
+    for t0 in range(0, T, step):
+        block = X[t0 : t0 + step]
+        if np.isfinite(block).all():
+            continue
+        bad = np.argwhere(~np.isfinite(block).all(axis=2))[0]
+        raise AnimationError(
+            f"{where}: positions contain NaN or infinite values "
+            f"(first at frame {t0 + int(bad[0])}, vertex {int(bad[1])})"
+        )
 
 
 @dataclass(frozen=True)
@@ -258,6 +281,17 @@ class AnimatedMesh:
     cameras : mapping str -> Camera
         The source's cameras (glTF camera nodes of the default scene, in scene order, keyed
         by node name), each with one world matrix per frame; empty when it has none.
+    positions_checked : bool, keyword-only, default False
+        The caller has already checked that ``X`` is finite (e.g. a memory-mapped cache
+        checked a block at a time), so the check is skipped; carried by
+        :func:`dataclasses.replace`, so only set it for positions derived from checked
+        ones. Not part of ``==`` or ``repr``.
+
+    Notes
+    -----
+    ``X`` is kept as given when it is already a C-contiguous float64 array (read-only
+    views are taken, never copies): a memory-mapped ``X`` stays mapped. Its finiteness is
+    checked a block of frames at a time (no ``(T,n,3)`` temporary).
     """
 
     X: FloatArray
@@ -274,6 +308,7 @@ class AnimatedMesh:
     clip: str | None = None
     clips: tuple[str, ...] = ()
     cameras: Mapping[str, Camera] = field(default_factory=dict)
+    positions_checked: bool = field(default=False, kw_only=True, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         X = np.asarray(self.X, dtype=np.float64)
@@ -288,12 +323,8 @@ class AnimatedMesh:
             )
         if n == 0:
             raise AnimationError(f"{where}: the mesh has no vertices")
-        if not np.isfinite(X).all():
-            bad = np.argwhere(~np.isfinite(X).all(axis=2))[0]
-            raise AnimationError(
-                f"{where}: positions contain NaN or infinite values "
-                f"(first at frame {bad[0]}, vertex {bad[1]})"
-            )
+        if not self.positions_checked:
+            _check_finite_positions(X, where)
         if F.ndim != 2 or F.shape[1] != 3:
             raise AnimationError(f"{where}: faces have shape {F.shape}, expected (m,3)")
         if not np.issubdtype(F.dtype, np.integer) and F.size:

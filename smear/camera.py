@@ -53,6 +53,7 @@ def to_camera_space(anim: AnimatedMesh, world: FloatArray) -> AnimatedMesh:
     changes: dict[str, object] = {
         "X": transform_points(inv, anim.X),
         "rest": transform_points(inv[:1], np.asarray(anim.rest)[None])[0],
+        "positions_checked": False,  # new positions: checked again (an overflow is caught)
     }
     if anim.skeleton is not None:
         sk = anim.skeleton

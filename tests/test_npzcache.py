@@ -96,6 +96,8 @@ def assert_same(a: Any, b: Any, where: str) -> None:
     elif dataclasses.is_dataclass(a):
         assert type(a) is type(b), where
         for f in dataclasses.fields(a):
+            if not f.compare:  # e.g. positions_checked: how X was checked, not what it is
+                continue
             assert_same(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
     elif hasattr(a, "keys"):
         assert list(a.keys()) == list(b.keys()), where

@@ -1,4 +1,11 @@
-"""One entry point for every input: glTF, NPZ caches, OBJ/PLY sequences, built-ins."""
+"""One entry point for every input: glTF, NPZ caches, OBJ/PLY sequences, built-ins.
+
+An uncompressed ``.npz`` cache's positions are memory-mapped (see
+:mod:`harness.io.npzcache`): they are not held in memory, so :func:`load_animation` checks
+the memory budget of a chunked bake (:data:`MAPPED_WINDOW_FRAMES` frames at a time) rather
+than of a whole-clip bake, :func:`select_frames` keeps them mapped, and
+:func:`source_checksum` never holds more than a block of them resident.
+"""
 
 from __future__ import annotations
 
@@ -12,11 +19,18 @@ import numpy as np
 
 from harness.budget import check_frames
 from harness.errors import InputError
+from harness.io.mapped import is_mapped, row_blocks
 from smear import AnimatedMesh, AnimationError, Skeleton
 
 BUILTIN_PREFIX = "builtin:"
 GLTF_SUFFIXES = (".gltf", ".glb")
 MESH_SUFFIXES = (".obj", ".ply")
+#: Frames of the smallest window a chunked bake of a memory-mapped animation holds in
+#: memory at once: what :func:`load_animation` checks against the memory budget when the
+#: positions are mapped (instead of the whole clip).
+MAPPED_WINDOW_FRAMES = 16
+#: Bytes of mapped positions hashed at a time by :func:`source_checksum`.
+_HASH_BLOCK_BYTES = 1 << 23
 
 
 def load_animation(
@@ -46,7 +60,10 @@ def load_animation(
     InputError
         Unknown format, missing file, or a loader's error (always naming the source); an
         animation whose bake would exceed the memory budget (:mod:`harness.budget`; the
-        loaders check it before allocating the frames).
+        loaders check it before allocating the frames). When the positions are
+        memory-mapped (an uncompressed ``.npz`` cache), the check is of a chunked bake of
+        :data:`MAPPED_WINDOW_FRAMES` frames (or the clip, when shorter), not of the whole
+        clip.
     """
     src = os.fspath(source)
     if fps is not None and not (np.isfinite(fps) and fps > 0):
@@ -57,7 +74,11 @@ def load_animation(
         raise InputError(src, str(err).removeprefix(f"{src}: ")) from None
     # The loaders check the budget before allocating; this also covers what they could not
     # (a built-in at its default size), so every command refuses the same animations.
-    check_frames(src, "a bake of this animation", anim.n_frames, anim.n_vertices)
+    if is_mapped(anim.X):  # not in memory: a bake can go a chunk of frames at a time
+        window = min(anim.n_frames, MAPPED_WINDOW_FRAMES)
+        check_frames(src, "a chunked bake of this memory-mapped animation", window, anim.n_vertices)
+    else:
+        check_frames(src, "a bake of this animation", anim.n_frames, anim.n_vertices)
     if frames is not None:
         anim = select_frames(anim, *frames)
     return anim
@@ -100,26 +121,35 @@ def _dispatch(src: str, *, clip: str | int | None, fps: float | None) -> Animate
 
 
 def select_frames(anim: AnimatedMesh, start: int | None, stop: int | None) -> AnimatedMesh:
-    """Keep frames ``start:stop`` of an animation (skeleton and cameras included)."""
-    sl = slice(start, stop)
-    idx = np.arange(anim.n_frames)[sl]
-    if idx.size < 2:
+    """Keep frames ``start:stop`` of an animation (skeleton and cameras included).
+
+    The frames are basic slices (views, no copies): memory-mapped positions stay mapped,
+    and, being a subset of checked positions, keep ``positions_checked``."""
+    sl = slice(*slice(start, stop).indices(anim.n_frames)[:2])
+    kept = sl.stop - sl.start
+    if kept < 2:
         raise InputError(
             anim.source,
-            f"frames {start}:{stop} keep {idx.size} of {anim.n_frames} frames; at least 2 needed",
+            f"frames {start}:{stop} keep {max(kept, 0)} of {anim.n_frames} frames; "
+            "at least 2 needed",
         )
     skel = anim.skeleton
     if skel is not None:
         skel = Skeleton(
             joint_names=skel.joint_names,
             parents=skel.parents,
-            heads=skel.heads[idx],
-            tails=skel.tails[idx],
-            world=None if skel.world is None else skel.world[idx],
+            heads=skel.heads[sl],
+            tails=skel.tails[sl],
+            world=None if skel.world is None else skel.world[sl],
         )
-    cameras = {name: cam.at_frames(idx) for name, cam in anim.cameras.items()}
+    cameras = {name: cam.at_frames(sl) for name, cam in anim.cameras.items()}
     return dataclasses.replace(
-        anim, X=anim.X[idx], times=anim.times[idx], skeleton=skel, cameras=cameras
+        anim,
+        X=anim.X[sl],
+        times=anim.times[sl],
+        skeleton=skel,
+        cameras=cameras,
+        positions_checked=anim.positions_checked,
     )
 
 
@@ -160,6 +190,12 @@ def source_checksum(anim: AnimatedMesh) -> str:
         h.update(src.encode())
         # the arrays' own buffers, not a bytes copy (a copy of a long clip's positions
         # was the largest allocation of a bake of a built-in)
-        h.update(memoryview(np.ascontiguousarray(anim.X)).cast("B"))
+        X = np.ascontiguousarray(anim.X)
+        if is_mapped(X):  # a block of frames at a time, its pages released after it
+            rows = max(1, _HASH_BLOCK_BYTES // max(1, X[0].nbytes))
+            for block in row_blocks(X, rows):
+                h.update(memoryview(block).cast("B"))
+        else:
+            h.update(memoryview(X).cast("B"))
         h.update(memoryview(np.ascontiguousarray(anim.F)).cast("B"))
     return h.hexdigest()

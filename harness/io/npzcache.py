@@ -53,6 +53,23 @@ arrays, and arrays whose headers declare more than the memory budget of
 also by what a bake of ``T`` frames of ``n`` vertices needs). Unknown keys are ignored with a
 logged warning. Skin-weight rows with a positive sum that is not 1 (to 1e-6) are
 renormalised with a logged warning.
+
+Memory-mapped positions
+-----------------------
+When the ``positions`` entry is stored (not deflated: :func:`save_npz` without
+``compress``, :func:`numpy.savez`) and holds native (little-endian on x86/ARM) float64 in C
+order, :func:`load_npz` maps it read-only (:func:`harness.io.npzwrite.map_npz_array`)
+instead of reading it (``mmap=None``, the default; ``mmap=True`` requires it and
+``mmap=False`` reads it as before). The animation's ``X`` is then a view of the file: it is
+not an allocation, so it counts neither in the archive's budget total nor in the
+``positions`` bake check above (loaders of a whole-clip bake, such as
+:func:`harness.io.load.load_animation`, check what they still need), and the pages a
+computation reads come from the page cache. Loading reads it once, a block of frames at a
+time (:func:`harness.io.mapped.row_blocks`, each block's pages released after it): the
+entry's size against the file and its ``.npy`` header, its zip CRC-32 and finiteness are
+checked as for a read array, with the same messages, and nothing of ``(T,n,3)`` size is
+allocated, so the peak resident memory of a load does not grow with the clip. The rest of
+the archive (faces, skeleton, cameras, attributes) is read as usual.
 """
 
 from __future__ import annotations
@@ -60,8 +77,10 @@ from __future__ import annotations
 import logging
 import os
 import tempfile
+import tokenize
 import zipfile
 import zlib
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -69,6 +88,8 @@ from numpy.typing import NDArray
 
 from harness.budget import check_allocation, check_frames
 from harness.errors import InputError
+from harness.io.mapped import row_blocks
+from harness.io.npzwrite import map_npz_array
 from harness.io.npzwrite import save_npz as write_arrays
 from smear.animation import AnimatedMesh, AnimationError, Camera, Skeleton, SkinWeights
 
@@ -94,6 +115,21 @@ KNOWN_KEYS = frozenset(
 ATTR_PREFIX = "attr_"
 
 _KIND_NAMES = {"f": "floats", "i": "integers", "U": "strings"}
+#: What opening a damaged member and reading its ``.npy`` header can raise (numpy's header
+#: filter lets the tokenizer's error through; zipfile raises NotImplementedError, a
+#: RuntimeError, for flag bits it does not support and RuntimeError for encryption).
+_HEADER_ERRORS = (
+    ValueError,
+    RuntimeError,
+    OSError,
+    EOFError,
+    SyntaxError,
+    tokenize.TokenError,
+    zipfile.BadZipFile,
+    zlib.error,
+)
+#: Bytes of ``positions`` checked at a time (a block of whole frames; at least one frame).
+CHECK_BLOCK_BYTES = 1 << 23
 
 
 def save_npz(anim: AnimatedMesh, path: str | os.PathLike[str], *, compress: bool = False) -> None:
@@ -181,17 +217,23 @@ def save_npz(anim: AnimatedMesh, path: str | os.PathLike[str], *, compress: bool
     )
 
 
-def load_npz(path: str | os.PathLike[str]) -> AnimatedMesh:
+def load_npz(path: str | os.PathLike[str], *, mmap: bool | None = None) -> AnimatedMesh:
     """Load an animated mesh from an NPZ cache written by :func:`save_npz` or by hand.
 
     Parameters
     ----------
     path : str or path-like
+    mmap : bool or None, default None
+        Memory-map ``positions`` (see the module docstring): None maps it when its entry
+        can be mapped (stored, native float64, C order) and reads it otherwise; True maps
+        it or raises; False always reads it.
 
     Returns
     -------
     AnimatedMesh
-        With ``source`` set to ``path``. Keys and defaults: see the module docstring.
+        With ``source`` set to ``path``; when mapped, ``X`` is a read-only view of the file
+        (:func:`harness.io.mapped.is_mapped`) and ``positions_checked`` is set. Keys and
+        defaults: see the module docstring.
 
     Raises
     ------
@@ -199,10 +241,11 @@ def load_npz(path: str | os.PathLike[str]) -> AnimatedMesh:
         If the file is missing, not an NPZ archive, corrupt or truncated, or holds pickled
         objects; if ``positions`` or ``faces`` is missing; on a wrong shape or dtype, NaN or
         infinite values, out-of-range indices, fewer than 2 frames, negative skin weights,
-        or only some of the skeleton keys.
+        or only some of the skeleton keys; with ``mmap=True``, when ``positions`` cannot be
+        mapped (e.g. a compressed cache).
     """
     fname = os.fspath(path)
-    z = _read_arrays(fname)
+    z, mapped = _read_arrays(fname, map_positions=mmap)
     get = _Getter(fname, z)
 
     unknown = sorted(k for k in z if k not in KNOWN_KEYS and not k.startswith(ATTR_PREFIX))
@@ -218,7 +261,7 @@ def load_npz(path: str | os.PathLike[str]) -> AnimatedMesh:
         raise InputError(fname, f"'positions' has {T} frame(s); smear frames need at least 2")
     if n == 0:
         raise InputError(fname, "'positions' has no vertices")
-    get.finite("positions", X)
+    _check_positions(get, X, mapped)
     F = get.array("faces", "i", (None, 3))
     if F.shape[0] == 0:
         raise InputError(fname, "'faces' holds no triangles")
@@ -246,7 +289,7 @@ def load_npz(path: str | os.PathLike[str]) -> AnimatedMesh:
         rest = get.array("rest", "f", (n, 3))
         get.finite("rest", rest)
     else:
-        rest = X[0]
+        rest = np.array(X[0])  # a copy: one frame, not a view into a mapped file
 
     part_names = tuple(get.strings("part_names", None)) if "part_names" in z else ()
     part_ids = None
@@ -286,6 +329,7 @@ def load_npz(path: str | os.PathLike[str]) -> AnimatedMesh:
             clip=clip,
             clips=clips,
             cameras=cameras,
+            positions_checked=mapped is not None,  # checked (and released) blockwise above
         )
     except AnimationError as e:  # pragma: no cover - everything is checked above
         raise InputError(fname, str(e).removeprefix(f"{fname}: ")) from None
@@ -316,7 +360,147 @@ def read_npz_arrays(path: str | os.PathLike[str]) -> dict[str, NDArray[Any]]:
         Missing file, not a zip / NPZ archive, a member that is not a ``.npy`` array, pickled
         objects, corrupt or truncated data, or arrays past the memory budget.
     """
-    return _read_arrays(os.fspath(path))
+    return _read_arrays(os.fspath(path))[0]
+
+
+@dataclass(frozen=True)
+class _MappedEntry:
+    """A stored ``.npy`` entry mapped instead of read: what its zip CRC-32 must come to
+    (``crc``) and the CRC-32 of its ``.npy`` header (``header_crc``), from which the CRC of
+    the array's bytes continues."""
+
+    key: str
+    crc: int
+    header_crc: int
+
+
+def _check_positions(get: _Getter, X: NDArray[np.float64], mapped: _MappedEntry | None) -> None:
+    """Refuse non-finite ``positions`` (and, when mapped, a CRC-32 that does not match the
+    archive's), a block of frames at a time: no ``(T,n,3)`` temporary, and a mapped array's
+    pages are released after each block (:func:`harness.io.mapped.row_blocks`)."""
+    n = X.shape[1]
+    rows = max(1, CHECK_BLOCK_BYTES // (n * 3 * 8))
+    crc = 0 if mapped is None else mapped.header_crc
+    count, t0 = 0, 0
+    first: tuple[int, int, int] | None = None
+    for block in row_blocks(X, rows):
+        if mapped is not None:
+            crc = zlib.crc32(block, crc)
+        ok = np.isfinite(block)
+        if not ok.all():
+            bad = ~ok
+            count += int(bad.sum())
+            if first is None:
+                i, j, k = (int(v) for v in np.argwhere(bad)[0])
+                first = (t0 + i, j, k)
+        t0 += block.shape[0]
+    if mapped is not None and crc != mapped.crc:
+        raise InputError(
+            get.fname,
+            f"corrupt or truncated archive (key {mapped.key!r}: Bad CRC-32 for file "
+            f"'{mapped.key}.npy')",
+        )
+    if first is not None:
+        raise InputError(get.fname, _nonfinite_message("positions", count, first))
+
+
+def _nonfinite_message(key: str, count: int, first: tuple[int, ...]) -> str:
+    return f"{key!r} holds {count} NaN or infinite values (first at index {first})"
+
+
+def _plan_mapping(
+    fname: str,
+    zf: zipfile.ZipFile,
+    key: str,
+    require: bool,
+) -> _MappedEntry | None:
+    """Whether the entry ``key`` can be memory-mapped: its :class:`_MappedEntry` when it is
+    stored, native float64, C order and non-empty, and lies whole inside the file (its
+    sizes add up); else None, or, when ``require``, an :class:`InputError` saying why (for
+    a stored entry whose sizes do not add up: corrupt or truncated)."""
+
+    def refuse(why: str) -> None:
+        if require:
+            raise InputError(
+                fname,
+                f"cannot memory-map {key!r}: {why} (only a stored, uncompressed entry of "
+                "native float64 in C order can be mapped; save the cache without "
+                "compression, or load it without mmap=True)",
+            )
+
+    def corrupt(why: str) -> InputError:
+        return InputError(fname, f"corrupt or truncated archive (key {key!r}: {why})")
+
+    try:
+        info = zf.getinfo(f"{key}.npy")
+    except KeyError:
+        refuse(f"it is not a .npy member ({key}.npy)")
+        return None
+    if info.compress_type != zipfile.ZIP_STORED:
+        refuse("its entry is compressed")
+        return None
+    try:
+        # the .npy header through zipfile (which checks the local header and bounds every
+        # read by the entry's size), then its bytes, for the CRC, from the file itself
+        with zf.open(info) as fp:
+            version = np.lib.format.read_magic(fp)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(fp)
+            elif version == (2, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(fp)
+            else:
+                refuse(f"its .npy format version is {version[0]}.{version[1]}")
+                return None
+            header_len = fp.tell()
+        with open(fname, "rb") as fh:
+            fh.seek(info.header_offset)
+            local = fh.read(30)
+            if len(local) < 30 or local[:4] != b"PK\x03\x04":
+                raise corrupt("no local file header at its offset")
+            name_len = int.from_bytes(local[26:28], "little")
+            extra_len = int.from_bytes(local[28:30], "little")
+            start = info.header_offset + 30 + name_len + extra_len
+            fh.seek(start)
+            header = fh.read(header_len)
+            offset = start + header_len
+            file_size = os.fstat(fh.fileno()).st_size
+    except InputError:
+        raise
+    except _HEADER_ERRORS as e:
+        raise corrupt(str(e)) from None
+    if not (dtype == np.dtype(np.float64) and dtype.isnative):
+        refuse(f"its dtype is {dtype.str}, not native float64")
+        return None
+    if fortran and len(shape) > 1:
+        refuse("it is stored in Fortran order")
+        return None
+    nbytes = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+    if nbytes == 0:  # nothing to map (the shape checks of load_npz say what is wrong)
+        return None
+    # A corrupt or truncated entry is not mapped: read (mmap=None), it is refused as
+    # before (by the budget its header declares, or as corrupt); mmap=True refuses it here.
+    if info.file_size != header_len + nbytes or len(header) != header_len:
+        if require:
+            raise corrupt(
+                f"its entry holds {info.file_size} bytes, but its .npy header declares "
+                f"{header_len} + {nbytes}"
+            )
+        return None
+    if offset + nbytes > file_size:
+        if require:
+            raise corrupt(
+                f"the file ends at byte {file_size}, before the end of the array at byte "
+                f"{offset + nbytes}"
+            )
+        return None
+    return _MappedEntry(key=key, crc=info.CRC, header_crc=zlib.crc32(header))
+
+
+def _map(fname: str, key: str) -> NDArray[Any]:
+    try:
+        return map_npz_array(fname, key)
+    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile) as e:
+        raise InputError(fname, f"corrupt or truncated archive (key {key!r}: {e})") from None
 
 
 def _member_headers(
@@ -347,29 +531,42 @@ def _member_headers(
                     continue
         except InputError:
             raise
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+        except _HEADER_ERRORS as e:
             raise InputError(fname, f"corrupt or truncated archive (key {key!r}: {e})") from None
         out[key] = (tuple(int(d) for d in shape), dtype)
     return out
 
 
-def _check_budget(fname: str, headers: dict[str, tuple[tuple[int, ...], np.dtype[Any]]]) -> None:
+def _check_budget(
+    fname: str,
+    headers: dict[str, tuple[tuple[int, ...], np.dtype[Any]]],
+    mapped: tuple[str, ...] = (),
+) -> None:
+    """The memory budget against the sizes the headers declare, except the ``mapped``
+    keys (memory-mapped, not allocated)."""
     total = 0.0
-    for shape, dtype in headers.values():
+    read = {k: v for k, v in headers.items() if k not in mapped}
+    for shape, dtype in read.values():
         total += float(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+    besides = "".join(f" besides the memory-mapped {k!r}" for k in mapped)
     check_allocation(
         fname,
-        f"its {len(headers)} arrays",
+        f"its {len(read)} arrays{besides}",
         total,
         detail="the sizes their .npy headers declare",
     )
 
 
-def _read_arrays(fname: str) -> dict[str, NDArray[Any]]:
-    """Every array of the archive, read eagerly so that corruption surfaces here."""
+def _read_arrays(
+    fname: str, *, map_positions: bool | None = False
+) -> tuple[dict[str, NDArray[Any]], _MappedEntry | None]:
+    """Every array of the archive, read eagerly so that corruption surfaces here, except
+    ``positions`` when ``map_positions`` (None: when possible, True: or raise) maps it;
+    with the mapped entry's CRC to check (None when nothing is mapped)."""
     if not os.path.isfile(fname):
         raise InputError(fname, "no such file")
     arrays: dict[str, NDArray[Any]] = {}
+    mapped: _MappedEntry | None = None
     # Open the file ourselves: np.load leaks its handle when the zip is unreadable.
     with open(fname, "rb") as fh:
         try:
@@ -382,11 +579,15 @@ def _read_arrays(fname: str) -> dict[str, NDArray[Any]]:
             if npz.zip is None:  # pragma: no cover - np.load just opened it
                 raise InputError(fname, "not a readable .npz archive")
             headers = _member_headers(fname, npz.zip)
-            _check_budget(fname, headers)
-            if "positions" in headers and len(headers["positions"][0]) == 3:
+            if map_positions is not False and "positions" in headers:
+                mapped = _plan_mapping(fname, npz.zip, "positions", map_positions is True)
+            _check_budget(fname, headers, () if mapped is None else ("positions",))
+            if mapped is None and "positions" in headers and len(headers["positions"][0]) == 3:
                 T, n, _ = headers["positions"][0]
                 check_frames(fname, "'positions'", T, n)
             for key in npz.files:
+                if mapped is not None and key == mapped.key:
+                    continue
                 try:
                     arrays[key] = npz[key]
                 except ValueError as e:
@@ -401,7 +602,9 @@ def _read_arrays(fname: str) -> dict[str, NDArray[Any]]:
                     ) from None
                 if not isinstance(arrays[key], np.ndarray):  # pragma: no cover - headers
                     raise InputError(fname, f"member {key!r} is not a .npy array")
-    return arrays
+    if mapped is not None:
+        arrays[mapped.key] = _map(fname, mapped.key)
+    return arrays, mapped
 
 
 class _Getter:
@@ -444,10 +647,7 @@ class _Getter:
         bad = ~np.isfinite(a)
         if bad.any():
             first = tuple(int(i) for i in np.argwhere(bad)[0])
-            raise InputError(
-                self.fname,
-                f"{key!r} holds {int(bad.sum())} NaN or infinite values (first at index {first})",
-            )
+            raise InputError(self.fname, _nonfinite_message(key, int(bad.sum()), first))
 
     def increasing(self, key: str, t: NDArray[np.float64]) -> None:
         """Refuse frame times that are not strictly increasing (decreasing or repeated)."""

@@ -23,6 +23,8 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from harness.io.mapped import is_mapped, release_pages
+
 #: Timestamp of every entry (the ZIP epoch): files do not depend on when they were written.
 FIXED_DATE = (1980, 1, 1, 0, 0, 0)
 
@@ -43,6 +45,9 @@ def _header(dtype: np.dtype[Any], shape: tuple[int, ...], fh: IO[bytes]) -> None
 
 #: Bytes per write: small enough that the CRC and the write find them in the cache.
 CHUNK = 1 << 20
+#: Writes between two releases of a memory-mapped array's pages (64 MiB): writing a
+#: mapped clip larger than memory keeps no more of it resident than that.
+RELEASE_EVERY = 64
 
 
 def _put(fh: IO[bytes], a: NDArray[Any]) -> None:
@@ -53,8 +58,13 @@ def _put(fh: IO[bytes], a: NDArray[Any]) -> None:
     if not a.flags.c_contiguous:
         a = a.copy(order="C")
     raw = memoryview(a.reshape(-1)).cast("B")
+    mapped = is_mapped(a)  # a memory-mapped array: its pages let go as they are written
     for i in range(0, raw.nbytes, CHUNK):
         fh.write(raw[i : i + CHUNK])
+        if mapped and (i // CHUNK) % RELEASE_EVERY == RELEASE_EVERY - 1:
+            release_pages(a)
+    if mapped:
+        release_pages(a)
 
 
 class NpzEntry:
