@@ -23,7 +23,7 @@ whole clip) are not; the caller then works on the whole clip.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import NamedTuple
 
 import numpy as np
@@ -117,10 +117,16 @@ def window_animation(anim: AnimatedMesh, start: int, stop: int) -> AnimatedMesh:
 
 
 def clip_stats(
-    anim: AnimatedMesh, options: WeightOptions, style: Style, *, block: int = 16
+    anim: AnimatedMesh,
+    options: WeightOptions,
+    style: Style,
+    *,
+    block: int = 16,
+    on_block: Callable[[], None] | None = None,
 ) -> ClipStats:
     """The first pass: mesh size and first frame, and the peak speed when a
-    :class:`Speed` op normalizes (``block`` frames at a time, each with its neighbours)."""
+    :class:`Speed` op normalizes (``block`` frames at a time, each with its neighbours;
+    ``on_block`` is called after each, e.g. to let a memory-mapped clip's pages go)."""
     peak = None
     if any(isinstance(op, Speed) and op.normalize for op in style.operations):
         T = anim.n_frames
@@ -130,6 +136,8 @@ def clip_stats(
             a, b = max(0, f0 - 1), min(T, f1 + 1)
             s = speeds(anim.X[a:b], fps=anim.fps, method=options.velocity)[f0 - a : f1 - a]
             peak = max(peak, float(s.max()))
+            if on_block is not None:
+                on_block()
     first = np.asarray(anim.X[0], dtype=np.float64)
     return ClipStats(scale=mesh_scale(anim.X), first_frame=first, peak_speed=peak)
 
@@ -141,19 +149,28 @@ def iter_chunks(
     options: WeightOptions,
     style: Style,
     stats: ClipStats,
+    start: int = 0,
+    stop: int | None = None,
 ) -> Iterator[Chunk]:
-    """:func:`smear_chunk` for ``[0, chunk), [chunk, 2 chunk), ...``, computing each
-    frame's ``delta_hat`` once: the ``2k`` frames of ``delta_hat`` that two consecutive
-    chunks' smoothing windows share are carried over, so a chunk costs its own frames
-    plus two (the velocities at the ends of the frames it adds), not ``2k + 2`` more."""
+    """:func:`smear_chunk` for ``[start, start + chunk), [start + chunk, start + 2 chunk),
+    ...`` up to ``stop`` (default: the clip's frames ``[0, T)``; a range is how a bake
+    shares one clip among workers), computing each frame's ``delta_hat`` once: the ``2k``
+    frames of ``delta_hat`` that two consecutive chunks' smoothing windows share are
+    carried over, so a chunk costs its own frames plus two (the velocities at the ends of
+    the frames it adds), not ``2k + 2`` more. The first chunk of a range reads ``k + 1``
+    frames before ``start`` (and the last ``k + 1`` after ``stop``), so any split of the
+    clip gives the same numbers."""
     _check(style, options)
     if int(chunk) != chunk or chunk < 1:
         raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
     T, k = anim.n_frames, int(options.smoothing)
+    stop = T if stop is None else stop
+    if not 0 <= start < stop <= T:
+        raise ValueError(f"frames [{start}, {stop}) of a {T}-frame clip")
     raw = dataclasses.replace(options, smoothing=0)
     have0, have = 0, np.empty((0, anim.n_vertices))  # delta_hat of frames [have0, ...)
-    for c0 in range(0, T, chunk):
-        c1 = min(T, c0 + chunk)
+    for c0 in range(start, stop, chunk):
+        c1 = min(stop, c0 + chunk)
         lo, hi = max(0, c0 - k), min(T, c1 + k)  # the delta_hat the smoothing reads
         have = have[lo - have0 :]
         have0 = lo

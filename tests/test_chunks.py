@@ -3,6 +3,8 @@ windows of frames are the whole clip's numbers, bit for bit."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -83,6 +85,34 @@ def test_chunks_are_the_whole_clips_numbers(anim, opt: str) -> None:
             np.testing.assert_array_equal(c.delta_hat, ref.delta_hat[a:b])
             np.testing.assert_array_equal(c.delta_bar, ref.delta_bar[a:b])
             np.testing.assert_array_equal(c.beta, ref.beta[a:b])
+
+
+@pytest.mark.parametrize("opt", ["plane", "forward_k3", "no_smoothing"])
+def test_ranges_of_the_clip_are_the_whole_clips_numbers(anim, opt: str) -> None:
+    """A clip split into frame ranges (as workers share it), each range in chunks of its
+    own, gives the whole clip's rows: the halo reaches across the ranges' ends."""
+    o = OPTIONS[opt]
+    style = _styles(anim.n_vertices)["speed_noise_past"]
+    ref = smear_animation(anim, weights=o, style=style, positions=False)
+    stats = clip_stats(anim, o, style)
+    T = anim.n_frames
+    for cuts in ((0, 1, T), (0, T // 3, T // 2 + 1, T), (0, T - 1, T)):
+        rows: dict[str, list[np.ndarray]] = {"delta_hat": [], "delta_bar": [], "beta": []}
+        for a, b in itertools.pairwise(cuts):
+            for size in (1, 3):
+                got = list(
+                    iter_chunks(anim, size, options=o, style=style, stats=stats, start=a, stop=b)
+                )
+                assert [c.start for c in got] == list(range(a, b, size))
+                assert got[-1].stop == b
+            for field, out in rows.items():
+                out.append(np.concatenate([getattr(c, field) for c in got]))
+        np.testing.assert_array_equal(np.concatenate(rows["delta_hat"]), ref.delta_hat)
+        np.testing.assert_array_equal(np.concatenate(rows["delta_bar"]), ref.delta_bar)
+        np.testing.assert_array_equal(np.concatenate(rows["beta"]), ref.beta)
+    for a, b in ((-1, 3), (3, 3), (0, T + 1)):
+        with pytest.raises(ValueError, match="frames"):
+            next(iter_chunks(anim, 2, options=o, style=style, stats=stats, start=a, stop=b))
 
 
 def test_knight_ribbon_and_pruned_plane_chunks() -> None:
