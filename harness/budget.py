@@ -36,11 +36,13 @@ from harness.errors import InputError
 
 __all__ = [
     "BAKE_BYTES_PER_VERTEX_FRAME",
+    "CHUNK_BYTES_PER_VERTEX_FRAME",
     "DEFAULT_FRACTION",
     "ENV_VAR",
     "available_memory",
     "check_allocation",
     "check_frames",
+    "chunk_frames_for",
     "format_bytes",
     "memory_limit",
     "parse_size",
@@ -49,6 +51,12 @@ __all__ = [
 
 #: Bytes a bake needs per vertex and frame (5 arrays the size of the positions, 24 B each).
 BAKE_BYTES_PER_VERTEX_FRAME = 120
+#: Bytes a chunked bake needs per vertex and frame of a chunk's window (the chunk and its
+#: halo): the window's weights and their temporaries, ``beta``, the stretched positions
+#: and the writer's copy (:func:`chunk_frames_for`).
+CHUNK_BYTES_PER_VERTEX_FRAME = 200
+#: Bytes a bake process needs besides (the interpreter, numpy, the harness, buffers).
+PROCESS_BYTES = 256 * 1024**2
 #: Fraction of the available memory used as the default limit.
 DEFAULT_FRACTION = 0.5
 #: Environment variable overriding the default limit (inherited by worker processes).
@@ -230,3 +238,22 @@ def check_frames(
     if extra_per_frame:
         detail += f" + {extra_per_frame} bytes per frame for {extra_what or 'the rest'}"
     check_allocation(path, what, need, detail=detail)
+
+
+def chunk_frames_for(
+    n_vertices: int,
+    *,
+    halo: int,
+    processes: int = 1,
+    resident: int = 0,
+    limit: int | None = None,
+) -> int:
+    """The most frames per chunk with which ``processes`` chunked bakes of a mesh of
+    ``n_vertices`` fit :func:`memory_limit` (or ``limit``) beside ``resident`` bytes held
+    already (an input in memory; 0 for a memory-mapped one): each process needs
+    :data:`PROCESS_BYTES` plus :data:`CHUNK_BYTES_PER_VERTEX_FRAME` per vertex and frame
+    of its window, the chunk and ``halo + 2`` frames on each side. At least 1."""
+    lim = memory_limit() if limit is None else int(limit)
+    per_process = (lim - resident) / max(1, processes) - PROCESS_BYTES
+    frames = per_process / (max(1, n_vertices) * CHUNK_BYTES_PER_VERTEX_FRAME)
+    return max(1, int(frames) - 2 * (halo + 2))

@@ -122,6 +122,40 @@ def _chunk_frames_option(help_text: str) -> Any:
     return click.option("--chunk-frames", type=click.IntRange(min=1), metavar="N", help=help_text)
 
 
+def _chunk_or_auto(ctx: click.Context, param: click.Parameter, value: str | None) -> Any:
+    """``--chunk-frames N|auto`` of ``smear bake``: an integer >= 1, or ``auto``."""
+    if value is None or value.strip().lower() == "auto":
+        return "auto"
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1 or str(n) != value.strip():
+        raise click.BadParameter(f"must be an integer >= 1 or 'auto', got {value!r}")
+    return n
+
+
+_CASE = re.compile(r"([0-9]+(?:\.[0-9]+)?)([kKmM]?)[xX]([0-9]+)")
+
+
+def _scale_case_option(
+    ctx: click.Context, param: click.Parameter, value: tuple[str, ...]
+) -> tuple[tuple[int, int], ...]:
+    """``--case NxT`` of ``smear bench``: vertices (``250k``, ``1M`` or a count, at least
+    200) x frames (at least 2)."""
+    cases = []
+    for text in value:
+        m = _CASE.fullmatch(text.strip())
+        if m is None:
+            raise click.BadParameter(f"must be VERTICESxFRAMES (e.g. 1Mx300), got {text!r}")
+        scale = {"": 1, "k": 1_000, "m": 1_000_000}[m.group(2).lower()]
+        n, t = round(float(m.group(1)) * scale), int(m.group(3))
+        if n < 200 or t < 2 or n > 10**8 or t > 10**5:
+            raise click.BadParameter(f"vertices in [200, 1e8] and frames in [2, 1e5], got {text!r}")
+        cases.append((n, t))
+    return tuple(cases)
+
+
 def _frames_option(value: str | None) -> tuple[int | None, int | None] | None:
     if value is None:
         return None
@@ -278,7 +312,35 @@ def _style_from_options(
     metavar="FORMAT[,FORMAT...]",
     help="Also export into OUT/export/: usd, gltf, pc2.",
 )
-@_chunk_frames_option("Bake N frames at a time (bounded memory; the same files).")
+@click.option(
+    "--chunk-frames",
+    callback=_chunk_or_auto,
+    metavar="N|auto",
+    default="auto",
+    show_default=True,
+    help="Bake N frames at a time (bounded memory; the same files); auto: the whole clip "
+    "if it fits the memory budget, else the largest chunk that does.",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Share the clip's frames among N local processes (frame-local styles; same files).",
+)
+@click.option(
+    "--scheduler",
+    callback=_scheduler_option,
+    help="Share the clip's frames among the workers of this Dask scheduler (tcp://host:8786).",
+)
+@click.option(
+    "--scheduler-timeout",
+    type=float,
+    callback=_number_option(gt=0.0, le=86400.0),
+    default=60.0,
+    show_default=True,
+    help="Seconds to wait for the Dask scheduler and a first worker.",
+)
 def bake(
     input_path: str,
     out_dir: str,
@@ -300,7 +362,10 @@ def bake(
     no_ply: bool,
     ascii_ply: bool,
     export_formats: str | None,
-    chunk_frames: int | None,
+    chunk_frames: int | str,
+    workers: int,
+    scheduler: str | None,
+    scheduler_timeout: float,
 ) -> None:
     """Smear INPUT and write per-frame PLY meshes, smear.npz and manifest.json."""
     from harness.render.scene import load_scene
@@ -341,6 +406,8 @@ def bake(
         "write_ply": not no_ply,
         "ascii": ascii_ply,
         "export": list(exports),
+        "workers": workers,
+        "scheduler": scheduler,
     }
     result = run_bake(
         anim,
@@ -354,6 +421,9 @@ def bake(
         scene=load_scene(scene_file) if scene_file else None,
         export=exports,
         chunk_frames=chunk_frames,
+        workers=workers,
+        scheduler=scheduler,
+        scheduler_timeout=scheduler_timeout,
     )
     t = result.timings
     click.echo(
@@ -922,6 +992,28 @@ def demo(out_dir: str, quick: bool, quality: str | None, no_denoise: bool) -> No
     help="Also bake the cylinder at 31k-1M vertices x 100-500 frames: seconds, peak memory.",
 )
 @_chunk_frames_option("With --scale: bake N frames at a time (smear bake --chunk-frames).")
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    metavar="N",
+    help="With --scale: bake with --workers N.",
+)
+@click.option(
+    "--mapped",
+    is_flag=True,
+    help="With --scale: build each case's positions into a file and bake them memory-mapped.",
+)
+@click.option(
+    "--case",
+    "scale_cases",
+    multiple=True,
+    callback=_scale_case_option,
+    metavar="NxT",
+    help="With --scale: this case (vertices x frames, e.g. 1Mx300) instead of the table; "
+    "repeatable.",
+)
 @click.option("--variant", help="Mitsuba variant for --render, --quality and --effects.")
 def bench(
     quick: bool,
@@ -937,6 +1029,9 @@ def bench(
     with_commands: bool,
     with_scale: bool,
     chunk_frames: int | None,
+    workers: int,
+    mapped: bool,
+    scale_cases: tuple[tuple[int, int], ...],
     variant: str | None,
 ) -> None:
     """Time the weights pre-process and stylize+stretch; measure peak memory."""
@@ -986,7 +1081,13 @@ def bench(
     if with_scale:
         from harness.workflows.bench_scale import format_scale_report, run_scale_bench
 
-        scale_result = run_scale_bench(quick=quick, chunk_frames=chunk_frames)
+        scale_result = run_scale_bench(
+            quick=quick,
+            cases=scale_cases or None,
+            chunk_frames=chunk_frames,
+            workers=workers,
+            mapped=mapped,
+        )
         click.echo(format_scale_report(scale_result))
     batch_result = None
     if with_batch:

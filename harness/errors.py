@@ -16,6 +16,10 @@ class InputError(ValueError):
         self.problem = problem
         super().__init__(f"{self.path}: {problem}")
 
+    def __reduce__(self) -> tuple[Any, tuple[str, str]]:
+        # rebuilt from its two parts when it crosses a process (a bake's worker)
+        return (type(self), (self.path, self.problem))
+
 
 def read_toml(path: str | os.PathLike[str], *, what: str) -> dict[str, Any]:
     """The table of a TOML file; a missing file or invalid TOML is an :class:`InputError`

@@ -33,7 +33,10 @@ numpy: closed, edge-manifold, genus 0, outward oriented, without duplicate verti
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -201,9 +204,17 @@ def _two_bone_weights(rest: FloatArray) -> SkinWeights:
     return SkinWeights(indices=indices, weights=weights)
 
 
-def _linear_blend_skinning(rest: FloatArray, skinning: FloatArray, skin: SkinWeights) -> FloatArray:
+def _linear_blend_skinning(
+    rest: FloatArray,
+    skinning: FloatArray,
+    skin: SkinWeights,
+    *,
+    out: FloatArray | None = None,
+    on_block: Any = None,
+) -> FloatArray:
     """Posed positions ``(T,n,3)`` from rest ``(n,3)`` and ``(T,B,4,4)`` skinning matrices
-    (``world @ inv(rest_world)``), looping over bones only."""
+    (``world @ inv(rest_world)``), looping over bones only, into ``out`` when given (e.g.
+    a writable memory map), ``on_block(t0, t1)`` called after each block of frames."""
     n = rest.shape[0]
     B = skinning.shape[1]
     W = np.zeros((n, B), dtype=np.float64)
@@ -211,24 +222,36 @@ def _linear_blend_skinning(rest: FloatArray, skinning: FloatArray, skin: SkinWei
         W, (np.repeat(np.arange(n), skin.n_influences), skin.indices.ravel()), skin.weights.ravel()
     )
     T = skinning.shape[0]
-    X = np.zeros((T, n, 3), dtype=np.float64)
+    X = np.zeros((T, n, 3), dtype=np.float64) if out is None else out
+    if out is not None:
+        X[...] = 0.0
     # frames a block at a time (about 32 MB of temporaries), so that a long clip of a large
-    # mesh is built with little more memory than its positions
+    # mesh is built with little more memory than its positions; within a block the bones
+    # in order, so each position is the same sum whatever the block size
     step = max(1, (1 << 22) // max(1, 3 * n))
+    sels = []
     for b in range(B):
         rows = np.flatnonzero(W[:, b])  # only the vertices bone b influences
         if rows.size == 0:
             continue
         # one run of vertices (the usual case) is a slice: no gather, no scattered add
-        sel = (
-            slice(int(rows[0]), int(rows[-1]) + 1) if rows[-1] - rows[0] + 1 == rows.size else rows
+        sels.append(
+            (
+                b,
+                slice(int(rows[0]), int(rows[-1]) + 1)
+                if rows[-1] - rows[0] + 1 == rows.size
+                else rows,
+            )
         )
-        for t0 in range(0, T, step):
-            t = slice(t0, min(T, t0 + step))
+    for t0 in range(0, T, step):
+        t = slice(t0, min(T, t0 + step))
+        for b, sel in sels:
             posed = np.matmul(rest[sel], skinning[t, b, :3, :3].transpose(0, 2, 1))
             posed += skinning[t, b, None, :3, 3]
             posed *= W[sel, b][None, :, None]
             X[t, sel] += posed
+        if on_block is not None:
+            on_block(t.start, t.stop)
     return X
 
 
@@ -240,9 +263,11 @@ def _two_bone_animation(
     root_x: FloatArray,
     bend: FloatArray,
     fps: float,
+    positions_file: str | os.PathLike[str] | None = None,
 ) -> AnimatedMesh:
     """Skin ``rest`` to a two-bone skeleton whose root slides to ``root_x`` (T,) along +X
-    and whose joint 1 turns by ``bend`` (T,) radians about +Z."""
+    and whose joint 1 turns by ``bend`` (T,) radians about +Z (the positions into
+    ``positions_file``: see :func:`two_bone_cylinder`)."""
     T = root_x.shape[0]
     L = TWO_BONE_LENGTH
     rest_world = two_bone_rest_world()
@@ -254,7 +279,10 @@ def _two_bone_animation(
     skinning = world @ np.linalg.inv(rest_world)[None]
 
     skin = _two_bone_weights(rest)
-    X = _linear_blend_skinning(rest, skinning, skin)
+    if positions_file is None:
+        X = _linear_blend_skinning(rest, skinning, skin)
+    else:
+        X = _skin_into_file(rest, skinning, skin, Path(positions_file))
 
     heads = world[:, :, :3, 3]
     tails = np.empty_like(heads)
@@ -279,7 +307,34 @@ def _two_bone_animation(
         source=f"builtin:{name}",
         clip=name,
         clips=(name,),
+        # built from finite matrices; a mapped clip is not read again just to check it
+        positions_checked=positions_file is not None,
     )
+
+
+def _skin_into_file(
+    rest: FloatArray, skinning: FloatArray, skin: SkinWeights, path: Path
+) -> FloatArray:
+    """:func:`_linear_blend_skinning` into the ``.npy`` file ``path`` (created), a block of
+    frames at a time, each block written back and let go of (``msync`` then
+    ``madvise(MADV_DONTNEED)``), so that the clip need not fit in memory; returns the file
+    mapped read-only."""
+    import mmap
+
+    from harness.io.mapped import mapping_of
+
+    shape = (skinning.shape[0], rest.shape[0], 3)
+    out = np.lib.format.open_memmap(path, mode="w+", dtype=np.float64, shape=shape)
+    mm = mapping_of(out)
+
+    def written(t0: int, t1: int) -> None:
+        out.flush()  # msync: the block is in the file ...
+        if mm is not None and hasattr(mmap, "MADV_DONTNEED"):
+            mm.madvise(mmap.MADV_DONTNEED)  # ... so its pages may leave this process
+
+    _linear_blend_skinning(rest, skinning, skin, out=out, on_block=written)
+    out.flush()
+    return np.asarray(np.load(path, mmap_mode="r"))
 
 
 def _capsule_mesh(resolution: int) -> tuple[FloatArray, IntArray]:
@@ -359,7 +414,11 @@ def capsule_translate(
 
 
 def two_bone_cylinder(
-    *, n_vertices: int = 31_000, n_frames: int = 100, fps: float = 24.0
+    *,
+    n_vertices: int = 31_000,
+    n_frames: int = 100,
+    fps: float = 24.0,
+    positions_file: str | os.PathLike[str] | None = None,
 ) -> AnimatedMesh:
     """Dense closed two-bone cylinder bending and translating: the benchmark scene.
 
@@ -373,6 +432,10 @@ def two_bone_cylinder(
         Number of frames ``T`` (>= 2).
     fps : float
         Frames per second.
+    positions_file : path, optional
+        Build the positions into this ``.npy`` file instead of memory, a block of frames
+        at a time (for clips larger than memory, e.g. ``smear bench --scale``'s 1M x 300):
+        ``X`` is then the file memory-mapped read-only, and nothing holds the whole clip.
 
     Returns
     -------
@@ -396,7 +459,9 @@ def two_bone_cylinder(
     s = np.linspace(0.0, 1.0, n_frames)
     root_x = -0.5 * _TRAVEL + _TRAVEL * _smoothstep(s)
     bend = np.radians(_BEND_AMPLITUDE_DEG) * np.sin(2.0 * np.pi * s)
-    return _two_bone_animation("cylinder", rest, F, root_x=root_x, bend=bend, fps=fps)
+    return _two_bone_animation(
+        "cylinder", rest, F, root_x=root_x, bend=bend, fps=fps, positions_file=positions_file
+    )
 
 
 def _icosahedron_directions() -> tuple[FloatArray, FloatArray]:

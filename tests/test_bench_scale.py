@@ -70,6 +70,7 @@ def test_quick_scale_table():
         "case",
         "vertices",
         "frames",
+        "chunk",
         "positions",
         "build",
         "weights",
@@ -87,6 +88,7 @@ def test_quick_scale_table():
             *row["case"].split(),
             f"{n:,}",
             str(row["frames"]),
+            "whole",  # --chunk-frames auto: a small clip fits the budget whole
             *format_bytes(row["positions_bytes"]).split(),
             f"{row['build_s']:.2f}",
             f"{row['weights_s']:.2f}",
@@ -94,7 +96,7 @@ def test_quick_scale_table():
             f"{row['write_s']:.2f}",
             f"{row['total_s']:.2f}",
             *format_bytes(row["bytes_written"]).split(),
-            *format_bytes(row["peak_rss_bytes"]).split(),
+            *format_bytes(row["peak_rss_total_bytes"]).split(),
             f"{row['peak_over_positions']:.2f}",
         ]
     assert lines[5].startswith(f"budget {format_bytes(rows[-1]['budget_bytes'])} of memory")
@@ -168,3 +170,23 @@ def test_scale_bench_with_chunks_bakes_in_chunks() -> None:
     assert r["chunk_frames"] == 4 and row["chunk_frames"] == 4
     assert row["ply_files"] == 20 and row["frames"] == 20
     assert "--chunk-frames 4" in format_scale_report(r).splitlines()[0]
+
+
+@pytest.mark.slow
+def test_scale_cases_with_workers_and_mapped_positions() -> None:
+    """``--workers`` and ``--mapped``: the bake runs that way in the case's process, and
+    the peak adds up the workers' peaks."""
+    r = run_scale_bench(cases=((3_000, 20),), chunk_frames=4, workers=2)
+    (row,) = r["cases"]
+    assert "note" not in row and row["workers"] == 2 and row["chunk_frames"] == 4
+    assert len(row["workers_peak_rss_bytes"]) == 2
+    assert row["peak_rss_total_bytes"] == row["peak_rss_bytes"] + sum(
+        row["workers_peak_rss_bytes"]
+    )
+    assert row["ply_files"] == 20
+    assert ", --workers 2" in format_scale_report(r).splitlines()[0]
+    r = run_scale_bench(cases=((3_000, 20),), mapped=True)
+    (row,) = r["cases"]
+    assert "note" not in row and row["mapped"] and row["workers_peak_rss_bytes"] == []
+    assert row["chunk_frames"] is None  # auto: the small clip fits whole
+    assert "memory-mapped" in format_scale_report(r).splitlines()[0]

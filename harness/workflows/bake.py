@@ -44,6 +44,7 @@ from harness.io.atomic import staged_output
 from harness.io.effects_npz import LINES_FILE, MULTIPLES_FILE, lines_arrays, multiples_arrays
 from harness.io.load import source_checksum
 from harness.io.manifest import base_manifest, write_json
+from harness.io.mapped import release_pages
 from harness.io.npzwrite import NpzWriter, map_npz_array, npz_writer, save_npz
 from harness.io.ply import write_ply, write_ply_sequence
 from harness.styles import (
@@ -83,7 +84,10 @@ def bake(
     extra: dict[str, Any] | None = None,
     scene: Any = None,
     export: tuple[str, ...] = (),
-    chunk_frames: int | None = None,
+    chunk_frames: int | str | None = "auto",
+    workers: int = 1,
+    scheduler: Any = None,
+    scheduler_timeout: float | None = None,
 ) -> BakeResult:
     """Smear ``anim`` with ``style`` and write the results into ``out_dir``.
 
@@ -112,12 +116,24 @@ def bake(
     export : tuple of str
         Interchange formats (``usd``, ``gltf``, ``pc2``) also written, into ``export/``
         (:mod:`harness.workflows.export`); timed as ``export_<format>``.
-    chunk_frames : int, optional
+    chunk_frames : int, "auto" or None
         Bake this many frames at a time: the smeared positions of the whole clip are never
         in memory, nor, for a frame-local style without effects (:mod:`smear.chunks`), its
         weights and ``beta``; the files hold the same bytes as without it, and the
         result's ``positions`` (and the arrays not kept) are read-only memory maps of
-        ``smear.npz``. Not with camera-space styles.
+        ``smear.npz``. Not with camera-space styles. ``"auto"`` (the default): the whole
+        clip at once when its bake fits the memory budget (:mod:`harness.budget`), else
+        the most frames a chunk that fits can hold (:func:`harness.budget.chunk_frames_for`);
+        None: the whole clip.
+    workers : int
+        Share the clip's frames among this many local processes
+        (:mod:`harness.workflows.bake_workers`; a frame-local style without effects, not in
+        camera space): the same files as a serial bake.
+    scheduler : str or distributed.Client, optional
+        A Dask scheduler's address (``tcp://host:8786``) whose workers share the frames
+        instead (the input and the output folder on a file system they all see).
+    scheduler_timeout : float, optional
+        Seconds to wait for the scheduler and a first worker (default: the batch runner's).
 
     Returns
     -------
@@ -130,11 +146,23 @@ def bake(
         another run, or holds the output of another command.
     """
     out = Path(out_dir)
-    if chunk_frames is not None and (
-        isinstance(chunk_frames, bool) or not isinstance(chunk_frames, int) or chunk_frames < 1
+    if (
+        chunk_frames is not None
+        and chunk_frames != "auto"
+        and (
+            isinstance(chunk_frames, bool) or not isinstance(chunk_frames, int) or chunk_frames < 1
+        )
     ):
-        raise ValueError(f"chunk_frames must be an integer >= 1, got {chunk_frames!r}")
+        raise ValueError(f"chunk_frames must be an integer >= 1 or 'auto', got {chunk_frames!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     spec = style or default_style_spec()
+    parallel = workers > 1 or scheduler is not None
+    if parallel:
+        _check_parallel(anim, spec)
+    chunk_source = "given"
+    if chunk_frames == "auto" or (chunk_frames is None and parallel):
+        chunk_frames, chunk_source = _auto_chunk(anim, spec, workers=workers, parallel=parallel)
     if chunk_frames is not None and spec.weights.camera_space:
         raise InputError(
             spec.source,
@@ -169,8 +197,15 @@ def bake(
                 load_seconds=load_seconds,
                 extra=extra
                 if chunk_frames is None
-                else {**(extra or {}), "chunk_frames": chunk_frames},
+                else {
+                    **(extra or {}),
+                    "chunk_frames": chunk_frames,
+                    "chunk_frames_from": chunk_source,
+                },
                 chunk=chunk_frames,
+                workers=workers,
+                scheduler=scheduler,
+                scheduler_timeout=scheduler_timeout,
             )
         if chunk_frames is not None:  # the positions as written, read when used
             res = res._replace(positions=map_npz_array(stage / "smear.npz", "positions"))
@@ -200,6 +235,56 @@ def bake(
                 timings[f"export_{fmt}"] = summary["write_seconds"]
                 files.append(f"export/{path.name}")
     return BakeResult(out_dir=out, result=res, timings=timings, files=(*files, "manifest.json"))
+
+
+def _check_parallel(anim: AnimatedMesh, spec: StyleSpec) -> None:
+    """Refuse a bake shared among workers that needs the whole clip in one place."""
+    why = ""
+    if spec.effects:
+        why = f"it draws {' and '.join(spec.effects)}, computed over the whole clip"
+    elif spec.weights.camera_space:
+        why = "it smears in camera space, which bakes the whole clip at once"
+    else:
+        with style_errors(spec):
+            ok, reason = chunkable(build_style(spec, anim))
+        if not ok:
+            why = f"{reason} (it needs the whole clip)"
+    if why:
+        raise InputError(
+            spec.source,
+            f"style {spec.name!r} cannot be shared among workers: {why}; "
+            "drop --workers/--scheduler",
+        )
+
+
+def _auto_chunk(
+    anim: AnimatedMesh, spec: StyleSpec, *, workers: int, parallel: bool
+) -> tuple[int | None, str]:
+    """``--chunk-frames auto``: the whole clip when its bake fits the memory budget (and
+    no workers share it), else the most frames per chunk that fit
+    (:func:`harness.budget.chunk_frames_for`); with how it was chosen."""
+    from harness.budget import (
+        BAKE_BYTES_PER_VERTEX_FRAME,
+        chunk_frames_for,
+        format_bytes,
+        memory_limit,
+    )
+    from harness.io.mapped import is_mapped
+    from smear.chunks import weights_halo
+
+    T, n = anim.n_frames, anim.n_vertices
+    limit = memory_limit()
+    whole = float(T) * n * BAKE_BYTES_PER_VERTEX_FRAME
+    if not parallel and whole <= limit:
+        return None, f"auto: the whole clip (needs about {format_bytes(whole)})"
+    mapped = is_mapped(anim.X)
+    resident = 0 if mapped else anim.X.nbytes
+    processes = workers if parallel else 1
+    c = chunk_frames_for(n, halo=weights_halo(spec.weights), processes=processes, resident=resident)
+    per_range = -(-T // max(1, processes))
+    c = max(1, min(c, per_range, T))
+    why = "" if parallel else f", the whole clip would need about {format_bytes(whole)}"
+    return c, f"auto: {c} frames per chunk fit {format_bytes(limit)}{why}"
 
 
 #: The entries of a bake folder (replaced by a re-bake; anything else there is kept).
@@ -307,7 +392,7 @@ class _StreamedNpz:
 
     def _put(self, name: str, a: Any) -> None:
         assert self._w is not None
-        if not isinstance(a, _RowFile):
+        if not hasattr(a, "blocks"):  # an array (else row files: _RowFile, workers' Parts)
             self._w.write(name, a)
             return
         entry = self._w.begin(name, np.float64, a.shape)  # rows copied from the raw file
@@ -420,6 +505,7 @@ def _stream_frames(
                 pending.result()  # the previous chunk is written: at most two in memory
                 pending = writer.submit(npz.put, P)
                 max_disp = max(max_disp, _max_displacement(P, anim.X, res.frames[c]))
+                release_pages(anim.X)  # a memory-mapped clip: the frames read leave memory
                 if write_frames:
                     props = {"delta": delta_out[c], "beta": beta}
                     paths = [frame_dir / name for name in names[c]]
@@ -459,7 +545,9 @@ def _bake_by_chunks(
     the largest displacement and the weights' ranges."""
     T, n = anim.n_frames, anim.n_vertices
     t0 = time.perf_counter()
-    stats = clip_stats(anim, spec.weights, style)
+    # a memory-mapped clip's pages are let go after each block (release_pages): what a
+    # chunk read does not stay resident, so the peak does not grow with the clip
+    stats = clip_stats(anim, spec.weights, style, on_block=lambda: release_pages(anim.X))
     parts = {k: _RowFile(out / f".{k}.rows", n) for k in ("delta_hat", "weights", "beta")}
     # beta = delta_bar (a style of no operations but identity): one row file for both
     same = all(isinstance(op, Identity) for op in style.operations)
@@ -483,6 +571,7 @@ def _bake_by_chunks(
             for name, rows in (("weights", ch.delta_bar), ("beta", ch.beta)):
                 lo[name] = min(lo[name], float(rows.min()))
                 hi[name] = max(hi[name], float(rows.max()))
+            release_pages(anim.X)
         timings["weights"] = time.perf_counter() - t0
         frames = np.arange(T, dtype=np.int64)
         empty = np.empty((0, n))
@@ -528,6 +617,128 @@ def _bake_by_chunks(
     return res, files, max_disp, ranges
 
 
+def _bake_by_workers(
+    out: Path,
+    anim: AnimatedMesh,
+    *,
+    spec: StyleSpec,
+    style: Style,
+    chunk: int,
+    workers: int,
+    scheduler: Any,
+    scheduler_timeout: float,
+    write_frames: bool,
+    binary: bool,
+    timings: dict[str, float],
+) -> tuple[SmearResult, list[str], float, dict[str, list[float]], dict[str, Any]]:
+    """:func:`_bake_by_chunks` with the clip's frames shared among workers
+    (:mod:`harness.workflows.bake_workers`): each range writes its PLY frames and its rows,
+    then ``smear.npz`` is written here from the rows, in the whole bake's order. Returns
+    what :func:`_bake_by_chunks` does and the workers' report for the manifest."""
+    import shutil
+
+    from harness.workflows.bake_workers import (
+        INPUT_FILE,
+        PARTS_DIR,
+        Parts,
+        RangeJob,
+        _worker_input,
+        run_ranges,
+        split_frames,
+    )
+
+    T, n = anim.n_frames, anim.n_vertices
+    t0 = time.perf_counter()
+    stats = clip_stats(anim, spec.weights, style, on_block=lambda: release_pages(anim.X))
+    release_pages(anim.X)
+    same = all(isinstance(op, Identity) for op in style.operations)
+    (out / PARTS_DIR).mkdir()
+    if write_frames:
+        (out / "frames").mkdir(exist_ok=True)
+    try:
+        input_path = _worker_input(anim, out)
+        timings["first_pass"] = time.perf_counter() - t0
+
+        def jobs_for(count: int) -> list[RangeJob]:
+            return [
+                RangeJob(
+                    input_path=input_path,
+                    source=anim.source,
+                    fps=float(anim.fps),
+                    times=np.asarray(anim.times, dtype=np.float64),
+                    out_dir=str(out.resolve()),
+                    start=a,
+                    stop=b,
+                    chunk=chunk,
+                    spec=spec,
+                    scale=stats.scale,
+                    peak_speed=stats.peak_speed,
+                    write_frames=write_frames,
+                    binary=binary,
+                    beta_is_weights=same,
+                )
+                for a, b in split_frames(T, count)
+            ]
+
+        t1 = time.perf_counter()
+        jobs, results, count = run_ranges(
+            jobs_for, workers=workers, scheduler=scheduler, scheduler_timeout=scheduler_timeout
+        )
+        timings["workers"] = time.perf_counter() - t1
+        for stage in ("weights", "stylize_stretch"):  # summed over the ranges
+            timings[stage] = sum(r["seconds"][stage] for r in results)
+        timings["write_ranges"] = sum(r["seconds"]["write"] for r in results)
+        t2 = time.perf_counter()
+        ranges = [(j.start, j.stop) for j in jobs]
+        rows = {
+            name: Parts(out, ranges, name, n)
+            for name in ("delta_hat", "weights", "beta")
+            if not (same and name == "beta")
+        }
+        if same:
+            rows["beta"] = rows["weights"]
+        positions = Parts(out, ranges, "positions", 3 * n)
+        frames = np.arange(T, dtype=np.int64)
+        entries = _npz_entries(
+            anim,
+            delta_hat=rows["delta_hat"],
+            weights=rows["weights"],
+            beta=rows["beta"],
+            frames=frames,
+        )
+        npz = _StreamedNpz(out / "smear.npz", (T, n, 3), entries)
+        npz.start()
+        npz.open()
+        for block in positions.blocks(max(1, (1 << 21) // (3 * n))):
+            npz.put(block.reshape(-1, n, 3))
+        npz.finish()
+        timings["write"] = time.perf_counter() - t2
+    finally:
+        shutil.rmtree(out / PARTS_DIR, ignore_errors=True)
+        (out / INPUT_FILE).unlink(missing_ok=True)
+    empty = np.empty((0, n))
+    res = SmearResult(
+        positions=np.empty((0, n, 3)), delta_hat=empty, delta_bar=empty, beta=empty, frames=frames
+    )
+    files = [f"frames/frame_{f:04d}.ply" for f in range(T)] if write_frames else []
+    files.append("smear.npz")
+    stat_ranges = {
+        key: [min(r["lo"][name] for r in results), max(r["hi"][name] for r in results)]
+        for key, name in (("delta_bar_range", "weights"), ("beta_range", "beta"))
+    }
+    info = {
+        "workers": count,
+        "scheduler": None if scheduler is None else str(scheduler),
+        "ranges": [[j.start, j.stop] for j in jobs],
+        "chunk_frames": chunk,
+        "seconds": [round(r["wall_s"], 3) for r in results],
+        "peak_rss_bytes": [r["peak_rss_bytes"] for r in results],
+        "processes": len({(r["pid"]) for r in results}),
+    }
+    max_disp = max(r["max_displacement"] for r in results)
+    return res, files, max_disp, stat_ranges, info
+
+
 def _write_npz(path: Path, arrays: dict[str, Any]) -> float:
     """Write ``arrays`` as the NPZ file ``path``; the seconds it took."""
     t0 = time.perf_counter()
@@ -548,6 +759,9 @@ def _bake_into(
     extra: dict[str, Any] | None,
     camera: NDArray[np.float64] | None = None,
     chunk: int | None = None,
+    workers: int = 1,
+    scheduler: Any = None,
+    scheduler_timeout: float | None = None,
 ) -> tuple[SmearResult, dict[str, float], list[str]]:
     """The work of :func:`bake`, written into the (staging) folder ``out``; ``writer``
     takes the checksum and ``smear.npz``. With ``chunk``, the frames are stretched and
@@ -569,7 +783,26 @@ def _bake_into(
         if chunkable(style)[0]:
             by_chunks = style
     ranges: dict[str, list[float]] | None = None
-    if by_chunks is not None:
+    workers_info: dict[str, Any] | None = None
+    if by_chunks is not None and (workers > 1 or scheduler is not None):
+        assert chunk is not None
+        from harness.workflows.batch import DASK_TIMEOUT_S
+
+        res, files, max_disp, ranges, workers_info = _bake_by_workers(
+            out,
+            anim,
+            spec=spec,
+            style=by_chunks,
+            chunk=chunk,
+            workers=workers,
+            scheduler=scheduler,
+            scheduler_timeout=DASK_TIMEOUT_S if scheduler_timeout is None else scheduler_timeout,
+            write_frames=write_frames,
+            binary=binary,
+            timings=timings,
+        )
+        streamed, npz_done = True, None
+    elif by_chunks is not None:
         assert chunk is not None
         res, files, max_disp, ranges = _bake_by_chunks(
             out,
@@ -727,6 +960,8 @@ def _bake_into(
             },
         }
     )
+    if workers_info is not None:
+        manifest["workers"] = workers_info
     if extra:
         manifest["options"] = extra
     write_json(out / "manifest.json", manifest)

@@ -129,10 +129,37 @@ def _rss(pid: int) -> int | None:
     return None
 
 
+def _tree_rss(pid: int) -> int | None:
+    """Resident bytes of process ``pid`` and of its descendants (a bake's workers)."""
+    total, seen, todo = None, set(), [pid]
+    while todo:
+        p = todo.pop()
+        if p in seen:
+            continue
+        seen.add(p)
+        rss = _rss(p)
+        if rss is not None:
+            total = (total or 0) + rss
+        try:
+            kids = Path(f"/proc/{p}/task/{p}/children").read_text().split()
+        except OSError:
+            kids = []
+        todo.extend(int(k) for k in kids)
+    return total
+
+
 def _run_case(
-    n: int, frames: int, folder: Path, budget: int, chunk: int | None = None
+    n: int,
+    frames: int,
+    folder: Path,
+    budget: int,
+    chunk: int | None = None,
+    *,
+    workers: int = 1,
+    mapped: bool = False,
 ) -> dict[str, Any]:
-    """Run one case in a new process, killed if its resident memory passes ``budget``."""
+    """Run one case in a new process, killed if its resident memory (its worker
+    processes' included) passes ``budget``."""
     out_file, err_file = folder / "child.json", folder / "child.err"
     cmd = [
         sys.executable,
@@ -141,14 +168,16 @@ def _run_case(
         str(n),
         str(frames),
         str(folder / "bake"),
-        *([str(chunk)] if chunk else []),
+        *(["--chunk", str(chunk)] if chunk else []),
+        *(["--workers", str(workers)] if workers > 1 else []),
+        *(["--mapped"] if mapped else []),
     ]
     seen = 0
     with out_file.open("w") as out, err_file.open("w") as err:
         proc = subprocess.Popen(cmd, stdout=out, stderr=err, cwd=REPO)
         try:
             while proc.poll() is None:
-                rss = _rss(proc.pid)
+                rss = _tree_rss(proc.pid)
                 if rss is not None:
                     seen = max(seen, rss)
                     if rss > budget:
@@ -176,7 +205,7 @@ def _estimate(positions: int, done: list[dict[str, Any]]) -> dict[str, Any]:
     """Memory and disk a case with ``positions`` bytes of positions is expected to need."""
     measured = [r for r in done if "note" not in r]
     ratios = [
-        (r["peak_rss_bytes"] - r["baseline_rss_bytes"]) / r["positions_bytes"]
+        (r["peak_rss_total_bytes"] - r["baseline_rss_bytes"]) / r["positions_bytes"]
         for r in measured
         if r["positions_bytes"] >= RATIO_MIN_BYTES
     ]
@@ -199,11 +228,15 @@ def run_scale_bench(
     quick: bool = False,
     cases: tuple[tuple[int, int], ...] | None = None,
     chunk_frames: int | None = None,
+    workers: int = 1,
+    mapped: bool = False,
 ) -> dict[str, Any]:
     """Run every case that fits (see the module notes); one row per case, in the order of
     ``cases`` (default :data:`CASES`, :data:`QUICK_CASES` with ``quick``), those skipped
     with a ``note``. The cases run from the smallest positions array up, so that each
-    estimate comes from smaller cases. ``chunk_frames`` bakes with ``--chunk-frames``."""
+    estimate comes from smaller cases. ``chunk_frames`` bakes with ``--chunk-frames``
+    (else ``auto``), ``workers`` with ``--workers``; with ``mapped`` each case's positions
+    are built into a file of its temporary folder and baked memory-mapped."""
     asked = cases if cases is not None else (QUICK_CASES if quick else CASES)
     sizes = {n: _mesh_size(n) for n in sorted({n for n, _ in asked})}
     order = sorted(range(len(asked)), key=lambda i: (asked[i][1] * sizes[asked[i][0]][0], i))
@@ -227,6 +260,9 @@ def run_scale_bench(
         budget = memory_limit()
         free = shutil.disk_usage(tmp_root).free
         disk_budget = int(DISK_FRACTION * free)
+        if mapped:  # the input is a file: a chunked bake's memory does not grow with it
+            est["memory_bytes"] = min(est["memory_bytes"], 0.9 * memory_limit())
+            est["disk_bytes"] += positions
         need = est["memory_bytes"] + (est["disk_bytes"] if in_memory else 0.0)
         row.update(estimate=est, budget_bytes=budget, disk_free_bytes=free)
         if need > budget:
@@ -240,14 +276,16 @@ def run_scale_bench(
             )
         else:
             with tempfile.TemporaryDirectory(prefix="smear-scale-") as tmp:
-                measured = _run_case(n_asked, frames, Path(tmp), budget, chunk_frames)
+                measured = _run_case(
+                    n_asked, frames, Path(tmp), budget, chunk_frames, workers=workers, mapped=mapped
+                )
             if "note" not in measured and (
                 measured["vertices"] != n or measured["frames"] != frames
             ):
                 raise RuntimeError(f"scale case {row['case']}: the child built another mesh")
             row.update(measured)
             if "note" not in row:
-                row["peak_over_positions"] = row["peak_rss_bytes"] / positions
+                row["peak_over_positions"] = row["peak_rss_total_bytes"] / positions
         rows[i] = row
         done.append(row)
     return {
@@ -255,17 +293,24 @@ def run_scale_bench(
         "tmp_dir": str(tmp_root),
         "tmp_in_memory": in_memory,
         "chunk_frames": chunk_frames,
+        "workers": workers,
+        "mapped": mapped,
     }
 
 
 def format_scale_report(r: dict[str, Any]) -> str:
     """The table ``smear bench --scale`` prints."""
     head = (
-        f"{'case':<10}{'vertices':>10}{'frames':>7}{'positions':>11}{'build':>7}{'weights':>8}"
+        f"{'case':<10}{'vertices':>10}{'frames':>7}{'chunk':>6}{'positions':>11}{'build':>7}"
+        f"{'weights':>8}"
         f"{'styl+str':>9}{'write':>7}{'total':>7}{'written':>10}{'peak RSS':>10}{'peak/pos':>9}"
     )
     chunk = r.get("chunk_frames")
-    how = f", --chunk-frames {chunk}" if chunk else ""
+    how = f", --chunk-frames {chunk}" if chunk else ", --chunk-frames auto"
+    if r.get("workers", 1) > 1:
+        how += f", --workers {r['workers']}"
+    if r.get("mapped"):
+        how += ", positions memory-mapped from a file"
     lines = [
         f"scale: `smear bake` of the two-bone cylinder (identity style, PLY frames written{how}"
         "), each case in a new process; seconds per stage, peak resident memory",
@@ -273,8 +318,9 @@ def format_scale_report(r: dict[str, Any]) -> str:
         "-" * len(head),
     ]
     for row in r["cases"]:
+        chunk_col = str(row.get("chunk_frames") or ("whole" if "note" not in row else ""))
         start = (
-            f"{row['case']:<10}{row['vertices']:>10,}{row['frames']:>7}"
+            f"{row['case']:<10}{row['vertices']:>10,}{row['frames']:>7}{chunk_col:>6}"
             f"{format_bytes(row['positions_bytes']):>11}"
         )
         if "note" in row:
@@ -283,7 +329,8 @@ def format_scale_report(r: dict[str, Any]) -> str:
         lines.append(
             f"{start}{row['build_s']:>7.2f}{row['weights_s']:>8.2f}"
             f"{row['stylize_stretch_s']:>9.2f}{row['write_s']:>7.2f}{row['total_s']:>7.2f}"
-            f"{format_bytes(row['bytes_written']):>10}{format_bytes(row['peak_rss_bytes']):>10}"
+            f"{format_bytes(row['bytes_written']):>10}"
+            f"{format_bytes(row['peak_rss_total_bytes']):>10}"
             f"{row['peak_over_positions']:>9.2f}"
         )
     cases = r["cases"]
@@ -316,7 +363,15 @@ def _peak_rss() -> int:
     return _ru_maxrss()
 
 
-def _measure(n: int, frames: int, out_dir: str, chunk: int | None = None) -> dict[str, Any]:
+def _measure(
+    n: int,
+    frames: int,
+    out_dir: str,
+    chunk: int | None = None,
+    *,
+    workers: int = 1,
+    mapped: bool = False,
+) -> dict[str, Any]:
     """One case, in this (new) process: see the module notes."""
     from harness.procedural import two_bone_cylinder
     from harness.styles import default_style_spec
@@ -324,7 +379,8 @@ def _measure(n: int, frames: int, out_dir: str, chunk: int | None = None) -> dic
 
     baseline = _peak_rss()
     t0 = time.perf_counter()
-    anim = two_bone_cylinder(n_vertices=n, n_frames=frames)
+    positions_file = Path(out_dir).parent / "positions.npy" if mapped else None
+    anim = two_bone_cylinder(n_vertices=n, n_frames=frames, positions_file=positions_file)
     build_s = time.perf_counter() - t0
     res = bake(
         anim,
@@ -332,30 +388,54 @@ def _measure(n: int, frames: int, out_dir: str, chunk: int | None = None) -> dic
         style=default_style_spec(),
         write_frames=True,
         load_seconds=build_s,
-        chunk_frames=chunk,
+        chunk_frames=chunk or "auto",
+        workers=workers,
     )
     total_s = time.perf_counter() - t0
     written = sum(p.stat().st_size for p in Path(out_dir).rglob("*") if p.is_file())
     t = res.timings
+    manifest = json.loads((Path(out_dir) / "manifest.json").read_text())
+    options = manifest.get("options", {})
+    worker_peaks = [int(b) for b in manifest.get("workers", {}).get("peak_rss_bytes", []) if b]
+    peak = _peak_rss()
     return {
         "vertices": anim.n_vertices,
         "frames": anim.n_frames,
         "build_s": build_s,
         "weights_s": t["weights"],
         "stylize_stretch_s": t["stylize_stretch"],
-        "write_s": t["write"],
+        "write_s": t["write"] + t.get("write_ranges", 0.0),
+        "workers_s": t.get("workers"),
         "total_s": total_s,
         "bytes_written": written,
         "ply_files": len(list((Path(out_dir) / "frames").glob("*.ply"))),
-        "chunk_frames": json.loads((Path(out_dir) / "manifest.json").read_text())
-        .get("options", {})
-        .get("chunk_frames"),
+        "chunk_frames": options.get("chunk_frames"),
+        "chunk_frames_from": options.get("chunk_frames_from"),
+        "workers": workers,
+        "mapped": mapped,
         "baseline_rss_bytes": baseline,
-        "peak_rss_bytes": _peak_rss(),
+        "peak_rss_bytes": peak,
+        "workers_peak_rss_bytes": worker_peaks,
+        # the processes' peaks added up (they need not peak at once: an upper bound)
+        "peak_rss_total_bytes": peak + sum(worker_peaks),
         "ru_maxrss_bytes": _ru_maxrss(),
     }
 
 
+def _main(argv: list[str]) -> None:  # pragma: no cover (run by run_scale_bench)
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m harness.workflows.bench_scale")
+    ap.add_argument("vertices", type=int)
+    ap.add_argument("frames", type=int)
+    ap.add_argument("out_dir")
+    ap.add_argument("--chunk", type=int)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--mapped", action="store_true")
+    a = ap.parse_args(argv)
+    result = _measure(a.vertices, a.frames, a.out_dir, a.chunk, workers=a.workers, mapped=a.mapped)
+    print(json.dumps(result))
+
+
 if __name__ == "__main__":  # pragma: no cover (run by run_scale_bench)
-    chunk = int(sys.argv[4]) if len(sys.argv) > 4 else None
-    print(json.dumps(_measure(int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], chunk)))
+    _main(sys.argv[1:])

@@ -1,0 +1,276 @@
+"""One clip baked by several processes: ``smear bake --workers N`` or ``--scheduler ADDR``.
+
+Every stage of a frame-local style is local in time (:mod:`smear.chunks`), so the clip's
+frames are cut into as many contiguous ranges as there are workers and each range is baked
+on its own, a chunk of frames at a time, by :func:`bake_range`: its weights read ``k + 1``
+frames past each end of the range (the halo), its Catmull-Rom stretch (Eq. 6) two more, so
+the numbers are the serial bake's, bit for bit. The clip's global values (mesh size, peak
+speed) come from one first pass in this process and are handed to every range.
+
+What goes where:
+
+* the input: the workers memory-map an uncompressed NPZ cache of it
+  (:func:`harness.io.npzcache.load_npz`), the input file itself when it is one (the
+  positions are not copied), else a cache written into the staging folder first
+  (``.input.npz``, removed with the rest of the staging files);
+* the output: each range writes its own PLY frames into ``frames/`` and its rows of
+  ``delta_hat``, ``weights``, ``beta`` and ``positions`` into raw row files
+  (``.parts/START.NAME.rows``); this process then writes ``smear.npz`` from them, in the
+  serial bake's entry order, so the file holds the same bytes.
+
+Local workers are processes started with ``spawn`` (never a fork of a process with
+threads); with ``--scheduler``, a Dask distributed cluster runs the ranges, which needs the
+input and output folders on a file system that its workers share (as on a cluster with a
+network file system). Styles that need the whole clip (stepped timing, custom functions),
+effects and camera-space smears are refused.
+"""
+
+from __future__ import annotations
+
+import itertools
+import multiprocessing
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from harness.io.mapped import is_mapped, release_pages
+from harness.styles import StyleSpec
+
+#: Hidden folder of the row files in the staging folder.
+PARTS_DIR = ".parts"
+#: The worker input written when the input is not an uncompressed NPZ cache.
+INPUT_FILE = ".input.npz"
+#: Names of the ``(T,n)`` row files and the positions' one, per range.
+ROW_NAMES = ("delta_hat", "weights", "beta", "positions")
+
+
+@dataclass(frozen=True)
+class RangeJob:
+    """What one worker needs to bake the frames ``[start, stop)`` (picklable)."""
+
+    input_path: str
+    source: str
+    fps: float
+    times: NDArray[np.float64]
+    out_dir: str
+    start: int
+    stop: int
+    chunk: int
+    spec: StyleSpec
+    scale: float
+    peak_speed: float | None
+    write_frames: bool
+    binary: bool
+    beta_is_weights: bool
+
+
+def split_frames(n_frames: int, n_ranges: int) -> list[tuple[int, int]]:
+    """``n_ranges`` (at most ``n_frames``) contiguous ranges covering ``[0, n_frames)``,
+    their lengths within one frame of each other."""
+    r = max(1, min(int(n_ranges), int(n_frames)))
+    cuts = [round(i * n_frames / r) for i in range(r + 1)]
+    return list(itertools.pairwise(cuts))
+
+
+def part_path(out_dir: str | os.PathLike[str], start: int, name: str) -> Path:
+    """The row file of array ``name`` of the range starting at ``start``."""
+    return Path(out_dir) / PARTS_DIR / f"{start:08d}.{name}.rows"
+
+
+def _peak_rss() -> int | None:
+    """This process's high-water mark of resident memory (``VmHWM``), when known."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def bake_range(job: RangeJob) -> dict[str, Any]:
+    """Bake frames ``[job.start, job.stop)`` (runs in a worker): their PLY frames and their
+    rows of ``smear.npz``'s arrays, a chunk at a time; returns the ranges of the weights
+    and ``beta``, the largest displacement, seconds per stage and the peak resident memory
+    of the worker process."""
+    from harness.io.npzcache import load_npz
+    from harness.styles import build_style, check_beta, style_errors
+    from harness.workflows.bake import _check_positions, _max_displacement, _write_frames
+    from smear.chunks import ClipStats, iter_chunks
+    from smear.pipeline import stretch_frames
+
+    t_start = time.perf_counter()
+    anim = load_npz(job.input_path)
+    anim = replace(anim, source=job.source, fps=job.fps, times=job.times)
+    spec = job.spec
+    with style_errors(spec):
+        style = build_style(spec, anim)
+    stats = ClipStats(scale=job.scale, first_frame=np.array(anim.X[0]), peak_speed=job.peak_speed)
+    n = anim.n_vertices
+    names = [name for name in ROW_NAMES if not (name == "beta" and job.beta_is_weights)]
+    files = {name: open(part_path(job.out_dir, job.start, name), "wb") for name in names}
+    frame_dir = Path(job.out_dir) / "frames"
+    lo = {"weights": np.inf, "beta": np.inf}
+    hi = {"weights": -np.inf, "beta": -np.inf}
+    seconds = {"weights": 0.0, "stylize_stretch": 0.0, "write": 0.0}
+    max_disp = 0.0
+    frames = np.arange(anim.n_frames, dtype=np.int64)
+    buf = np.empty((min(job.chunk, job.stop - job.start), n, 3))
+
+    class _NoBar:
+        def update(self, k: int = 1) -> None:
+            pass
+
+    try:
+        chunks = iter_chunks(
+            anim,
+            job.chunk,
+            options=spec.weights,
+            style=style,
+            stats=stats,
+            start=job.start,
+            stop=job.stop,
+        )
+        while True:
+            t0 = time.perf_counter()
+            with style_errors(spec):
+                ch = next(chunks, None)
+            seconds["weights"] += time.perf_counter() - t0
+            if ch is None:
+                break
+            check_beta(spec, ch.beta)
+            t0 = time.perf_counter()
+            P = buf[: ch.stop - ch.start]
+            if spec.elongate:
+                stretch_frames(anim.X, ch.beta, frames[ch.start : ch.stop], out=P)
+            else:
+                P[...] = anim.X[ch.start : ch.stop]
+            seconds["stylize_stretch"] += time.perf_counter() - t0
+            _check_positions(P, anim, spec)
+            t0 = time.perf_counter()
+            rows = {"delta_hat": ch.delta_hat, "weights": ch.delta_bar, "beta": ch.beta}
+            for name, fh in files.items():
+                a = P if name == "positions" else rows[name]
+                fh.write(memoryview(np.ascontiguousarray(a, dtype=np.float64)).cast("B"))
+            for name, a in (("weights", ch.delta_bar), ("beta", ch.beta)):
+                lo[name] = min(lo[name], float(a.min()))
+                hi[name] = max(hi[name], float(a.max()))
+            max_disp = max(max_disp, _max_displacement(P, anim.X, frames[ch.start : ch.stop]))
+            if job.write_frames:
+                paths = [frame_dir / f"frame_{f:04d}.ply" for f in range(ch.start, ch.stop)]
+                props = {"delta": ch.delta_bar, "beta": ch.beta}
+                _write_frames(paths, P, anim.F, props, binary=job.binary, bar=_NoBar())
+            seconds["write"] += time.perf_counter() - t0
+            release_pages(anim.X)  # a mapped clip: the frames read leave this process
+    finally:
+        for fh in files.values():
+            fh.close()
+    return {
+        "start": job.start,
+        "stop": job.stop,
+        "lo": lo,
+        "hi": hi,
+        "max_displacement": max_disp,
+        "seconds": seconds,
+        "wall_s": time.perf_counter() - t_start,
+        "peak_rss_bytes": _peak_rss(),
+        "pid": os.getpid(),
+    }
+
+
+class Parts:
+    """The row files of one array, range after range, read back a block at a time (the
+    interface :class:`harness.workflows.bake._StreamedNpz` copies into ``smear.npz``)."""
+
+    def __init__(self, out_dir: Path, ranges: list[tuple[int, int]], name: str, n: int):
+        self.paths = [part_path(out_dir, a, name) for a, _ in ranges]
+        self.rows_of = [b - a for a, b in ranges]
+        self.n = n
+        self.rows = sum(self.rows_of)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.rows, self.n)
+
+    def blocks(self, rows: int) -> Any:
+        """The rows, at most ``rows`` at a time, file after file, in one reused buffer."""
+        buf = np.empty((max(1, min(rows, self.rows)), self.n))
+        for path, count in zip(self.paths, self.rows_of, strict=True):
+            with open(path, "rb") as fh:
+                for r0 in range(0, count, rows):
+                    out = buf[: min(rows, count - r0)]
+                    got = fh.readinto(memoryview(out).cast("B"))
+                    if got != out.nbytes:
+                        raise OSError(f"{path}: {got} of {out.nbytes} bytes")
+                    yield out
+
+
+def _worker_input(anim: Any, out: Path) -> str:
+    """An uncompressed NPZ cache of ``anim`` that workers can map: the input file when it
+    is one (mapped, with the same frames), else one written into the staging folder."""
+    src = Path(anim.source)
+    if src.suffix.lower() == ".npz" and src.is_file() and is_mapped(anim.X):
+        from harness.io.npzwrite import map_npz_array
+
+        try:
+            whole = map_npz_array(src, "positions")
+        except (KeyError, ValueError, OSError):
+            whole = None
+        if whole is not None and whole.shape == anim.X.shape:
+            return str(src.resolve())
+    from harness.io.npzcache import save_npz
+
+    path = out / INPUT_FILE
+    save_npz(anim, path)
+    return str(path.resolve())
+
+
+def run_ranges(
+    make_jobs: Callable[[int], list[RangeJob]],
+    *,
+    workers: int,
+    scheduler: Any,
+    scheduler_timeout: float,
+) -> tuple[list[RangeJob], list[dict[str, Any]], int]:
+    """Run :func:`bake_range` on the jobs ``make_jobs(number of workers)`` gives: on
+    ``workers`` local processes, or on the Dask cluster of ``scheduler`` (as many ranges
+    as it has workers). Returns the jobs, their results in the jobs' order and the number
+    of workers. The first error is raised (the jobs not started are cancelled)."""
+    if scheduler is not None:
+        from harness.workflows.batch import _connect_dask
+
+        client, own = _connect_dask(scheduler, scheduler_timeout)
+        try:
+            count = max(1, len(client.scheduler_info().get("workers", {})))
+            jobs = make_jobs(count)
+            futures = client.map(bake_range, jobs, pure=False)
+            return jobs, list(client.gather(futures)), count
+        finally:
+            if own:
+                client.close()
+    from harness.workflows.batch import _single_threaded_children
+
+    jobs = make_jobs(workers)
+    ctx = multiprocessing.get_context("spawn")
+    # one BLAS thread per worker process (started now, inheriting the environment): the
+    # workers are the parallelism (else each process starts a BLAS pool of every core)
+    with (
+        _single_threaded_children(),
+        ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool,
+    ):
+        futures = [pool.submit(bake_range, job) for job in jobs]
+        wait(futures, return_when=FIRST_EXCEPTION)
+        for f in futures:
+            err = f.exception() if f.done() else None
+            if err is not None:
+                for g in futures:
+                    g.cancel()
+                raise err
+        return jobs, [f.result() for f in futures], workers

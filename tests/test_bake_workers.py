@@ -1,0 +1,184 @@
+"""One clip shared among workers (``smear bake --workers N`` / ``--scheduler ADDR``): the
+same files, byte for byte, as the serial bake; refusals; errors; ``--chunk-frames auto``."""
+
+from __future__ import annotations
+
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from harness.budget import CHUNK_BYTES_PER_VERTEX_FRAME, PROCESS_BYTES, chunk_frames_for
+from harness.cli import main
+from harness.errors import InputError
+from harness.io.npzcache import load_npz, save_npz
+from harness.procedural import two_bone_cylinder
+from harness.styles import parse_style
+from harness.workflows import bake_workers
+from harness.workflows.bake import bake
+from harness.workflows.bake_workers import _worker_input, split_frames
+
+FRAME_LOCAL = {
+    "ops": [
+        {"op": "speed", "alpha": 2.0, "normalize": True},
+        {"op": "noise", "scale": 0.2, "weight": 2.0},
+        {"op": "clamp", "keep": "past"},
+    ]
+}
+
+
+@pytest.fixture(scope="module")
+def anim():
+    return two_bone_cylinder(n_vertices=1_500, n_frames=17)
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(folder)): p.read_bytes()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.name != "manifest.json"  # timings differ
+    }
+
+
+def test_split_frames_covers_the_clip() -> None:
+    assert split_frames(17, 2) == [(0, 8), (8, 17)] or split_frames(17, 2) == [(0, 9), (9, 17)]
+    for T, r in ((17, 1), (17, 3), (5, 8), (2, 2), (100, 7)):
+        parts = split_frames(T, r)
+        assert parts[0][0] == 0 and parts[-1][1] == T and len(parts) == min(r, T)
+        assert all(a < b for a, b in parts)
+        assert all(p[1] == q[0] for p, q in itertools.pairwise(parts))
+        sizes = [b - a for a, b in parts]
+        assert max(sizes) - min(sizes) <= 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("style", [None, FRAME_LOCAL, {"weights": {"method": "ribbon"}}])
+def test_workers_write_the_serial_bakes_bytes(anim, tmp_path: Path, style) -> None:
+    spec = None if style is None else parse_style(style, source="t.toml")
+    bake(anim, tmp_path / "serial", style=spec)
+    ref = _files(tmp_path / "serial")
+    for workers, chunk in ((2, 3), (3, 1)):
+        out = tmp_path / f"w{workers}"
+        res = bake(anim, out, style=spec, workers=workers, chunk_frames=chunk)
+        assert _files(out) == ref, (workers, chunk)
+        assert not (out / ".parts").exists() and not (out / ".input.npz").exists()
+        m = json.loads((out / "manifest.json").read_text())
+        w = json.loads((tmp_path / "serial" / "manifest.json").read_text())
+        assert m["stats"] == w["stats"]
+        assert m["workers"]["workers"] == workers
+        assert m["workers"]["ranges"] == [list(r) for r in split_frames(anim.n_frames, workers)]
+        assert len(m["workers"]["peak_rss_bytes"]) == workers
+        np.testing.assert_array_equal(res.result.positions, np.load(out / "smear.npz")["positions"])
+
+
+def test_dask_cluster_writes_the_serial_bakes_bytes(anim, tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    spec = parse_style(FRAME_LOCAL, source="t.toml")
+    bake(anim, tmp_path / "serial", style=spec, write_frames=False)
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        bake(anim, tmp_path / "dask", style=spec, write_frames=False, scheduler=client)
+    assert _files(tmp_path / "dask") == _files(tmp_path / "serial")
+    m = json.loads((tmp_path / "dask" / "manifest.json").read_text())
+    assert m["workers"]["workers"] == 2 and m["workers"]["scheduler"]
+
+
+def test_styles_that_need_the_whole_clip_are_refused(anim, tmp_path: Path) -> None:
+    for style, why in (
+        ({"ops": [{"op": "stepped", "every": 2}]}, "stepped is not frame-local"),
+        ({"ops": [{"op": "multiples", "copies": 2}]}, "draws multiples"),
+        ({"weights": {"camera_space": True}}, "camera space"),
+    ):
+        spec = parse_style(style, source="s.toml")
+        with pytest.raises(InputError, match="cannot be shared among workers") as err:
+            bake(anim, tmp_path / "o", style=spec, workers=2)
+        assert why in str(err.value) and str(err.value).startswith("s.toml: ")
+        assert not (tmp_path / "o").exists()
+    for bad in (0, -1, True, 1.5):
+        with pytest.raises(ValueError, match="workers"):
+            bake(anim, tmp_path / "o", workers=bad)  # type: ignore[arg-type]
+
+
+def test_a_failing_range_keeps_the_earlier_bake(anim, tmp_path: Path, monkeypatch) -> None:
+    distributed = pytest.importorskip("distributed")
+    out = tmp_path / "o"
+    bake(anim, out)
+    before = _files(out)
+    real = bake_workers.bake_range
+
+    def failing(job):
+        if job.start > 0:
+            raise InputError(job.source, "the disk is on fire")
+        return real(job)
+
+    monkeypatch.setattr(bake_workers, "bake_range", failing)
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        pytest.raises(InputError, match="the disk is on fire"),
+    ):
+        bake(anim, out, scheduler=cluster)
+    assert _files(out) == before
+    assert not [p for p in tmp_path.iterdir() if p.name != "o"]  # no staging folder left
+
+
+def test_workers_map_an_npz_input_instead_of_copying_it(anim, tmp_path: Path) -> None:
+    src = tmp_path / "in.npz"
+    save_npz(anim, src)
+    mapped = load_npz(src)
+    assert _worker_input(mapped, tmp_path) == str(src.resolve())
+    assert not (tmp_path / ".input.npz").exists()
+    # an input in memory (or frames of a cache) is written for the workers
+    assert _worker_input(anim, tmp_path) == str((tmp_path / ".input.npz").resolve())
+    back = load_npz(tmp_path / ".input.npz")
+    np.testing.assert_array_equal(back.X, anim.X)
+
+
+def test_chunk_frames_for_the_budget() -> None:
+    n, halo = 100_000, 3
+    per_frame = n * CHUNK_BYTES_PER_VERTEX_FRAME
+    limit = PROCESS_BYTES + 50 * per_frame
+    assert chunk_frames_for(n, halo=halo, limit=limit) == 50 - 2 * (halo + 2)
+    # two processes share the budget; an input in memory takes its share first
+    assert chunk_frames_for(n, halo=halo, processes=2, limit=2 * limit) == 40
+    assert chunk_frames_for(n, halo=halo, resident=limit, limit=2 * limit) == 40
+    assert chunk_frames_for(n, halo=halo, limit=1) == 1  # never below one frame
+
+
+def test_auto_chunks_when_the_clip_does_not_fit(anim, tmp_path: Path, monkeypatch) -> None:
+    bake(anim, tmp_path / "whole")
+    m = json.loads((tmp_path / "whole" / "manifest.json").read_text())
+    assert "options" not in m  # the whole clip: no chunk_frames
+    # a budget below the whole bake's estimate (17 x 1500 x 120 B = 3 MB)
+    monkeypatch.setenv("SMEAR_MAX_MEMORY", "2MB")
+    bake(anim, tmp_path / "auto")
+    m = json.loads((tmp_path / "auto" / "manifest.json").read_text())
+    assert m["options"]["chunk_frames"] >= 1
+    assert m["options"]["chunk_frames_from"].startswith("auto: ")
+    assert _files(tmp_path / "auto") == _files(tmp_path / "whole")
+
+
+@pytest.mark.slow
+def test_cli_workers(tmp_path: Path) -> None:
+    for name, extra in (("s", []), ("w", ["--workers", "2", "--chunk-frames", "5"])):
+        res = CliRunner().invoke(
+            main, ["bake", "builtin:capsule_bend", "--out", str(tmp_path / name), *extra]
+        )
+        assert res.exit_code == 0, res.output
+    assert _files(tmp_path / "s") == _files(tmp_path / "w")
+    m = json.loads((tmp_path / "w" / "manifest.json").read_text())
+    assert m["options"]["workers"] == 2 and m["workers"]["processes"] == 2
+    for bad in ("0", "x", "1.5"):
+        res = CliRunner().invoke(
+            main,
+            ["bake", "builtin:capsule_bend", "--out", str(tmp_path / "b"), "--chunk-frames", bad],
+        )
+        assert res.exit_code == 2 and "--chunk-frames" in res.output
