@@ -223,8 +223,6 @@ def _linear_blend_skinning(
     )
     T = skinning.shape[0]
     X = np.zeros((T, n, 3), dtype=np.float64) if out is None else out
-    if out is not None:
-        X[...] = 0.0
     # frames a block at a time (about 32 MB of temporaries), so that a long clip of a large
     # mesh is built with little more memory than its positions; within a block the bones
     # in order, so each position is the same sum whatever the block size
@@ -245,6 +243,8 @@ def _linear_blend_skinning(
         )
     for t0 in range(0, T, step):
         t = slice(t0, min(T, t0 + step))
+        if out is not None:
+            X[t] = 0.0  # a block at a time: a mapped out is never touched whole
         for b, sel in sels:
             posed = np.matmul(rest[sel], skinning[t, b, :3, :3].transpose(0, 2, 1))
             posed += skinning[t, b, None, :3, 3]

@@ -180,9 +180,7 @@ def test_scale_cases_with_workers_and_mapped_positions() -> None:
     (row,) = r["cases"]
     assert "note" not in row and row["workers"] == 2 and row["chunk_frames"] == 4
     assert len(row["workers_peak_rss_bytes"]) == 2
-    assert row["peak_rss_total_bytes"] == row["peak_rss_bytes"] + sum(
-        row["workers_peak_rss_bytes"]
-    )
+    assert row["peak_rss_total_bytes"] == row["peak_rss_bytes"] + sum(row["workers_peak_rss_bytes"])
     assert row["ply_files"] == 20
     assert ", --workers 2" in format_scale_report(r).splitlines()[0]
     r = run_scale_bench(cases=((3_000, 20),), mapped=True)

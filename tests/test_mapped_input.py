@@ -140,6 +140,19 @@ def test_nonfinite_positions_same_error(tmp_path: Path) -> None:
     assert str(err.value) == msgs[0]
 
 
+def test_check_positions_false_skips_only_the_mapped_check(tmp_path: Path) -> None:
+    """A bake's workers map a file the bake has checked: ``check_positions=False`` does
+    not read mapped positions again; read positions are still checked."""
+    X = clip().X.copy()
+    X[3, 1, 2] = np.nan
+    path = tmp_path / "c.npz"
+    np.savez(path, positions=X, faces=strip_faces(X.shape[1]))
+    anim = load_npz(path, mmap=True, check_positions=False)
+    assert is_mapped(anim.X) and np.isnan(anim.X[3, 1, 2])
+    with pytest.raises(InputError, match="NaN or infinite"):
+        load_npz(path, mmap=False, check_positions=False)
+
+
 def test_truncated_stored_cache(tmp_path: Path) -> None:
     path = tmp_path / "c.npz"
     save_npz(clip(), path)

@@ -217,7 +217,9 @@ def save_npz(anim: AnimatedMesh, path: str | os.PathLike[str], *, compress: bool
     )
 
 
-def load_npz(path: str | os.PathLike[str], *, mmap: bool | None = None) -> AnimatedMesh:
+def load_npz(
+    path: str | os.PathLike[str], *, mmap: bool | None = None, check_positions: bool = True
+) -> AnimatedMesh:
     """Load an animated mesh from an NPZ cache written by :func:`save_npz` or by hand.
 
     Parameters
@@ -227,6 +229,10 @@ def load_npz(path: str | os.PathLike[str], *, mmap: bool | None = None) -> Anima
         Memory-map ``positions`` (see the module docstring): None maps it when its entry
         can be mapped (stored, native float64, C order) and reads it otherwise; True maps
         it or raises; False always reads it.
+    check_positions : bool, default True
+        False skips reading mapped positions to check them (finite values, CRC-32): for a
+        file this process or its parent has just checked or written (a bake's workers
+        map the input the bake loaded). Read positions are always checked.
 
     Returns
     -------
@@ -261,7 +267,8 @@ def load_npz(path: str | os.PathLike[str], *, mmap: bool | None = None) -> Anima
         raise InputError(fname, f"'positions' has {T} frame(s); smear frames need at least 2")
     if n == 0:
         raise InputError(fname, "'positions' has no vertices")
-    _check_positions(get, X, mapped)
+    if check_positions or mapped is None:
+        _check_positions(get, X, mapped)
     F = get.array("faces", "i", (None, 3))
     if F.shape[0] == 0:
         raise InputError(fname, "'faces' holds no triangles")

@@ -107,7 +107,8 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
     from smear.pipeline import stretch_frames
 
     t_start = time.perf_counter()
-    anim = load_npz(job.input_path)
+    # the bake checked this file (or wrote it): not read again just to check it
+    anim = load_npz(job.input_path, mmap=True, check_positions=False)
     anim = replace(anim, source=job.source, fps=job.fps, times=job.times)
     spec = job.spec
     with style_errors(spec):
