@@ -106,3 +106,80 @@ def test_blocks_must_continue_and_complete_the_array(tmp_path: Path) -> None:
             entry.write(np.zeros((2, 3)))  # past the 4 rows
         with pytest.raises(ValueError, match="3 of 4 rows"):
             entry.close()
+
+
+# ------------------------------------------------------------------ preallocated archives
+
+
+def test_crc32_combine_is_zlibs() -> None:
+    import zlib
+
+    from harness.io.npzwrite import crc32_combine
+
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        a = rng.bytes(int(rng.integers(0, 400)))
+        b = rng.bytes(int(rng.integers(0, 400)))
+        assert crc32_combine(zlib.crc32(a), zlib.crc32(b), len(b)) == zlib.crc32(a + b)
+    big = bytes(3 << 20)  # lengths past 2^20 bytes use the table's high powers
+    assert crc32_combine(zlib.crc32(b"x"), zlib.crc32(big), len(big)) == zlib.crc32(b"x" + big)
+
+
+def _preallocated_case(tmp_path, rng, *, order):
+    from harness.io.npzwrite import PreallocatedNpz, write_rows
+
+    X = rng.normal(size=(9, 5, 3))
+    W = rng.normal(size=(9, 5))
+    F = np.arange(12, dtype=np.int64).reshape(4, 3)
+    E = np.empty((0, 5))
+    arrays = {"a": W, "faces": F, "empty": E, "b": W * 2, "fps": np.float64(24), "x": X}
+    ref = tmp_path / "ref.npz"
+    save_npz(ref, arrays)
+    holes = {"a": W, "b": W * 2, "x": X, "empty": E}
+    layout = {k: (v.dtype, v.shape) if k in holes else v for k, v in arrays.items()}
+    pre = PreallocatedNpz(tmp_path / "pre.npz", layout)
+    pieces: dict[str, list] = {}
+    for name, a in holes.items():
+        spec = pre.spec(name)
+        cuts = [(0, 4), (4, 5), (5, 9)] if a.shape[0] else []
+        for r0, r1 in cuts if order == "forward" else cuts[::-1]:
+            crc = write_rows(pre.path, spec, r0, a[r0:r1])
+            pieces.setdefault(name, []).append((r0, crc, a[r0:r1].nbytes))
+    pre.finish(pieces)
+    return ref.read_bytes(), (tmp_path / "pre.npz").read_bytes(), arrays
+
+
+@pytest.mark.parametrize("order", ["forward", "backward"])
+def test_preallocated_npz_writes_npzwriters_bytes(tmp_path, order) -> None:
+    ref, got, arrays = _preallocated_case(tmp_path, np.random.default_rng(0), order=order)
+    assert got == ref
+    with zipfile.ZipFile(tmp_path / "pre.npz") as zf:
+        assert zf.testzip() is None
+    with np.load(tmp_path / "pre.npz") as z:
+        for k, v in arrays.items():
+            np.testing.assert_array_equal(z[k], v)
+
+
+def test_preallocated_npz_zip64_records(tmp_path, monkeypatch) -> None:
+    """Past ZIP64's limits (sizes and offsets over 4 GiB, here made small) the headers
+    are still zipfile's."""
+    monkeypatch.setattr(zipfile, "ZIP64_LIMIT", 64)
+    ref, got, _ = _preallocated_case(tmp_path, np.random.default_rng(1), order="forward")
+    assert got == ref
+    assert zipfile.ZipFile(tmp_path / "pre.npz").testzip() is None
+
+
+def test_preallocated_npz_refuses_gaps_and_overflows(tmp_path) -> None:
+    from harness.io.npzwrite import PreallocatedNpz, write_rows
+
+    pre = PreallocatedNpz(tmp_path / "p.npz", {"a": (np.float64, (4, 2))})
+    spec = pre.spec("a")
+    with pytest.raises(ValueError, match="do not fit"):
+        write_rows(pre.path, spec, 3, np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="do not fit"):
+        write_rows(pre.path, spec, 0, np.zeros(3))  # not whole rows
+    c = write_rows(pre.path, spec, 2, np.ones((2, 2)))
+    with pytest.raises(ValueError, match="expected 0"):
+        pre.finish({"a": [(2, c, 32)]})
+    with pytest.raises(ValueError, match="32 of 64 bytes"):
+        pre.finish({"a": [(0, c, 32)]})

@@ -198,3 +198,161 @@ def map_npz_array(path: str | os.PathLike[str], name: str) -> NDArray[Any]:
     return np.memmap(
         path, dtype=dtype, mode="r", offset=offset, shape=shape, order="F" if fortran else "C"
     )
+
+
+# ----------------------------------------------------------------------------- preallocated
+
+#: CRC-32's polynomial, reflected (zlib's).
+_CRC_POLY = 0xEDB88320
+
+
+def _multmodp(a: int, b: int) -> int:
+    """``a x b`` modulo the CRC-32 polynomial (bit-reflected, as zlib's ``multmodp``)."""
+    m, p = 1 << 31, 0
+    while True:
+        if a & m:
+            p ^= b
+            if a & (m - 1) == 0:
+                return p
+        m >>= 1
+        b = (b >> 1) ^ _CRC_POLY if b & 1 else b >> 1
+
+
+_X2N = [1 << 30]  # x^(2^k) modulo the polynomial: x^1, x^2, x^4, ...
+for _ in range(31):
+    _X2N.append(_multmodp(_X2N[-1], _X2N[-1]))
+
+
+def crc32_combine(crc1: int, crc2: int, len2: int) -> int:
+    """The CRC-32 of ``A + B`` from ``crc32(A)``, ``crc32(B)`` and ``len(B)`` (zlib's
+    ``crc32_combine``, which Python's :mod:`zlib` does not expose)."""
+    if len2 <= 0:
+        return crc1
+    p, n, k = 1 << 31, int(len2), 3  # x^0, then x^(8 len2)
+    while n:
+        if n & 1:
+            p = _multmodp(_X2N[k & 31], p)
+        n >>= 1
+        k += 1
+    return _multmodp(p, crc1) ^ crc2
+
+
+class PreallocatedNpz:
+    """An uncompressed NPZ laid out before its arrays are known, whose rows are then
+    written in place, in any order and from any process, and which :meth:`finish` makes
+    an ordinary archive of: **the same bytes** as :class:`NpzWriter` writes for the same
+    arrays in the same order (the ZIP headers are zipfile's own, built with the final
+    sizes and CRC-32s).
+
+    ``entries`` maps each name, in the file's order, to an array (written now) or to a
+    ``(dtype, shape)`` whose bytes are left as a hole of the file (sparse until written).
+    Rows of a hole are written with :func:`write_rows` (a function of the path and
+    :meth:`spec`, so that a worker process can write without this object); each writer
+    computes the CRC-32 of the rows it wrote, which :meth:`finish` combines
+    (:func:`crc32_combine`) from ``{name: [(first row, crc, bytes), ...]}``; the pieces
+    of each entry must cover its rows exactly.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], entries: Mapping[str, Any]) -> None:
+        import io
+        import zlib
+
+        self.path = os.fspath(path)
+        self._infos: list[zipfile.ZipInfo] = []
+        self._holes: dict[str, bool] = {}
+        self._layout: dict[str, tuple[int, int, int, tuple[int, ...]]] = {}
+        self._crc: dict[str, int] = {}
+        with open(self.path, "wb") as fh:
+            for name, value in entries.items():
+                if isinstance(value, tuple):
+                    dtype, shape = np.dtype(value[0]), tuple(int(x) for x in value[1])
+                    array = None
+                else:
+                    array = np.asarray(value)  # (ascontiguousarray makes a 0-d array 1-d)
+                    if not array.flags.c_contiguous:
+                        array = array.copy(order="C")
+                    dtype, shape = array.dtype, array.shape
+                head = io.BytesIO()
+                _header(dtype, shape, head)
+                npy = head.getvalue()
+                nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+                info = _info(name, False)
+                info.flag_bits = 0
+                info.header_offset = fh.tell()
+                info.file_size = info.compress_size = len(npy) + nbytes
+                info.CRC = 0  # filled in by finish()
+                fh.write(info.FileHeader(True))
+                fh.write(npy)
+                start = fh.tell()
+                crc = zlib.crc32(npy)
+                if array is not None:
+                    _put(fh, array)
+                    if array.size:
+                        crc = zlib.crc32(memoryview(array.reshape(-1)).cast("B"), crc)
+                else:
+                    fh.seek(start + nbytes)
+                row = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize if shape else 0
+                self._layout[name] = (start, nbytes, row, shape)
+                self._crc[name] = crc
+                self._infos.append(info)
+                self._holes[name] = array is None
+            fh.truncate()  # the last hole reaches the end of the file
+            self._end = fh.tell()
+
+    def spec(self, name: str) -> tuple[int, int, int]:
+        """``(offset of the data, bytes, bytes per row)`` of entry ``name``."""
+        start, nbytes, row, _ = self._layout[name]
+        return start, nbytes, row
+
+    def finish(self, pieces: Mapping[str, list[tuple[int, int, int]]]) -> None:
+        """Write the CRC-32s and the central directory: ``pieces[name]`` lists, for each
+        hole, the ``(first row, crc32, bytes)`` of every write, covering it in full."""
+        for name, hole in self._holes.items():
+            if not hole:
+                continue
+            _, nbytes, row, _ = self._layout[name]
+            crc, at = self._crc[name], 0
+            for r0, piece_crc, size in sorted(pieces.get(name, [])):
+                if r0 * row != at:
+                    raise ValueError(f"{name}: rows written from byte {r0 * row}, expected {at}")
+                crc = crc32_combine(crc, piece_crc, size)
+                at += size
+            if at != nbytes:
+                raise ValueError(f"{name}: {at} of {nbytes} bytes written")
+            self._crc[name] = crc
+        with open(self.path, "r+b") as fh:
+            for info in self._infos:
+                info.CRC = self._crc[info.filename.removesuffix(".npy")]
+                fh.seek(info.header_offset)
+                fh.write(info.FileHeader(True))
+            fh.seek(self._end)
+            with zipfile.ZipFile(fh, "w", allowZip64=True) as zf:
+                zf.filelist.extend(self._infos)  # its central directory, then the end
+
+
+def write_rows(
+    path: str | os.PathLike[str],
+    spec: tuple[int, int, int],
+    first_row: int,
+    block: NDArray[Any],
+    crc: int = 0,
+) -> int:
+    """Write ``block`` (whole rows, C order) at row ``first_row`` of a hole of a
+    :class:`PreallocatedNpz` (``spec`` from its :meth:`~PreallocatedNpz.spec`); returns
+    the CRC-32 of the bytes, continued from ``crc`` (the rows written before, in order)."""
+    import zlib
+
+    start, nbytes, row = spec
+    b = np.ascontiguousarray(block)
+    raw = memoryview(b.reshape(-1)).cast("B")
+    at = first_row * row
+    if raw.nbytes % max(1, row) or at + raw.nbytes > nbytes:
+        raise ValueError(f"rows [{first_row}, ...) of {raw.nbytes} bytes do not fit the entry")
+    fd = os.open(path, os.O_WRONLY)
+    try:
+        done = 0
+        while done < raw.nbytes:
+            done += os.pwrite(fd, raw[done : done + (1 << 26)], start + at + done)
+    finally:
+        os.close(fd)
+    return zlib.crc32(raw, crc)

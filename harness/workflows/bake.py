@@ -45,7 +45,14 @@ from harness.io.effects_npz import LINES_FILE, MULTIPLES_FILE, lines_arrays, mul
 from harness.io.load import source_checksum
 from harness.io.manifest import base_manifest, write_json
 from harness.io.mapped import release_pages
-from harness.io.npzwrite import NpzWriter, map_npz_array, npz_writer, save_npz
+from harness.io.npzwrite import (
+    NpzWriter,
+    PreallocatedNpz,
+    map_npz_array,
+    npz_writer,
+    save_npz,
+    write_rows,
+)
 from harness.io.ply import write_ply, write_ply_sequence
 from harness.styles import (
     StyleSpec,
@@ -56,7 +63,7 @@ from harness.styles import (
     default_style_spec,
     style_errors,
 )
-from smear import AnimatedMesh, Identity, SmearResult, Style, compute_weights, smear_animation
+from smear import AnimatedMesh, SmearResult, Style, compute_weights, smear_animation
 from smear.camera import to_camera_space
 from smear.chunks import chunkable, clip_stats, iter_chunks
 from smear.pipeline import result_to_world, stretch_frames
@@ -309,7 +316,7 @@ def _npz_entries(
     """``smear.npz`` but ``positions``, in the file's order (``positions`` comes last, so
     that a chunked bake can write these first and stream the frames; ``delta_hat`` first,
     so that it can let it go as soon as it is written). The ``(S,n)`` entries may be
-    arrays or a chunked bake's row files."""
+    arrays, or ``(dtype, shape)`` for a :class:`~harness.io.npzwrite.PreallocatedNpz`."""
     return {
         "delta_hat": delta_hat,
         "faces": anim.F,
@@ -324,47 +331,6 @@ def _npz_entries(
 def _write_smear_npz(out: Path, res: SmearResult, anim: AnimatedMesh) -> float:
     """Write ``smear.npz`` (the smeared result of ``anim``) into ``out``; the seconds."""
     return _write_npz(out / "smear.npz", {**_smear_arrays(res, anim), "positions": res.positions})
-
-
-class _RowFile:
-    """A ``(T,n)`` float64 array kept in a raw file of the staging folder while a chunked
-    bake computes it (rows appended in order), read back a slice of rows at a time
-    (never memory-mapped: rows read are not kept resident)."""
-
-    def __init__(self, path: Path, n: int) -> None:
-        self.path, self.n, self.rows = path, n, 0
-        # unbuffered (rows are written a chunk at a time): a read sees every row written
-        self._fh = open(path, "wb", buffering=0)  # closed, and the file removed, by close()
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return (self.rows, self.n)
-
-    def append(self, rows: NDArray[np.float64]) -> None:
-        a = np.ascontiguousarray(rows, dtype=np.float64)
-        self._fh.write(memoryview(a).cast("B"))
-        self.rows += a.shape[0]
-
-    def __getitem__(self, sl: slice) -> NDArray[np.float64]:
-        start, stop, _ = sl.indices(self.rows)
-        return self._read(start, max(start, stop), np.empty((max(0, stop - start), self.n)))
-
-    def _read(self, start: int, stop: int, out: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Rows ``[start, stop)`` into ``out`` (a file object of its own per call)."""
-        with open(self.path, "rb") as fh:
-            fh.seek(8 * start * self.n)
-            fh.readinto(memoryview(out[: stop - start]).cast("B"))
-        return out[: stop - start]
-
-    def blocks(self, rows: int) -> Any:
-        """The rows, ``rows`` at a time, in one reused buffer."""
-        buf = np.empty((min(rows, self.rows), self.n))
-        for r0 in range(0, self.rows, rows):
-            yield self._read(r0, min(self.rows, r0 + rows), buf)
-
-    def close(self) -> None:
-        self._fh.close()
-        self.path.unlink(missing_ok=True)
 
 
 class _StreamedNpz:
@@ -392,13 +358,7 @@ class _StreamedNpz:
 
     def _put(self, name: str, a: Any) -> None:
         assert self._w is not None
-        if not hasattr(a, "blocks"):  # an array (else row files: _RowFile, workers' Parts)
-            self._w.write(name, a)
-            return
-        entry = self._w.begin(name, np.float64, a.shape)  # rows copied from the raw file
-        for block in a.blocks(max(1, (1 << 21) // max(1, a.n))):
-            entry.write(block)
-        entry.close()
+        self._w.write(name, a)
 
     def put(self, block: NDArray[np.float64]) -> None:
         self._entry.write(block)
@@ -522,6 +482,22 @@ def _stream_frames(
     return stretch_s, max_disp, files
 
 
+#: The entries of ``smear.npz`` a chunked bake computes row by row (the holes of its
+#: :class:`~harness.io.npzwrite.PreallocatedNpz`).
+ROW_ENTRIES = ("delta_hat", "weights", "beta", "positions")
+
+
+def _preallocated_npz(out: Path, anim: AnimatedMesh) -> PreallocatedNpz:
+    """``smear.npz`` laid out in the whole bake's order with its ``(T,n)`` entries and
+    ``positions`` as holes, to be written in place a chunk (or a range) at a time."""
+    T, n = anim.n_frames, anim.n_vertices
+    rows = (np.float64, (T, n))
+    entries = _npz_entries(
+        anim, delta_hat=rows, weights=rows, beta=rows, frames=np.arange(T, dtype=np.int64)
+    )
+    return PreallocatedNpz(out / "smear.npz", {**entries, "positions": (np.float64, (T, n, 3))})
+
+
 def _bake_by_chunks(
     out: Path,
     writer: ThreadPoolExecutor,
@@ -536,79 +512,99 @@ def _bake_by_chunks(
     timings: dict[str, float],
 ) -> tuple[SmearResult, list[str], float, dict[str, list[float]]]:
     """A chunked bake whose weights and style are computed a chunk at a time as well
-    (:mod:`smear.chunks`; a frame-local style, no effects): no ``(T,n)`` array of the
-    whole clip is held. First pass: the clip's global values and, chunk by chunk,
-    ``delta_hat``, ``delta_bar`` and ``beta`` into raw files of the staging folder; then
-    :func:`_stream_frames` writes ``smear.npz`` (those arrays copied in, in the whole
-    bake's order) and stretches the frames, reading the rows it needs back. The result's
-    arrays are empty (:func:`bake` maps them from ``smear.npz``). Returns it, the files,
-    the largest displacement and the weights' ranges."""
+    (:mod:`smear.chunks`; a frame-local style, no effects), in one pass: each chunk's
+    weights, ``beta`` and stretched frames (Eq. 6) are computed, its rows written in
+    place into the preallocated ``smear.npz`` by the writer thread (which carries each
+    entry's CRC-32 along) and its PLY files here. No ``(T,n)`` array of the whole clip
+    is held, and at most two chunks of positions. The result's arrays are empty
+    (:func:`bake` maps them from ``smear.npz``). Returns it, the files, the largest
+    displacement and the weights' ranges."""
     T, n = anim.n_frames, anim.n_vertices
     t0 = time.perf_counter()
     # a memory-mapped clip's pages are let go after each block (release_pages): what a
     # chunk read does not stay resident, so the peak does not grow with the clip
     stats = clip_stats(anim, spec.weights, style, on_block=lambda: release_pages(anim.X))
-    parts = {k: _RowFile(out / f".{k}.rows", n) for k in ("delta_hat", "weights", "beta")}
-    # beta = delta_bar (a style of no operations but identity): one row file for both
-    same = all(isinstance(op, Identity) for op in style.operations)
-    if same:
-        parts["beta"].close()
-        parts["beta"] = parts["weights"]
+    npz = _preallocated_npz(out, anim)
+    path = npz.path
+    specs = {name: npz.spec(name) for name in ROW_ENTRIES}
+    crcs = dict.fromkeys(ROW_ENTRIES, 0)
+
+    def put(c0: int, rows: dict[str, NDArray[np.float64]]) -> None:  # on the writer thread
+        for name in ROW_ENTRIES:  # in frame order: each CRC continues the last
+            crcs[name] = write_rows(path, specs[name], c0, rows[name], crcs[name])
+
     lo = {"weights": np.inf, "beta": np.inf}
     hi = {"weights": -np.inf, "beta": -np.inf}
+    first_pass = time.perf_counter() - t0
+    seconds = {"weights": first_pass, "stylize_stretch": 0.0}
+    t_all = time.perf_counter()
+    frame_dir = out / "frames"
+    if write_frames:
+        frame_dir.mkdir(exist_ok=True)
+    frames = np.arange(T, dtype=np.int64)
+    width = min(chunk, T)
+    buffers = [np.empty((width, n, 3)) for _ in range(min(2, -(-T // width)))]
+    max_disp = 0.0
+    pending = None
     try:
         chunks = iter_chunks(anim, chunk, options=spec.weights, style=style, stats=stats)
-        while True:
-            with style_errors(spec):  # errors of the style name its file
-                ch = next(chunks, None)
-            if ch is None:
-                break
-            check_beta(spec, ch.beta)
-            for name, rows in (("delta_hat", ch.delta_hat), ("weights", ch.delta_bar)):
-                parts[name].append(rows)
-            if not same:
-                parts["beta"].append(ch.beta)
-            for name, rows in (("weights", ch.delta_bar), ("beta", ch.beta)):
-                lo[name] = min(lo[name], float(rows.min()))
-                hi[name] = max(hi[name], float(rows.max()))
-            release_pages(anim.X)
-        timings["weights"] = time.perf_counter() - t0
-        frames = np.arange(T, dtype=np.int64)
-        empty = np.empty((0, n))
-        res = SmearResult(
-            positions=np.empty((0, n, 3)),
-            delta_hat=empty,
-            delta_bar=empty,
-            beta=parts["beta"],  # a _RowFile: rows read back by slices
-            frames=frames,
-        )
-        rest = _npz_entries(
-            anim,
-            delta_hat=parts["delta_hat"],
-            weights=parts["weights"],
-            beta=parts["beta"],
-            frames=frames,
-        )
-        npz = _StreamedNpz(out / "smear.npz", (T, n, 3), rest)
-        t1 = time.perf_counter()
-        stretch_s, max_disp, files = _stream_frames(
-            out,
-            writer,
-            anim,
-            res,
-            spec=spec,
-            chunk=chunk,
-            write_frames=write_frames,
-            binary=binary,
-            progress=progress,
-            delta_out=parts["weights"],
-            npz=npz,
-        )
-    finally:
-        for part in {id(p): p for p in parts.values()}.values():
-            part.close()
-    timings["stylize_stretch"] = stretch_s
-    timings["write"] = time.perf_counter() - t1 - stretch_s
+        with tqdm(
+            total=T, desc="baking frames", unit="frame", disable=not progress, leave=False
+        ) as bar:
+            for i in range(-(-T // chunk)):
+                t0 = time.perf_counter()
+                with style_errors(spec):  # errors of the style name its file
+                    ch = next(chunks)
+                seconds["weights"] += time.perf_counter() - t0
+                check_beta(spec, ch.beta)
+                c = slice(ch.start, ch.stop)
+                t0 = time.perf_counter()
+                # this buffer's last write (two chunks back) was waited for a chunk ago
+                P = buffers[i % 2][: c.stop - c.start]
+                if spec.elongate:
+                    stretch_frames(anim.X, ch.beta, frames[c], out=P)
+                else:
+                    np.take(anim.X, frames[c], axis=0, out=P)
+                seconds["stylize_stretch"] += time.perf_counter() - t0
+                _check_positions(P, anim, spec)
+                for name, rows in (("weights", ch.delta_bar), ("beta", ch.beta)):
+                    lo[name] = min(lo[name], float(rows.min()))
+                    hi[name] = max(hi[name], float(rows.max()))
+                max_disp = max(max_disp, _max_displacement(P, anim.X, frames[c]))
+                if pending is not None:
+                    pending.result()  # the previous chunk is written: two in memory at most
+                rows_of = {
+                    "delta_hat": ch.delta_hat,
+                    "weights": ch.delta_bar,
+                    "beta": ch.beta,
+                    "positions": P,
+                }
+                pending = writer.submit(put, c.start, rows_of)
+                if write_frames:
+                    props = {"delta": ch.delta_bar, "beta": ch.beta}
+                    paths = [frame_dir / f"frame_{f:04d}.ply" for f in range(c.start, c.stop)]
+                    _write_frames(paths, P, anim.F, props, binary=binary, bar=bar)
+                else:
+                    bar.update(c.stop - c.start)
+                release_pages(anim.X)  # a memory-mapped clip: the frames read leave memory
+            if pending is not None:
+                pending.result()
+        npz.finish({name: [(0, crcs[name], specs[name][1])] for name in ROW_ENTRIES})
+    except BaseException:
+        if pending is not None:
+            pending.cancel()
+        raise
+    # weights: the first pass and each chunk's weights and beta; write: the rest of the
+    # loop (PLY files, waits for the writer thread) and the archive's directory
+    timings["weights"] = seconds["weights"]
+    timings["stylize_stretch"] = seconds["stylize_stretch"]
+    loop_weights = seconds["weights"] - first_pass
+    timings["write"] = time.perf_counter() - t_all - loop_weights - seconds["stylize_stretch"]
+    empty = np.empty((0, n))
+    res = SmearResult(
+        positions=np.empty((0, n, 3)), delta_hat=empty, delta_bar=empty, beta=empty, frames=frames
+    )
+    files = [f"frames/frame_{f:04d}.ply" for f in range(T)] if write_frames else []
     files.append("smear.npz")
     ranges = {
         "delta_bar_range": [lo["weights"], hi["weights"]],
@@ -632,15 +628,12 @@ def _bake_by_workers(
     timings: dict[str, float],
 ) -> tuple[SmearResult, list[str], float, dict[str, list[float]], dict[str, Any]]:
     """:func:`_bake_by_chunks` with the clip's frames shared among workers
-    (:mod:`harness.workflows.bake_workers`): each range writes its PLY frames and its rows,
-    then ``smear.npz`` is written here from the rows, in the whole bake's order. Returns
-    what :func:`_bake_by_chunks` does and the workers' report for the manifest."""
-    import shutil
-
+    (:mod:`harness.workflows.bake_workers`): ``smear.npz`` is laid out here, each range
+    writes its rows into it and its PLY frames, and the CRC-32s the ranges return make
+    the archive whole. Returns what :func:`_bake_by_chunks` does and the workers' report
+    for the manifest."""
     from harness.workflows.bake_workers import (
         INPUT_FILE,
-        PARTS_DIR,
-        Parts,
         RangeJob,
         _worker_input,
         run_ranges,
@@ -651,8 +644,8 @@ def _bake_by_workers(
     t0 = time.perf_counter()
     stats = clip_stats(anim, spec.weights, style, on_block=lambda: release_pages(anim.X))
     release_pages(anim.X)
-    same = all(isinstance(op, Identity) for op in style.operations)
-    (out / PARTS_DIR).mkdir()
+    npz = _preallocated_npz(out, anim)
+    specs = {name: npz.spec(name) for name in ROW_ENTRIES}
     if write_frames:
         (out / "frames").mkdir(exist_ok=True)
     try:
@@ -667,6 +660,8 @@ def _bake_by_workers(
                     fps=float(anim.fps),
                     times=np.asarray(anim.times, dtype=np.float64),
                     out_dir=str(out.resolve()),
+                    npz_path=str(Path(npz.path).resolve()),
+                    specs=specs,
                     start=a,
                     stop=b,
                     chunk=chunk,
@@ -675,7 +670,6 @@ def _bake_by_workers(
                     peak_speed=stats.peak_speed,
                     write_frames=write_frames,
                     binary=binary,
-                    beta_is_weights=same,
                 )
                 for a, b in split_frames(T, count)
             ]
@@ -689,33 +683,11 @@ def _bake_by_workers(
             timings[stage] = sum(r["seconds"][stage] for r in results)
         timings["write_ranges"] = sum(r["seconds"]["write"] for r in results)
         t2 = time.perf_counter()
-        ranges = [(j.start, j.stop) for j in jobs]
-        rows = {
-            name: Parts(out, ranges, name, n)
-            for name in ("delta_hat", "weights", "beta")
-            if not (same and name == "beta")
-        }
-        if same:
-            rows["beta"] = rows["weights"]
-        positions = Parts(out, ranges, "positions", 3 * n)
-        frames = np.arange(T, dtype=np.int64)
-        entries = _npz_entries(
-            anim,
-            delta_hat=rows["delta_hat"],
-            weights=rows["weights"],
-            beta=rows["beta"],
-            frames=frames,
-        )
-        npz = _StreamedNpz(out / "smear.npz", (T, n, 3), entries)
-        npz.start()
-        npz.open()
-        for block in positions.blocks(max(1, (1 << 21) // (3 * n))):
-            npz.put(block.reshape(-1, n, 3))
-        npz.finish()
+        npz.finish({name: [r["crc"][name] for r in results] for name in ROW_ENTRIES})
         timings["write"] = time.perf_counter() - t2
     finally:
-        shutil.rmtree(out / PARTS_DIR, ignore_errors=True)
         (out / INPUT_FILE).unlink(missing_ok=True)
+    frames = np.arange(T, dtype=np.int64)
     empty = np.empty((0, n))
     res = SmearResult(
         positions=np.empty((0, n, 3)), delta_hat=empty, delta_bar=empty, beta=empty, frames=frames
@@ -733,7 +705,7 @@ def _bake_by_workers(
         "chunk_frames": chunk,
         "seconds": [round(r["wall_s"], 3) for r in results],
         "peak_rss_bytes": [r["peak_rss_bytes"] for r in results],
-        "processes": len({(r["pid"]) for r in results}),
+        "processes": len({r["pid"] for r in results}),
     }
     max_disp = max(r["max_displacement"] for r in results)
     return res, files, max_disp, stat_ranges, info

@@ -13,10 +13,12 @@ What goes where:
   (:func:`harness.io.npzcache.load_npz`), the input file itself when it is one (the
   positions are not copied), else a cache written into the staging folder first
   (``.input.npz``, removed with the rest of the staging files);
-* the output: each range writes its own PLY frames into ``frames/`` and its rows of
-  ``delta_hat``, ``weights``, ``beta`` and ``positions`` into raw row files
-  (``.parts/START.NAME.rows``); this process then writes ``smear.npz`` from them, in the
-  serial bake's entry order, so the file holds the same bytes.
+* the output: ``smear.npz`` is laid out first, in the serial bake's entry order, with
+  its ``(T,n)`` arrays and ``positions`` as holes (:class:`harness.io.npzwrite.
+  PreallocatedNpz`); each range writes its rows of them in place and its own PLY frames
+  into ``frames/``, and returns the CRC-32 of what it wrote, which this process combines
+  into the archive's headers: the file holds the serial bake's bytes, and nothing is
+  copied.
 
 Local workers are processes started with ``spawn`` (never a fork of a process with
 threads); with ``--scheduler``, a Dask distributed cluster runs the ranges, which needs the
@@ -43,12 +45,8 @@ from numpy.typing import NDArray
 from harness.io.mapped import is_mapped, release_pages
 from harness.styles import StyleSpec
 
-#: Hidden folder of the row files in the staging folder.
-PARTS_DIR = ".parts"
 #: The worker input written when the input is not an uncompressed NPZ cache.
 INPUT_FILE = ".input.npz"
-#: Names of the ``(T,n)`` row files and the positions' one, per range.
-ROW_NAMES = ("delta_hat", "weights", "beta", "positions")
 
 
 @dataclass(frozen=True)
@@ -60,6 +58,8 @@ class RangeJob:
     fps: float
     times: NDArray[np.float64]
     out_dir: str
+    npz_path: str
+    specs: dict[str, tuple[int, int, int]]
     start: int
     stop: int
     chunk: int
@@ -68,7 +68,6 @@ class RangeJob:
     peak_speed: float | None
     write_frames: bool
     binary: bool
-    beta_is_weights: bool
 
 
 def split_frames(n_frames: int, n_ranges: int) -> list[tuple[int, int]]:
@@ -77,11 +76,6 @@ def split_frames(n_frames: int, n_ranges: int) -> list[tuple[int, int]]:
     r = max(1, min(int(n_ranges), int(n_frames)))
     cuts = [round(i * n_frames / r) for i in range(r + 1)]
     return list(itertools.pairwise(cuts))
-
-
-def part_path(out_dir: str | os.PathLike[str], start: int, name: str) -> Path:
-    """The row file of array ``name`` of the range starting at ``start``."""
-    return Path(out_dir) / PARTS_DIR / f"{start:08d}.{name}.rows"
 
 
 def _peak_rss() -> int | None:
@@ -97,10 +91,12 @@ def _peak_rss() -> int | None:
 
 def bake_range(job: RangeJob) -> dict[str, Any]:
     """Bake frames ``[job.start, job.stop)`` (runs in a worker): their PLY frames and their
-    rows of ``smear.npz``'s arrays, a chunk at a time; returns the ranges of the weights
-    and ``beta``, the largest displacement, seconds per stage and the peak resident memory
-    of the worker process."""
+    rows of ``smear.npz``'s arrays (written in place), a chunk at a time; returns the
+    CRC-32 of the rows written per entry, the ranges of the weights and ``beta``, the
+    largest displacement, seconds per stage and the worker process's peak resident
+    memory."""
     from harness.io.npzcache import load_npz
+    from harness.io.npzwrite import write_rows
     from harness.styles import build_style, check_beta, style_errors
     from harness.workflows.bake import _check_positions, _max_displacement, _write_frames
     from smear.chunks import ClipStats, iter_chunks
@@ -115,8 +111,7 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
         style = build_style(spec, anim)
     stats = ClipStats(scale=job.scale, first_frame=np.array(anim.X[0]), peak_speed=job.peak_speed)
     n = anim.n_vertices
-    names = [name for name in ROW_NAMES if not (name == "beta" and job.beta_is_weights)]
-    files = {name: open(part_path(job.out_dir, job.start, name), "wb") for name in names}
+    crcs = dict.fromkeys(job.specs, 0)
     frame_dir = Path(job.out_dir) / "frames"
     lo = {"weights": np.inf, "beta": np.inf}
     hi = {"weights": -np.inf, "beta": -np.inf}
@@ -129,53 +124,52 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
         def update(self, k: int = 1) -> None:
             pass
 
-    try:
-        chunks = iter_chunks(
-            anim,
-            job.chunk,
-            options=spec.weights,
-            style=style,
-            stats=stats,
-            start=job.start,
-            stop=job.stop,
-        )
-        while True:
-            t0 = time.perf_counter()
-            with style_errors(spec):
-                ch = next(chunks, None)
-            seconds["weights"] += time.perf_counter() - t0
-            if ch is None:
-                break
-            check_beta(spec, ch.beta)
-            t0 = time.perf_counter()
-            P = buf[: ch.stop - ch.start]
-            if spec.elongate:
-                stretch_frames(anim.X, ch.beta, frames[ch.start : ch.stop], out=P)
-            else:
-                P[...] = anim.X[ch.start : ch.stop]
-            seconds["stylize_stretch"] += time.perf_counter() - t0
-            _check_positions(P, anim, spec)
-            t0 = time.perf_counter()
-            rows = {"delta_hat": ch.delta_hat, "weights": ch.delta_bar, "beta": ch.beta}
-            for name, fh in files.items():
-                a = P if name == "positions" else rows[name]
-                fh.write(memoryview(np.ascontiguousarray(a, dtype=np.float64)).cast("B"))
-            for name, a in (("weights", ch.delta_bar), ("beta", ch.beta)):
-                lo[name] = min(lo[name], float(a.min()))
-                hi[name] = max(hi[name], float(a.max()))
-            max_disp = max(max_disp, _max_displacement(P, anim.X, frames[ch.start : ch.stop]))
-            if job.write_frames:
-                paths = [frame_dir / f"frame_{f:04d}.ply" for f in range(ch.start, ch.stop)]
-                props = {"delta": ch.delta_bar, "beta": ch.beta}
-                _write_frames(paths, P, anim.F, props, binary=job.binary, bar=_NoBar())
-            seconds["write"] += time.perf_counter() - t0
-            release_pages(anim.X)  # a mapped clip: the frames read leave this process
-    finally:
-        for fh in files.values():
-            fh.close()
+    chunks = iter_chunks(
+        anim,
+        job.chunk,
+        options=spec.weights,
+        style=style,
+        stats=stats,
+        start=job.start,
+        stop=job.stop,
+    )
+    while True:
+        t0 = time.perf_counter()
+        with style_errors(spec):
+            ch = next(chunks, None)
+        seconds["weights"] += time.perf_counter() - t0
+        if ch is None:
+            break
+        check_beta(spec, ch.beta)
+        t0 = time.perf_counter()
+        P = buf[: ch.stop - ch.start]
+        if spec.elongate:
+            stretch_frames(anim.X, ch.beta, frames[ch.start : ch.stop], out=P)
+        else:
+            P[...] = anim.X[ch.start : ch.stop]
+        seconds["stylize_stretch"] += time.perf_counter() - t0
+        _check_positions(P, anim, spec)
+        t0 = time.perf_counter()
+        rows = {"delta_hat": ch.delta_hat, "weights": ch.delta_bar, "beta": ch.beta, "positions": P}
+        for name, where in job.specs.items():  # in frame order: each CRC continues the last
+            crcs[name] = write_rows(job.npz_path, where, ch.start, rows[name], crcs[name])
+        for name, a in (("weights", ch.delta_bar), ("beta", ch.beta)):
+            lo[name] = min(lo[name], float(a.min()))
+            hi[name] = max(hi[name], float(a.max()))
+        max_disp = max(max_disp, _max_displacement(P, anim.X, frames[ch.start : ch.stop]))
+        if job.write_frames:
+            paths = [frame_dir / f"frame_{f:04d}.ply" for f in range(ch.start, ch.stop)]
+            props = {"delta": ch.delta_bar, "beta": ch.beta}
+            _write_frames(paths, P, anim.F, props, binary=job.binary, bar=_NoBar())
+        seconds["write"] += time.perf_counter() - t0
+        release_pages(anim.X)  # a mapped clip: the frames read leave this process
     return {
         "start": job.start,
         "stop": job.stop,
+        "crc": {
+            name: (job.start, crc, (job.stop - job.start) * job.specs[name][2])
+            for name, crc in crcs.items()
+        },
         "lo": lo,
         "hi": hi,
         "max_displacement": max_disp,
@@ -184,33 +178,6 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
         "peak_rss_bytes": _peak_rss(),
         "pid": os.getpid(),
     }
-
-
-class Parts:
-    """The row files of one array, range after range, read back a block at a time (the
-    interface :class:`harness.workflows.bake._StreamedNpz` copies into ``smear.npz``)."""
-
-    def __init__(self, out_dir: Path, ranges: list[tuple[int, int]], name: str, n: int):
-        self.paths = [part_path(out_dir, a, name) for a, _ in ranges]
-        self.rows_of = [b - a for a, b in ranges]
-        self.n = n
-        self.rows = sum(self.rows_of)
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return (self.rows, self.n)
-
-    def blocks(self, rows: int) -> Any:
-        """The rows, at most ``rows`` at a time, file after file, in one reused buffer."""
-        buf = np.empty((max(1, min(rows, self.rows)), self.n))
-        for path, count in zip(self.paths, self.rows_of, strict=True):
-            with open(path, "rb") as fh:
-                for r0 in range(0, count, rows):
-                    out = buf[: min(rows, count - r0)]
-                    got = fh.readinto(memoryview(out).cast("B"))
-                    if got != out.nbytes:
-                        raise OSError(f"{path}: {got} of {out.nbytes} bytes")
-                    yield out
 
 
 def _worker_input(anim: Any, out: Path) -> str:
