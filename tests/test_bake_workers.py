@@ -182,3 +182,25 @@ def test_cli_workers(tmp_path: Path) -> None:
             ["bake", "builtin:capsule_bend", "--out", str(tmp_path / "b"), "--chunk-frames", bad],
         )
         assert res.exit_code == 2 and "--chunk-frames" in res.output
+
+
+def test_auto_chunks_a_large_frame_local_bake(anim, tmp_path: Path, monkeypatch) -> None:
+    """Past AUTO_CHUNK_ABOVE a frame-local style bakes in chunks of AUTO_CHUNK_FRAMES even
+    when the whole clip fits; a style that needs the whole clip, and camera space, bake
+    whole."""
+    from harness.workflows import bake as bake_module
+
+    monkeypatch.setattr(bake_module, "AUTO_CHUNK_ABOVE", 1000)
+    monkeypatch.setattr(bake_module, "AUTO_CHUNK_FRAMES", 4)
+    bake(anim, tmp_path / "auto")
+    m = json.loads((tmp_path / "auto" / "manifest.json").read_text())
+    assert m["options"]["chunk_frames"] == 4
+    assert "of a frame-local style" in m["options"]["chunk_frames_from"]
+    stepped = parse_style({"ops": [{"op": "stepped", "every": 2}]}, source="s.toml")
+    bake(anim, tmp_path / "stepped", style=stepped)
+    assert "options" not in json.loads((tmp_path / "stepped" / "manifest.json").read_text())
+    monkeypatch.setenv("SMEAR_MAX_MEMORY", "1MB")  # camera space: whole, never refused
+    cam = parse_style({"weights": {"camera_space": True}}, source="c.toml")
+    bake(anim, tmp_path / "cam", style=cam)
+    m = json.loads((tmp_path / "cam" / "manifest.json").read_text())
+    assert "chunk_frames" not in m["options"] and m["options"]["camera_space"]

@@ -264,12 +264,25 @@ def _check_parallel(anim: AnimatedMesh, spec: StyleSpec) -> None:
         )
 
 
+#: ``--chunk-frames auto`` bakes a frame-local style by chunks once a whole bake would
+#: need more than this (frames x vertices x 120 bytes): measured with ``smear bench
+#: --scale``, the chunked bake is then as fast as the whole one with half its memory or
+#: less, while a small clip bakes faster whole (31k x 100: 0.62 s whole, 0.79 s chunked).
+AUTO_CHUNK_ABOVE = 10**9
+#: Frames per chunk ``auto`` takes for a frame-local style (when they fit the budget):
+#: the fastest measured on the 250k x 100 cylinder (5.2-5.3 s at 10 frames, 6.1 s at 20,
+#: 6.5 s at 40, 7.0 s at 5; one ``smear bench --scale --chunk-frames N`` run each).
+AUTO_CHUNK_FRAMES = 10
+
+
 def _auto_chunk(
     anim: AnimatedMesh, spec: StyleSpec, *, workers: int, parallel: bool
 ) -> tuple[int | None, str]:
-    """``--chunk-frames auto``: the whole clip when its bake fits the memory budget (and
-    no workers share it), else the most frames per chunk that fit
-    (:func:`harness.budget.chunk_frames_for`); with how it was chosen."""
+    """``--chunk-frames auto``: the whole clip when its bake fits the memory budget and
+    either is small (:data:`AUTO_CHUNK_ABOVE`) or its style needs the whole clip for its
+    weights; else chunks of :data:`AUTO_CHUNK_FRAMES` frames for a frame-local style,
+    fewer when the budget asks (:func:`harness.budget.chunk_frames_for`); never for a
+    camera-space style (whole). Returns the choice and how it was made."""
     from harness.budget import (
         BAKE_BYTES_PER_VERTEX_FRAME,
         chunk_frames_for,
@@ -282,16 +295,24 @@ def _auto_chunk(
     T, n = anim.n_frames, anim.n_vertices
     limit = memory_limit()
     whole = float(T) * n * BAKE_BYTES_PER_VERTEX_FRAME
-    if not parallel and whole <= limit:
-        return None, f"auto: the whole clip (needs about {format_bytes(whole)})"
-    mapped = is_mapped(anim.X)
-    resident = 0 if mapped else anim.X.nbytes
+    need = f"needs about {format_bytes(whole)}"
+    if spec.weights.camera_space:
+        return None, f"auto: the whole clip (camera space; {need})"
+    local = not spec.effects
+    if local:
+        with style_errors(spec):
+            local = chunkable(build_style(spec, anim))[0]
+    if not parallel and whole <= limit and (whole <= AUTO_CHUNK_ABOVE or not local):
+        return None, f"auto: the whole clip ({need})"
+    resident = 0 if is_mapped(anim.X) else anim.X.nbytes
     processes = workers if parallel else 1
-    c = chunk_frames_for(n, halo=weights_halo(spec.weights), processes=processes, resident=resident)
-    per_range = -(-T // max(1, processes))
-    c = max(1, min(c, per_range, T))
-    why = "" if parallel else f", the whole clip would need about {format_bytes(whole)}"
-    return c, f"auto: {c} frames per chunk fit {format_bytes(limit)}{why}"
+    fit = chunk_frames_for(
+        n, halo=weights_halo(spec.weights), processes=processes, resident=resident
+    )
+    c = min(fit, AUTO_CHUNK_FRAMES) if local else fit
+    c = max(1, min(c, -(-T // max(1, processes)), T))
+    why = "fits" if c == fit else "of a frame-local style, within"
+    return c, f"auto: {c} frames per chunk ({why} {format_bytes(limit)}; the whole clip {need})"
 
 
 #: The entries of a bake folder (replaced by a re-bake; anything else there is kept).

@@ -1,19 +1,23 @@
 """``smear bench --scale``: memory and seconds of a bake as the clip and the mesh grow.
 
-Groundwork for issue 16 (bounded memory and time as clips and meshes grow). Cases: the
+Bounded memory and time as clips and meshes grow (issue 16). Cases: the
 built-in two-bone cylinder (:func:`harness.procedural.two_bone_cylinder`) with 31k, 250k
 and 1M vertices asked for (the mesh has within ``n_seg / 2`` of that: 30,942, 249,878 and
-999,975) x 100 and 500 frames; with ``quick``, 3k x 20 and 3k x 60. Each case runs in its
+999,975) x 100 and 500 frames (or the ``cases`` given, ``smear bench --scale --case
+1Mx300``); with ``quick``, 3k x 20 and 3k x 60. Each case runs in its
 own new Python process (``python -m harness.workflows.bench_scale``), so that nothing of
 this process or of an earlier case is counted, which
 
 1. imports the bake (``baseline``: its peak resident memory then, the interpreter, numpy
    and the harness);
-2. builds the input, ``two_bone_cylinder(n_vertices=N, n_frames=T)``: ``build`` seconds;
+2. builds the input, ``two_bone_cylinder(n_vertices=N, n_frames=T)``: ``build`` seconds
+   (with ``mapped``, into a ``.npy`` file of the case's temporary folder, a block of
+   frames at a time, the bake then reading it memory-mapped);
 3. bakes it as ``smear bake builtin:cylinder --out DIR`` does, into a temporary folder:
    :func:`harness.workflows.bake.bake` with the default (identity) style and binary PLY
-   frames written; ``weights``, ``stylize_stretch`` and ``write`` (the PLY files and
-   ``smear.npz``) are the bake's own ``timings``;
+   frames written, ``--chunk-frames`` as given (else ``auto``) and ``--workers``;
+   ``weights``, ``stylize_stretch`` and ``write`` (the PLY files and ``smear.npz``) are
+   the bake's own ``timings`` (with workers: summed over them, ``write`` with theirs);
 4. reports ``total`` (build + bake, wall seconds inside the process: the stages plus the
    checksum wait, the manifest and the staging folder's rename), the bytes the bake wrote,
    and its peak resident memory read at the end (the baseline included): the process's
@@ -21,7 +25,9 @@ this process or of an earlier case is counted, which
    ``resource.getrusage(RUSAGE_SELF).ru_maxrss``. On Linux ``ru_maxrss`` of a new process
    starts at the peak of the process that started it (``execve`` keeps it): after the
    other ``smear bench`` parts it read 397 MB for the 31k x 100 case, whose own peak was
-   322 MB. It is kept in the results as ``ru_maxrss_bytes``.
+   322 MB. It is kept in the results as ``ru_maxrss_bytes``. With workers, their peaks
+   (from the manifest) are added: ``peak_rss_total_bytes``, the table's peak, is an upper
+   bound of what the processes held at once.
 
 ``positions`` is the size of the input's positions array, ``T x n x 3 x 8`` bytes;
 ``peak / positions`` is the peak resident memory over it.
