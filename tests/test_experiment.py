@@ -289,20 +289,36 @@ def test_session_separate_and_rating(browser: Any, tmp_path: Path) -> None:
     folder = write_experiment(study, iti_ms=0)
     in_step: list[Any] = []
 
+    # Both videos playing, their loop positions within 60 ms (modulo the loop: one may
+    # have wrapped around while the other has not yet). Polled, since one reading of two
+    # currentTimes can land on a wrap or on a frame the browser is still decoding; videos
+    # out of step keep a constant offset, so polling does not hide that.
+    in_step_js = """() => {
+        const v = Array.from(document.querySelectorAll('video'));
+        if (v.length !== 2 || v.some(x => x.paused)) return false;
+        const d = v[0].duration || 0.25;
+        const diff = Math.abs((v[0].currentTime % d) - (v[1].currentTime % d));
+        return Math.min(diff, d - diff) < 0.06;
+    }"""
+
     def watch(page: Any, k: int) -> None:
         if k == 0:  # over two loops of the 250 ms videos, they stay in step
             page.wait_for_timeout(600)
-            in_step.append(
-                page.evaluate(
-                    "Array.from(document.querySelectorAll('video'), v => [v.currentTime, v.paused])"
+            try:
+                page.wait_for_function(in_step_js, timeout=3_000, polling=50)
+                in_step.append(True)
+            except Exception:  # playwright's TimeoutError: say what was seen
+                in_step.append(
+                    page.evaluate(
+                        "Array.from(document.querySelectorAll('video'), "
+                        "v => [v.currentTime, v.paused, v.duration])"
+                    )
                 )
-            )
 
     csv_path, _seconds, log = _run_session(
         browser, folder, "2", ["j", "f", "f", "j"], tmp_path, probe=watch
     )
-    (t_a, paused_a), (t_b, paused_b) = in_step[0]
-    assert not paused_a and not paused_b and abs(t_a - t_b) < 0.06
+    assert in_step == [True], f"videos not in step (time, paused, duration): {in_step}"
     rows = _read(csv_path)
     assert [r["response"] for r in rows] == ["right", "left", "left", "right"]
     assert {r["layout"] for r in rows} == {"separate"}
