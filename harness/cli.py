@@ -122,6 +122,18 @@ def _chunk_frames_option(help_text: str) -> Any:
     return click.option("--chunk-frames", type=click.IntRange(min=1), metavar="N", help=help_text)
 
 
+def _scheduler_timeout_option() -> Any:
+    """``--scheduler-timeout S``, as the commands with ``--scheduler`` take it."""
+    return click.option(
+        "--scheduler-timeout",
+        type=float,
+        callback=_number_option(gt=0.0, le=86400.0),
+        default=60.0,
+        show_default=True,
+        help="Seconds to wait for the Dask scheduler and a first worker.",
+    )
+
+
 def _chunk_or_auto(ctx: click.Context, param: click.Parameter, value: str | None) -> Any:
     """``--chunk-frames N|auto`` of ``smear bake``: an integer >= 1, or ``auto``."""
     if value is None or value.strip().lower() == "auto":
@@ -333,14 +345,7 @@ def _style_from_options(
     callback=_scheduler_option,
     help="Share the clip's frames among the workers of this Dask scheduler (tcp://host:8786).",
 )
-@click.option(
-    "--scheduler-timeout",
-    type=float,
-    callback=_number_option(gt=0.0, le=86400.0),
-    default=60.0,
-    show_default=True,
-    help="Seconds to wait for the Dask scheduler and a first worker.",
-)
+@_scheduler_timeout_option()
 def bake(
     input_path: str,
     out_dir: str,
@@ -722,14 +727,7 @@ def compare(
 
 def _worker_options(command: Any) -> Any:
     """``--workers`` and ``--scheduler``, shared by the commands that run batches of jobs."""
-    command = click.option(
-        "--scheduler-timeout",
-        type=float,
-        callback=_number_option(gt=0.0, le=86400.0),
-        default=60.0,
-        show_default=True,
-        help="Seconds to wait for the Dask scheduler and a first worker.",
-    )(command)
+    command = _scheduler_timeout_option()(command)
     command = click.option(
         "--scheduler",
         callback=_scheduler_option,

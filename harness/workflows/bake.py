@@ -503,6 +503,69 @@ def _stream_frames(
     return stretch_s, max_disp, files
 
 
+def _chunk_frames_out(
+    anim: AnimatedMesh,
+    spec: StyleSpec,
+    ch: Any,
+    P: NDArray[np.float64],
+    lo: dict[str, float],
+    hi: dict[str, float],
+) -> tuple[float, float]:
+    """The stretched frames of chunk ``ch`` (a :class:`smear.chunks.Chunk`) into ``P``
+    (Eq. 6), checked finite; ``lo``/``hi`` widened to its weights' and ``beta``'s ranges.
+    Returns the seconds stretching took and the chunk's largest displacement (shared by
+    the serial chunked bake and its workers)."""
+    frames = np.arange(ch.start, ch.stop, dtype=np.int64)
+    t0 = time.perf_counter()
+    if spec.elongate:
+        stretch_frames(anim.X, ch.beta, frames, out=P)
+    else:
+        np.take(anim.X, frames, axis=0, out=P)
+    seconds = time.perf_counter() - t0
+    _check_positions(P, anim, spec)
+    for name, rows in (("weights", ch.delta_bar), ("beta", ch.beta)):
+        lo[name] = min(lo[name], float(rows.min()))
+        hi[name] = max(hi[name], float(rows.max()))
+    return seconds, _max_displacement(P, anim.X, frames)
+
+
+def _chunk_rows(ch: Any, P: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+    """Chunk ``ch``'s rows of each of :data:`ROW_ENTRIES`."""
+    return {"delta_hat": ch.delta_hat, "weights": ch.delta_bar, "beta": ch.beta, "positions": P}
+
+
+def _chunk_plys(
+    out: Path, anim: AnimatedMesh, ch: Any, P: NDArray[np.float64], *, binary: bool, bar: Any
+) -> None:
+    """The PLY files of chunk ``ch``'s frames ``P`` into ``out/frames``."""
+    paths = [out / "frames" / f"frame_{f:04d}.ply" for f in range(ch.start, ch.stop)]
+    props = {"delta": ch.delta_bar, "beta": ch.beta}
+    _write_frames(paths, P, anim.F, props, binary=binary, bar=bar)
+
+
+def _chunked_result(
+    anim: AnimatedMesh, write_frames: bool, lo: dict[str, float], hi: dict[str, float]
+) -> tuple[SmearResult, list[str], dict[str, list[float]]]:
+    """What a bake by chunks returns: a result of empty arrays (:func:`bake` maps them
+    from ``smear.npz``), the files written and the manifest's ranges."""
+    T, n = anim.n_frames, anim.n_vertices
+    empty = np.empty((0, n))
+    res = SmearResult(
+        positions=np.empty((0, n, 3)),
+        delta_hat=empty,
+        delta_bar=empty,
+        beta=empty,
+        frames=np.arange(T, dtype=np.int64),
+    )
+    files = [f"frames/frame_{f:04d}.ply" for f in range(T)] if write_frames else []
+    files.append("smear.npz")
+    ranges = {
+        "delta_bar_range": [lo["weights"], hi["weights"]],
+        "beta_range": [lo["beta"], hi["beta"]],
+    }
+    return res, files, ranges
+
+
 #: The entries of ``smear.npz`` a chunked bake computes row by row (the holes of its
 #: :class:`~harness.io.npzwrite.PreallocatedNpz`).
 ROW_ENTRIES = ("delta_hat", "weights", "beta", "positions")
@@ -559,10 +622,8 @@ def _bake_by_chunks(
     first_pass = time.perf_counter() - t0
     seconds = {"weights": first_pass, "stylize_stretch": 0.0}
     t_all = time.perf_counter()
-    frame_dir = out / "frames"
     if write_frames:
-        frame_dir.mkdir(exist_ok=True)
-    frames = np.arange(T, dtype=np.int64)
+        (out / "frames").mkdir(exist_ok=True)
     width = min(chunk, T)
     buffers = [np.empty((width, n, 3)) for _ in range(min(2, -(-T // width)))]
     max_disp = 0.0
@@ -578,35 +639,18 @@ def _bake_by_chunks(
                     ch = next(chunks)
                 seconds["weights"] += time.perf_counter() - t0
                 check_beta(spec, ch.beta)
-                c = slice(ch.start, ch.stop)
-                t0 = time.perf_counter()
                 # this buffer's last write (two chunks back) was waited for a chunk ago
-                P = buffers[i % 2][: c.stop - c.start]
-                if spec.elongate:
-                    stretch_frames(anim.X, ch.beta, frames[c], out=P)
-                else:
-                    np.take(anim.X, frames[c], axis=0, out=P)
-                seconds["stylize_stretch"] += time.perf_counter() - t0
-                _check_positions(P, anim, spec)
-                for name, rows in (("weights", ch.delta_bar), ("beta", ch.beta)):
-                    lo[name] = min(lo[name], float(rows.min()))
-                    hi[name] = max(hi[name], float(rows.max()))
-                max_disp = max(max_disp, _max_displacement(P, anim.X, frames[c]))
+                P = buffers[i % 2][: ch.stop - ch.start]
+                dt, disp = _chunk_frames_out(anim, spec, ch, P, lo, hi)
+                seconds["stylize_stretch"] += dt
+                max_disp = max(max_disp, disp)
                 if pending is not None:
                     pending.result()  # the previous chunk is written: two in memory at most
-                rows_of = {
-                    "delta_hat": ch.delta_hat,
-                    "weights": ch.delta_bar,
-                    "beta": ch.beta,
-                    "positions": P,
-                }
-                pending = writer.submit(put, c.start, rows_of)
+                pending = writer.submit(put, ch.start, _chunk_rows(ch, P))
                 if write_frames:
-                    props = {"delta": ch.delta_bar, "beta": ch.beta}
-                    paths = [frame_dir / f"frame_{f:04d}.ply" for f in range(c.start, c.stop)]
-                    _write_frames(paths, P, anim.F, props, binary=binary, bar=bar)
+                    _chunk_plys(out, anim, ch, P, binary=binary, bar=bar)
                 else:
-                    bar.update(c.stop - c.start)
+                    bar.update(ch.stop - ch.start)
                 release_pages(anim.X)  # a memory-mapped clip: the frames read leave memory
             if pending is not None:
                 pending.result()
@@ -621,16 +665,7 @@ def _bake_by_chunks(
     timings["stylize_stretch"] = seconds["stylize_stretch"]
     loop_weights = seconds["weights"] - first_pass
     timings["write"] = time.perf_counter() - t_all - loop_weights - seconds["stylize_stretch"]
-    empty = np.empty((0, n))
-    res = SmearResult(
-        positions=np.empty((0, n, 3)), delta_hat=empty, delta_bar=empty, beta=empty, frames=frames
-    )
-    files = [f"frames/frame_{f:04d}.ply" for f in range(T)] if write_frames else []
-    files.append("smear.npz")
-    ranges = {
-        "delta_bar_range": [lo["weights"], hi["weights"]],
-        "beta_range": [lo["beta"], hi["beta"]],
-    }
+    res, files, ranges = _chunked_result(anim, write_frames, lo, hi)
     return res, files, max_disp, ranges
 
 
@@ -661,7 +696,7 @@ def _bake_by_workers(
         split_frames,
     )
 
-    T, n = anim.n_frames, anim.n_vertices
+    T = anim.n_frames
     t0 = time.perf_counter()
     stats = clip_stats(anim, spec.weights, style, on_block=lambda: release_pages(anim.X))
     release_pages(anim.X)
@@ -708,17 +743,9 @@ def _bake_by_workers(
         timings["write"] = time.perf_counter() - t2
     finally:
         (out / INPUT_FILE).unlink(missing_ok=True)
-    frames = np.arange(T, dtype=np.int64)
-    empty = np.empty((0, n))
-    res = SmearResult(
-        positions=np.empty((0, n, 3)), delta_hat=empty, delta_bar=empty, beta=empty, frames=frames
-    )
-    files = [f"frames/frame_{f:04d}.ply" for f in range(T)] if write_frames else []
-    files.append("smear.npz")
-    stat_ranges = {
-        key: [min(r["lo"][name] for r in results), max(r["hi"][name] for r in results)]
-        for key, name in (("delta_bar_range", "weights"), ("beta_range", "beta"))
-    }
+    lo = {name: min(r["lo"][name] for r in results) for name in ("weights", "beta")}
+    hi = {name: max(r["hi"][name] for r in results) for name in ("weights", "beta")}
+    res, files, stat_ranges = _chunked_result(anim, write_frames, lo, hi)
     info = {
         "workers": count,
         "scheduler": None if scheduler is None else str(scheduler),

@@ -98,9 +98,8 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
     from harness.io.npzcache import load_npz
     from harness.io.npzwrite import write_rows
     from harness.styles import build_style, check_beta, style_errors
-    from harness.workflows.bake import _check_positions, _max_displacement, _write_frames
+    from harness.workflows.bake import _chunk_frames_out, _chunk_plys, _chunk_rows
     from smear.chunks import ClipStats, iter_chunks
-    from smear.pipeline import stretch_frames
 
     t_start = time.perf_counter()
     # the bake checked this file (or wrote it): not read again just to check it
@@ -112,12 +111,10 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
     stats = ClipStats(scale=job.scale, first_frame=np.array(anim.X[0]), peak_speed=job.peak_speed)
     n = anim.n_vertices
     crcs = dict.fromkeys(job.specs, 0)
-    frame_dir = Path(job.out_dir) / "frames"
     lo = {"weights": np.inf, "beta": np.inf}
     hi = {"weights": -np.inf, "beta": -np.inf}
     seconds = {"weights": 0.0, "stylize_stretch": 0.0, "write": 0.0}
     max_disp = 0.0
-    frames = np.arange(anim.n_frames, dtype=np.int64)
     buf = np.empty((min(job.chunk, job.stop - job.start), n, 3))
 
     class _NoBar:
@@ -141,26 +138,16 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
         if ch is None:
             break
         check_beta(spec, ch.beta)
-        t0 = time.perf_counter()
         P = buf[: ch.stop - ch.start]
-        if spec.elongate:
-            stretch_frames(anim.X, ch.beta, frames[ch.start : ch.stop], out=P)
-        else:
-            P[...] = anim.X[ch.start : ch.stop]
-        seconds["stylize_stretch"] += time.perf_counter() - t0
-        _check_positions(P, anim, spec)
+        dt, disp = _chunk_frames_out(anim, spec, ch, P, lo, hi)
+        seconds["stylize_stretch"] += dt
+        max_disp = max(max_disp, disp)
         t0 = time.perf_counter()
-        rows = {"delta_hat": ch.delta_hat, "weights": ch.delta_bar, "beta": ch.beta, "positions": P}
+        rows = _chunk_rows(ch, P)
         for name, where in job.specs.items():  # in frame order: each CRC continues the last
             crcs[name] = write_rows(job.npz_path, where, ch.start, rows[name], crcs[name])
-        for name, a in (("weights", ch.delta_bar), ("beta", ch.beta)):
-            lo[name] = min(lo[name], float(a.min()))
-            hi[name] = max(hi[name], float(a.max()))
-        max_disp = max(max_disp, _max_displacement(P, anim.X, frames[ch.start : ch.stop]))
         if job.write_frames:
-            paths = [frame_dir / f"frame_{f:04d}.ply" for f in range(ch.start, ch.stop)]
-            props = {"delta": ch.delta_bar, "beta": ch.beta}
-            _write_frames(paths, P, anim.F, props, binary=job.binary, bar=_NoBar())
+            _chunk_plys(Path(job.out_dir), anim, ch, P, binary=job.binary, bar=_NoBar())
         seconds["write"] += time.perf_counter() - t0
         release_pages(anim.X)  # a mapped clip: the frames read leave this process
     return {
