@@ -431,10 +431,13 @@ def bake(
         scheduler_timeout=scheduler_timeout,
     )
     t = result.timings
+    write_s = t["write"] + t.get("write_ranges", 0.0)  # with workers: theirs too
+    how = f" on the workers of {scheduler}" if scheduler else ""
+    how = how or (f" on {workers} workers" if workers > 1 else "")
     click.echo(
         f"baked {anim.n_frames} frames x {anim.n_vertices} vertices ({spec.name}) into "
-        f"{result.out_dir}: load {t['load']:.2f} s, weights {t['weights']:.2f} s, "
-        f"stylize+stretch {t['stylize_stretch']:.2f} s, write {t['write']:.2f} s"
+        f"{result.out_dir}{how}: load {t['load']:.2f} s, weights {t['weights']:.2f} s, "
+        f"stylize+stretch {t['stylize_stretch']:.2f} s, write {write_s:.2f} s"
         + "".join(
             f", {k} {t[k] + t.get('write_' + k, 0.0):.2f} s"
             for k in ("multiples", "lines")

@@ -204,3 +204,35 @@ def test_auto_chunks_a_large_frame_local_bake(anim, tmp_path: Path, monkeypatch)
     bake(anim, tmp_path / "cam", style=cam)
     m = json.loads((tmp_path / "cam" / "manifest.json").read_text())
     assert "chunk_frames" not in m["options"] and m["options"]["camera_space"]
+
+
+def test_a_range_job_crosses_processes(tmp_path: Path) -> None:
+    """What a worker gets pickles (spawned processes and Dask workers unpickle it), and
+    the errors it raises come back as the same InputError."""
+    import pickle
+
+    from harness.workflows.bake_workers import RangeJob
+
+    spec = parse_style(FRAME_LOCAL, source="t.toml")
+    job = RangeJob(
+        input_path="in.npz",
+        source="builtin:cylinder",
+        fps=24.0,
+        times=np.arange(5) / 24.0,
+        out_dir=str(tmp_path),
+        npz_path=str(tmp_path / "smear.npz"),
+        specs={"positions": (100, 120, 24)},
+        start=0,
+        stop=5,
+        chunk=2,
+        spec=spec,
+        scale=1.5,
+        peak_speed=None,
+        write_frames=True,
+        binary=True,
+    )
+    back = pickle.loads(pickle.dumps(job))
+    assert back.spec == spec and back.specs == job.specs
+    np.testing.assert_array_equal(back.times, job.times)
+    err = pickle.loads(pickle.dumps(InputError("a.npz", "bad frames")))
+    assert isinstance(err, InputError) and (err.path, err.problem) == ("a.npz", "bad frames")

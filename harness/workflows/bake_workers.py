@@ -206,7 +206,11 @@ def run_ranges(
             count = max(1, len(client.scheduler_info().get("workers", {})))
             jobs = make_jobs(count)
             futures = client.map(bake_range, jobs, pure=False)
-            return jobs, list(client.gather(futures)), count
+            try:
+                return jobs, list(client.gather(futures)), count
+            except BaseException:
+                client.cancel(futures)  # the others would write into a folder discarded
+                raise
         finally:
             if own:
                 client.close()
