@@ -993,8 +993,12 @@ def _max_displacement(P: NDArray[np.float64], X: NDArray[np.float64], frames: An
     no full-size temporary)."""
     best = 0.0
     T = P.shape[0]
+    frames = np.asarray(frames)
     step = max(1, (1 << 22) // max(1, 24 * P.shape[1]))
     for t0 in range(0, T, step):
-        d = P[t0 : t0 + step] - X[np.asarray(frames)[t0 : t0 + step]]
+        f = frames[t0 : t0 + step]
+        # consecutive frames (no stepped timing) as a slice: no gathered copy of X
+        run = f.size and int(f[-1]) - int(f[0]) + 1 == f.size and bool((np.diff(f) == 1).all())
+        d = P[t0 : t0 + step] - (X[int(f[0]) : int(f[-1]) + 1] if run else X[f])
         best = max(best, float(np.einsum("tnc,tnc->tn", d, d).max(initial=0.0)))
     return float(np.sqrt(best))
