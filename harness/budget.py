@@ -51,12 +51,16 @@ __all__ = [
 
 #: Bytes a bake needs per vertex and frame (5 arrays the size of the positions, 24 B each).
 BAKE_BYTES_PER_VERTEX_FRAME = 120
-#: Bytes a chunked bake needs per vertex and frame of a chunk's window (the chunk and its
-#: halo): the window's weights and their temporaries, ``beta``, the stretched positions
-#: and the writer's copy (:func:`chunk_frames_for`).
-CHUNK_BYTES_PER_VERTEX_FRAME = 200
-#: Bytes a bake process needs besides (the interpreter, numpy, the harness, buffers).
-PROCESS_BYTES = 256 * 1024**2
+#: A chunked bake's memory per vertex: :data:`CHUNK_BYTES_PER_VERTEX_FRAME` per frame of
+#: its chunk (the chunk's weights, beta and stretched positions, two chunks in flight) and
+#: :data:`HALO_BYTES_PER_VERTEX_FRAME` per frame of the halos (the ``k + 2`` frames on each
+#: side its weights read); like :data:`BAKE_BYTES_PER_VERTEX_FRAME`, the data only, not the
+#: interpreter. Fitted, with a margin, to ``smear bench --scale`` on 2026-12-23 (a mapped
+#: input, so the input does not count): 1M vertices peaked at 1.48 GB with chunks of 8
+#: frames and 1.74 GB with 10 (130 MB a frame, 0.44 GB besides, the process's 40 MB
+#: included); 250k at 490 MB with 10; the model gives 1.6, 1.9 and 0.48 GB.
+CHUNK_BYTES_PER_VERTEX_FRAME = 150
+HALO_BYTES_PER_VERTEX_FRAME = 40
 #: Fraction of the available memory used as the default limit.
 DEFAULT_FRACTION = 0.5
 #: Environment variable overriding the default limit (inherited by worker processes).
@@ -240,6 +244,15 @@ def check_frames(
     check_allocation(path, what, need, detail=detail)
 
 
+def chunked_bake_bytes(n_vertices: int, chunk: int, *, halo: int = 3) -> float:
+    """The data one process of a chunked bake of ``chunk`` frames at a time of a mesh of
+    ``n_vertices`` holds (see :data:`CHUNK_BYTES_PER_VERTEX_FRAME`); ``halo`` is the
+    weights' halo, ``k + 1`` (3 for the default smoothing)."""
+    per_vertex = chunk * CHUNK_BYTES_PER_VERTEX_FRAME
+    per_vertex += 2 * (halo + 2) * HALO_BYTES_PER_VERTEX_FRAME
+    return float(n_vertices) * per_vertex
+
+
 def chunk_frames_for(
     n_vertices: int,
     *,
@@ -250,10 +263,9 @@ def chunk_frames_for(
 ) -> int:
     """The most frames per chunk with which ``processes`` chunked bakes of a mesh of
     ``n_vertices`` fit :func:`memory_limit` (or ``limit``) beside ``resident`` bytes held
-    already (an input in memory; 0 for a memory-mapped one): each process needs
-    :data:`PROCESS_BYTES` plus :data:`CHUNK_BYTES_PER_VERTEX_FRAME` per vertex and frame
-    of its window, the chunk and ``halo + 2`` frames on each side. At least 1."""
+    already (an input in memory; 0 for a memory-mapped one), each needing
+    :func:`chunked_bake_bytes`. At least 1."""
     lim = memory_limit() if limit is None else int(limit)
-    per_process = (lim - resident) / max(1, processes) - PROCESS_BYTES
-    frames = per_process / (max(1, n_vertices) * CHUNK_BYTES_PER_VERTEX_FRAME)
-    return max(1, int(frames) - 2 * (halo + 2))
+    per_process = (lim - resident) / max(1, processes)
+    spare = per_process - chunked_bake_bytes(n_vertices, 0, halo=halo)
+    return max(1, int(spare / (max(1, n_vertices) * CHUNK_BYTES_PER_VERTEX_FRAME)))

@@ -11,7 +11,12 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from harness.budget import CHUNK_BYTES_PER_VERTEX_FRAME, PROCESS_BYTES, chunk_frames_for
+from harness.budget import (
+    CHUNK_BYTES_PER_VERTEX_FRAME,
+    HALO_BYTES_PER_VERTEX_FRAME,
+    chunk_frames_for,
+    chunked_bake_bytes,
+)
 from harness.cli import main
 from harness.errors import InputError
 from harness.io.npzcache import load_npz, save_npz
@@ -145,11 +150,14 @@ def test_workers_map_an_npz_input_instead_of_copying_it(anim, tmp_path: Path) ->
 def test_chunk_frames_for_the_budget() -> None:
     n, halo = 100_000, 3
     per_frame = n * CHUNK_BYTES_PER_VERTEX_FRAME
-    limit = PROCESS_BYTES + 50 * per_frame
-    assert chunk_frames_for(n, halo=halo, limit=limit) == 50 - 2 * (halo + 2)
+    fixed = chunked_bake_bytes(n, 0, halo=halo)
+    assert fixed == n * 2 * (halo + 2) * HALO_BYTES_PER_VERTEX_FRAME
+    assert chunked_bake_bytes(n, 7, halo=halo) == fixed + 7 * per_frame
+    limit = int(fixed + 50 * per_frame)
+    assert chunk_frames_for(n, halo=halo, limit=limit) == 50
     # two processes share the budget; an input in memory takes its share first
-    assert chunk_frames_for(n, halo=halo, processes=2, limit=2 * limit) == 40
-    assert chunk_frames_for(n, halo=halo, resident=limit, limit=2 * limit) == 40
+    assert chunk_frames_for(n, halo=halo, processes=2, limit=2 * limit) == 50
+    assert chunk_frames_for(n, halo=halo, resident=int(20 * per_frame), limit=limit) == 30
     assert chunk_frames_for(n, halo=halo, limit=1) == 1  # never below one frame
 
 
@@ -236,3 +244,45 @@ def test_a_range_job_crosses_processes(tmp_path: Path) -> None:
     np.testing.assert_array_equal(back.times, job.times)
     err = pickle.loads(pickle.dumps(InputError("a.npz", "bad frames")))
     assert isinstance(err, InputError) and (err.path, err.problem) == ("a.npz", "bad frames")
+
+
+@pytest.fixture
+def no_memory_override(monkeypatch: pytest.MonkeyPatch):
+    """``smear --max-memory`` sets the process's limit (and SMEAR_MAX_MEMORY, for its
+    children): cleared before and after, so that no other test sees it."""
+    from harness import budget
+
+    monkeypatch.delenv(budget.ENV_VAR, raising=False)
+    budget.set_memory_limit(None)
+    yield
+    budget.set_memory_limit(None)
+
+
+def test_a_cache_past_the_budget_bakes_mapped_by_chunks(
+    tmp_path: Path, no_memory_override: None
+) -> None:
+    """`smear --max-memory` below what a whole bake of an uncompressed cache needs: the
+    cache is mapped (not refused), `auto` bakes it a chunk at a time, and the files are
+    those of a bake with memory to spare (and of two workers sharing it)."""
+    anim = two_bone_cylinder(n_vertices=1_500, n_frames=60)
+    src = tmp_path / "in.npz"
+    save_npz(anim, src)
+    runner = CliRunner()
+    res = runner.invoke(main, ["bake", str(src), "--out", str(tmp_path / "free")])
+    assert res.exit_code == 0, res.output
+    # a whole bake: 60 x 1490 x 120 B = 10.7 MB; the loader's 16-frame window 2.9 MB
+    for name, extra in (("tight", []), ("tight2", ["--workers", "2"])):
+        res = runner.invoke(
+            main, ["--max-memory", "2MB", "bake", str(src), "--out", str(tmp_path / name), *extra]
+        )
+        assert res.exit_code == 0, res.output
+        m = json.loads((tmp_path / name / "manifest.json").read_text())
+        assert 1 <= m["options"]["chunk_frames"] < 10  # fewer than auto's 10: the budget
+        assert "fits 2 MB" in m["options"]["chunk_frames_from"]
+        assert _files(tmp_path / name) == _files(tmp_path / "free")
+    # the same clip in memory (a compressed cache is read) is refused at that budget
+    save_npz(anim, tmp_path / "z.npz", compress=True)
+    res = runner.invoke(
+        main, ["--max-memory", "2MB", "bake", str(tmp_path / "z.npz"), "--out", str(tmp_path / "z")]
+    )
+    assert res.exit_code == 2 and "would need" in res.output

@@ -214,8 +214,8 @@ def test_mapped_load_allocates_no_clip(tmp_path: Path) -> None:
 
 
 def test_budget_ignores_mapped_positions(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A limit of half the positions: the mapped cache loads (a 16-frame chunked bake fits),
-    its compressed copy is refused."""
+    """A limit of half the positions: the mapped cache loads (a chunked bake of a frame at
+    a time fits), its compressed copy is refused."""
     a = clip(T=400, n=500)
     stored, deflated = tmp_path / "c.npz", tmp_path / "z.npz"
     save_npz(a, stored)
@@ -225,8 +225,8 @@ def test_budget_ignores_mapped_positions(tmp_path: Path, monkeypatch: pytest.Mon
     with pytest.raises(InputError) as err:
         load_animation(deflated)
     _error(err, deflated, "would need")
-    # a window of 16 frames past the limit: refused, naming the chunked bake
-    monkeypatch.setenv(budget.ENV_VAR, str(16 * 500 * 120 - 1))
+    # a chunked bake of one frame at a time past the limit: refused, naming it
+    monkeypatch.setenv(budget.ENV_VAR, str(int(budget.chunked_bake_bytes(500, 1)) - 1))
     with pytest.raises(InputError) as err:
         load_animation(stored)
     _error(err, stored, "a chunked bake of this memory-mapped animation would need")

@@ -2,9 +2,10 @@
 
 An uncompressed ``.npz`` cache's positions are memory-mapped (see
 :mod:`harness.io.npzcache`): they are not held in memory, so :func:`load_animation` checks
-the memory budget of a chunked bake (:data:`MAPPED_WINDOW_FRAMES` frames at a time) rather
-than of a whole-clip bake, :func:`select_frames` keeps them mapped, and
-:func:`source_checksum` never holds more than a block of them resident.
+the memory budget of a chunked bake (one frame at a time,
+:func:`harness.budget.chunked_bake_bytes`) rather than of a whole-clip bake,
+:func:`select_frames` keeps them mapped, and :func:`source_checksum` never holds more
+than a block of them resident.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.budget import check_frames
+from harness.budget import check_allocation, check_frames, chunked_bake_bytes
 from harness.errors import InputError
 from harness.io.mapped import is_mapped, row_blocks
 from smear import AnimatedMesh, AnimationError, Skeleton
@@ -25,10 +26,6 @@ from smear import AnimatedMesh, AnimationError, Skeleton
 BUILTIN_PREFIX = "builtin:"
 GLTF_SUFFIXES = (".gltf", ".glb")
 MESH_SUFFIXES = (".obj", ".ply")
-#: Frames of the smallest window a chunked bake of a memory-mapped animation holds in
-#: memory at once: what :func:`load_animation` checks against the memory budget when the
-#: positions are mapped (instead of the whole clip).
-MAPPED_WINDOW_FRAMES = 16
 #: Bytes of mapped positions hashed at a time by :func:`source_checksum`.
 _HASH_BLOCK_BYTES = 1 << 23
 
@@ -61,8 +58,8 @@ def load_animation(
         Unknown format, missing file, or a loader's error (always naming the source); an
         animation whose bake would exceed the memory budget (:mod:`harness.budget`; the
         loaders check it before allocating the frames). When the positions are
-        memory-mapped (an uncompressed ``.npz`` cache), the check is of a chunked bake of
-        :data:`MAPPED_WINDOW_FRAMES` frames (or the clip, when shorter), not of the whole
+        memory-mapped (an uncompressed ``.npz`` cache), the check is of a chunked bake
+        one frame at a time (:func:`harness.budget.chunked_bake_bytes`), not of the whole
         clip.
     """
     src = os.fspath(source)
@@ -75,8 +72,13 @@ def load_animation(
     # The loaders check the budget before allocating; this also covers what they could not
     # (a built-in at its default size), so every command refuses the same animations.
     if is_mapped(anim.X):  # not in memory: a bake can go a chunk of frames at a time
-        window = min(anim.n_frames, MAPPED_WINDOW_FRAMES)
-        check_frames(src, "a chunked bake of this memory-mapped animation", window, anim.n_vertices)
+        need = chunked_bake_bytes(anim.n_vertices, 1)
+        check_allocation(
+            src,
+            "a chunked bake of this memory-mapped animation",
+            need,
+            detail=f"one frame at a time, {anim.n_vertices} vertices",
+        )
     else:
         check_frames(src, "a bake of this animation", anim.n_frames, anim.n_vertices)
     if frames is not None:
