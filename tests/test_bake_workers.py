@@ -286,3 +286,21 @@ def test_a_cache_past_the_budget_bakes_mapped_by_chunks(
         main, ["--max-memory", "2MB", "bake", str(tmp_path / "z.npz"), "--out", str(tmp_path / "z")]
     )
     assert res.exit_code == 2 and "would need" in res.output
+
+
+def test_too_many_local_workers_are_refused_before_any_starts(
+    anim, tmp_path: Path, monkeypatch, caplog
+) -> None:
+    from harness.workflows import bake as bake_module
+
+    with pytest.raises(InputError, match="at most 64 local processes"):
+        bake(anim, tmp_path / "o", workers=65)
+    monkeypatch.setenv("SMEAR_MAX_MEMORY", "3MB")  # 1490 vertices x 550 B a worker
+    with pytest.raises(InputError, match=r"8 workers would need .* even a frame at a time"):
+        bake(anim, tmp_path / "o", workers=8)
+    assert not (tmp_path / "o").exists()
+    monkeypatch.delenv("SMEAR_MAX_MEMORY")
+    monkeypatch.setattr(bake_module.os, "cpu_count", lambda: 1)
+    with caplog.at_level("WARNING"):
+        bake(anim, tmp_path / "o", workers=2, chunk_frames=9)
+    assert "more workers (2) than cores (1)" in caplog.text

@@ -28,6 +28,7 @@ folder of ``smear render``) are kept.
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -67,6 +68,8 @@ from smear import AnimatedMesh, SmearResult, Style, compute_weights, smear_anima
 from smear.camera import to_camera_space
 from smear.chunks import chunkable, clip_stats, iter_chunks
 from smear.pipeline import result_to_world, stretch_frames
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -167,6 +170,8 @@ def bake(
     parallel = workers > 1 or scheduler is not None
     if parallel:
         _check_parallel(anim, spec)
+        if scheduler is None:
+            _check_local_workers(anim, workers)
     chunk_source = "given"
     if chunk_frames == "auto" or (chunk_frames is None and parallel):
         chunk_frames, chunk_source = _auto_chunk(anim, spec, workers=workers, parallel=parallel)
@@ -273,6 +278,35 @@ AUTO_CHUNK_ABOVE = 10**9
 #: the fastest measured on the 250k x 100 cylinder (5.2-5.3 s at 10 frames, 6.1 s at 20,
 #: 6.5 s at 40, 7.0 s at 5; one ``smear bench --scale --chunk-frames N`` run each).
 AUTO_CHUNK_FRAMES = 10
+
+
+#: Most local worker processes a bake starts (``--workers``).
+MAX_LOCAL_WORKERS = 64
+
+
+def _check_local_workers(anim: AnimatedMesh, workers: int) -> None:
+    """Refuse local workers past :data:`MAX_LOCAL_WORKERS`, or more than the memory
+    budget can hold baking a frame at a time each (before any is started); warn when
+    they outnumber the cores."""
+    from harness.budget import chunked_bake_bytes, format_bytes, memory_limit
+
+    if workers > MAX_LOCAL_WORKERS:
+        raise InputError(
+            anim.source,
+            f"--workers {workers}: at most {MAX_LOCAL_WORKERS} local processes "
+            "(use --scheduler for a cluster)",
+        )
+    need = workers * chunked_bake_bytes(anim.n_vertices, 1)
+    if need > memory_limit():
+        raise InputError(
+            anim.source,
+            f"{workers} workers would need {format_bytes(need)} even a frame at a time; "
+            f"the limit is {format_bytes(memory_limit())}: fewer --workers or more "
+            "--max-memory",
+        )
+    cores = os.cpu_count() or 1
+    if workers > cores:
+        log.warning("more workers (%d) than cores (%d): they will take turns", workers, cores)
 
 
 def _auto_chunk(
