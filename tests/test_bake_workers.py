@@ -304,3 +304,41 @@ def test_too_many_local_workers_are_refused_before_any_starts(
     with caplog.at_level("WARNING"):
         bake(anim, tmp_path / "o", workers=2, chunk_frames=9)
     assert "more workers (2) than cores (1)" in caplog.text
+
+
+@pytest.mark.slow
+def test_dask_worker_processes_write_the_serial_bakes_bytes(anim, tmp_path: Path) -> None:
+    """A Dask cluster of separate processes (the jobs pickled, the input and the output
+    read and written through the file system, as on a cluster)."""
+    distributed = pytest.importorskip("distributed")
+    bake(anim, tmp_path / "serial")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        bake(anim, tmp_path / "dask", scheduler=cluster.scheduler_address)
+    assert _files(tmp_path / "dask") == _files(tmp_path / "serial")
+    m = json.loads((tmp_path / "dask" / "manifest.json").read_text())
+    assert m["workers"]["processes"] == 2
+
+
+@pytest.mark.slow
+@pytest.mark.assets
+def test_knight_shared_among_workers(tmp_path: Path) -> None:
+    """The Knight (41 bones, several skinned meshes and rigid props), ribbon weights and
+    a pruned plane: two workers write the serial bake's files."""
+    from harness.io.assets import knight_path
+    from harness.io.load import load_animation
+
+    path = knight_path()
+    if not path.is_file():
+        pytest.skip(f"shared assets not found ({path})")
+    anim = load_animation(path, clip="2H_Melee_Attack_Spin")
+    last = anim.skeleton.joint_names[-1]
+    for name, style in (
+        ("ribbon", {"weights": {"method": "ribbon"}}),
+        ("pruned", {"weights": {"prune": [last]}, **FRAME_LOCAL}),
+    ):
+        spec = parse_style(style, source=f"{name}.toml")
+        bake(anim, tmp_path / f"{name}_serial", style=spec)
+        bake(anim, tmp_path / f"{name}_w2", style=spec, workers=2, chunk_frames=7)
+        assert _files(tmp_path / f"{name}_w2") == _files(tmp_path / f"{name}_serial"), name
