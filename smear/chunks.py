@@ -15,9 +15,13 @@ clip's *global* values, gathered by a cheap first pass (:func:`clip_stats`):
   (computed a block of frames at a time, never as a ``(T,n)`` array).
 
 Styles made of frame-local operations are chunked (:func:`chunkable`): ``identity``,
-``scale``, ``lengths``, ``clamp``, ``speed``, ``noise``, ``painted``. Stepped timing (an
-output frame shows an earlier kept frame) and custom functions (which may look at the
-whole clip) are not; the caller then works on the whole clip.
+``scale``, ``lengths``, ``clamp``, ``speed``, ``noise``, ``painted`` and ``stepped``.
+Stepped timing scales ``beta`` frame by frame, and then has each output frame show an
+earlier kept frame: its one global value is that map of frames (:func:`output_frames`,
+from the clip's length alone), and an output frame looks back at most
+:func:`lookback` frames, so :func:`output_chunks` serves each chunk of output frames from
+the source rows computed so far (kept a few frames longer). Custom functions (which may
+look at the whole clip) are not chunked; the caller then works on the whole clip.
 """
 
 from __future__ import annotations
@@ -39,8 +43,10 @@ from smear.stylize import (
     Painted,
     Scale,
     Speed,
+    Stepped,
     Style,
     StyleContext,
+    stepped_frames,
     stylize,
 )
 from smear.velocity import speeds
@@ -49,7 +55,8 @@ from smear.weights import mesh_scale, temporal_smoothing
 FloatArray = NDArray[np.float64]
 
 #: Operations whose ``beta`` at a frame depends only on that frame (and its speed).
-FRAME_LOCAL = (Identity, Scale, Lengths, Clamp, Speed, Noise, Painted)
+FRAME_LOCAL = (Identity, Scale, Lengths, Clamp, Speed, Noise, Painted, Stepped)
+IntArray = NDArray[np.int64]
 
 
 class ClipStats(NamedTuple):
@@ -61,7 +68,9 @@ class ClipStats(NamedTuple):
 
 
 class Chunk(NamedTuple):
-    """Rows ``[start, stop)`` of the clip's ``delta_hat``, ``delta_bar`` and ``beta``."""
+    """Rows ``[start, stop)`` of the clip's ``delta_hat``, ``delta_bar`` and ``beta``, one
+    per source frame (with stepped timing, ``beta`` scaled but not yet held: see
+    :func:`output_chunks`)."""
 
     start: int
     stop: int
@@ -208,6 +217,11 @@ def _style_rows(
         s0, s1 = max(0, start - 1), min(T, stop + 1)
         frame_speeds = speeds(anim.X[s0:s1], fps=anim.fps, method=options.velocity)
         frame_speeds = frame_speeds[start - s0 : stop - s0]
+    # stepped timing's frame map is the caller's (output_chunks): here its scaling only
+    rows_style = Style(
+        tuple(_StepScale(op) if isinstance(op, Stepped) else op for op in style.operations),
+        name=style.name,
+    )
     ctx = StyleContext(
         delta_bar=delta_bar,
         X=anim.X[start:stop],
@@ -218,7 +232,21 @@ def _style_rows(
         peak_speed=stats.peak_speed,
         frame_speeds=frame_speeds,
     )
-    return np.asarray(stylize(style, ctx).beta, dtype=np.float64)
+    return np.asarray(stylize(rows_style, ctx).beta, dtype=np.float64)
+
+
+class _StepScale:
+    """A :class:`~smear.stylize.Stepped` op's scaling of ``beta`` (the same operation),
+    without its map of held frames."""
+
+    def __init__(self, op: Stepped) -> None:
+        self.op = op
+
+    def apply(self, beta: FloatArray, ctx: StyleContext) -> FloatArray:
+        return self.op.apply(beta, ctx)
+
+    def __repr__(self) -> str:
+        return repr(self.op)
 
 
 def smear_chunk(
@@ -250,3 +278,82 @@ def smear_chunk(
     delta_bar = w.delta_bar[rows]
     beta = _style_rows(anim, start, stop, delta_bar, options=options, style=style, stats=stats)
     return Chunk(start, stop, w.delta_hat[rows], delta_bar, beta)
+
+
+class OutputChunk(NamedTuple):
+    """Output frames ``[start, stop)``: the source frame each shows (``frames``; the
+    output frame itself but with stepped timing) and that frame's ``delta_hat``,
+    ``delta_bar`` and ``beta`` rows, as the whole clip's smear gives them per output
+    frame; ``source`` is the chunk of source rows computed for it (each source frame is
+    in exactly one, over the clip)."""
+
+    start: int
+    stop: int
+    frames: IntArray
+    delta_hat: FloatArray
+    delta_bar: FloatArray
+    beta: FloatArray
+    source: Chunk
+
+
+def output_frames(style: Style, n_frames: int) -> IntArray:
+    """The source frame each output frame of an ``n_frames`` clip shows: itself, or, with
+    stepped timing, the latest kept frame (composed over the style's ``stepped`` ops, as
+    :func:`~smear.stylize.stylize` does)."""
+    frames = np.arange(n_frames, dtype=np.int64)
+    for op in style.operations:
+        if isinstance(op, Stepped):
+            frames = frames[stepped_frames(n_frames, every=op.every, offset=op.offset)]
+    return frames
+
+
+def lookback(style: Style) -> int:
+    """At most how many frames before itself an output frame's source frame lies."""
+    return sum(int(op.every) for op in style.operations if isinstance(op, Stepped))
+
+
+def output_chunks(
+    chunks: Iterator[Chunk], style: Style, n_frames: int, *, first: int | None = None
+) -> Iterator[OutputChunk]:
+    """The output frames of source chunks in order (:func:`iter_chunks`): each source
+    chunk ``[c0, c1)`` gives output frames ``[max(c0, first), c1)``, whose source frames
+    lie in it or at most :func:`lookback` frames before it, kept from the chunks before
+    (``first``, default the first chunk's start, skips output frames a range before this
+    one shows: a range that starts at ``first`` iterates from ``output_frames[first]``)."""
+    out_frames = output_frames(style, n_frames)
+    held = not np.array_equal(out_frames, np.arange(n_frames))
+    b0 = 0  # rows of source frames [b0, b0 + len) are kept
+    buf: tuple[FloatArray, FloatArray, FloatArray] | None = None
+    for ch in chunks:
+        start = ch.start if first is None else max(ch.start, first)
+        if not held:
+            yield OutputChunk(
+                ch.start,
+                ch.stop,
+                out_frames[ch.start : ch.stop],
+                ch.delta_hat,
+                ch.delta_bar,
+                ch.beta,
+                ch,
+            )
+            continue
+        rows = (ch.delta_hat, ch.delta_bar, ch.beta)
+        if buf is None or b0 + buf[0].shape[0] != ch.start:
+            buf, b0 = rows, ch.start
+        else:
+            buf = (
+                np.concatenate([buf[0], rows[0]]),
+                np.concatenate([buf[1], rows[1]]),
+                np.concatenate([buf[2], rows[2]]),
+            )
+        if start < ch.stop:
+            kept = out_frames[start : ch.stop]
+            if kept.size and kept[0] < b0:
+                raise ValueError(f"output frame {start} shows frame {kept[0]}, not kept")
+            i = kept - b0
+            yield OutputChunk(start, ch.stop, kept, buf[0][i], buf[1][i], buf[2][i], ch)
+        # keep what the next output frames may show: from the next one's source frame on
+        nxt = int(out_frames[ch.stop]) if ch.stop < n_frames else ch.stop
+        drop = max(0, min(nxt, ch.stop) - b0)
+        buf = (buf[0][drop:], buf[1][drop:], buf[2][drop:])
+        b0 += drop

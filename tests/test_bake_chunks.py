@@ -68,10 +68,15 @@ def test_chunked_bake_writes_the_same_bytes(anim, tmp_path: Path, style: str) ->
         # the result's positions: a read-only map of smear.npz, the whole bake's numbers
         assert isinstance(res.result.positions, np.memmap)
         np.testing.assert_array_equal(res.result.positions, whole.result.positions)
-        # delta_hat is let go once written (read back from the file) unless frames are held
-        held = not np.array_equal(whole.result.frames, np.arange(anim.n_frames))
-        assert isinstance(res.result.delta_hat, np.memmap) != held
-        np.testing.assert_array_equal(res.result.delta_hat, whole.result.delta_hat)
+        # delta_hat is let go once written (read back from the file); per output frame,
+        # the weights are the whole bake's (a chunked bake's rows are per output frame
+        # already, with stepped timing too: its result's frames are the identity)
+        assert isinstance(res.result.delta_hat, np.memmap)
+        for name in ("delta_hat", "delta_bar"):
+            got_rows = getattr(res.result, name)[res.result.frames]
+            want = getattr(whole.result, name)[whole.result.frames]
+            np.testing.assert_array_equal(got_rows, want, err_msg=name)
+        np.testing.assert_array_equal(res.result.beta, whole.result.beta)
         assert res.files == whole.files
         m = json.loads((out / "manifest.json").read_text())
         w = json.loads((tmp_path / "whole" / "manifest.json").read_text())

@@ -59,8 +59,18 @@ def test_split_frames_covers_the_clip() -> None:
         assert max(sizes) - min(sizes) <= 1
 
 
+def _custom_spec():
+    """A style with a custom function (the example plug-in): it needs the whole clip."""
+    from harness.styles import load_style
+
+    return load_style(Path(__file__).parents[1] / "experiments/styles/custom_pulse.toml")
+
+
+STEPPED = {"ops": [{"op": "speed", "alpha": 1.0}, {"op": "stepped", "every": 3, "offset": 1}]}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("style", [None, FRAME_LOCAL, {"weights": {"method": "ribbon"}}])
+@pytest.mark.parametrize("style", [None, FRAME_LOCAL, {"weights": {"method": "ribbon"}}, STEPPED])
 def test_workers_write_the_serial_bakes_bytes(anim, tmp_path: Path, style) -> None:
     spec = None if style is None else parse_style(style, source="t.toml")
     bake(anim, tmp_path / "serial", style=spec)
@@ -97,14 +107,14 @@ def test_dask_cluster_writes_the_serial_bakes_bytes(anim, tmp_path: Path) -> Non
 
 def test_styles_that_need_the_whole_clip_are_refused(anim, tmp_path: Path) -> None:
     for style, why in (
-        ({"ops": [{"op": "stepped", "every": 2}]}, "stepped is not frame-local"),
+        ("custom", "custom is not frame-local"),
         ({"ops": [{"op": "multiples", "copies": 2}]}, "draws multiples"),
         ({"weights": {"camera_space": True}}, "camera space"),
     ):
-        spec = parse_style(style, source="s.toml")
+        spec = _custom_spec() if style == "custom" else parse_style(style, source="s.toml")
         with pytest.raises(InputError, match="cannot be shared among workers") as err:
             bake(anim, tmp_path / "o", style=spec, workers=2)
-        assert why in str(err.value) and str(err.value).startswith("s.toml: ")
+        assert why in str(err.value) and str(err.value).startswith(spec.source + ": ")
         assert not (tmp_path / "o").exists()
     for bad in (0, -1, True, 1.5):
         with pytest.raises(ValueError, match="workers"):
@@ -204,9 +214,8 @@ def test_auto_chunks_a_large_frame_local_bake(anim, tmp_path: Path, monkeypatch)
     m = json.loads((tmp_path / "auto" / "manifest.json").read_text())
     assert m["options"]["chunk_frames"] == 4
     assert "of a frame-local style" in m["options"]["chunk_frames_from"]
-    stepped = parse_style({"ops": [{"op": "stepped", "every": 2}]}, source="s.toml")
-    bake(anim, tmp_path / "stepped", style=stepped)
-    assert "options" not in json.loads((tmp_path / "stepped" / "manifest.json").read_text())
+    bake(anim, tmp_path / "custom", style=_custom_spec())
+    assert "options" not in json.loads((tmp_path / "custom" / "manifest.json").read_text())
     monkeypatch.setenv("SMEAR_MAX_MEMORY", "1MB")  # camera space: whole, never refused
     cam = parse_style({"weights": {"camera_space": True}}, source="c.toml")
     bake(anim, tmp_path / "cam", style=cam)

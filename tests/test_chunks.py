@@ -24,7 +24,16 @@ from smear import (
     smear_animation,
     speeds,
 )
-from smear.chunks import chunkable, clip_stats, iter_chunks, smear_chunk, window_animation
+from smear.chunks import (
+    chunkable,
+    clip_stats,
+    iter_chunks,
+    lookback,
+    output_chunks,
+    output_frames,
+    smear_chunk,
+    window_animation,
+)
 
 OPTIONS = {
     "plane": WeightOptions(),
@@ -140,7 +149,7 @@ def test_global_values_come_from_the_first_pass(anim) -> None:
 
 
 def test_styles_that_are_not_frame_local_are_refused(anim) -> None:
-    for op in (Stepped(every=2), Custom(lambda beta, ctx: beta)):
+    for op in (Custom(lambda beta, ctx: beta),):
         ok, why = chunkable(Style((Scale(2.0), op)))
         assert not ok and "not frame-local" in why
         with pytest.raises(ValueError, match="cannot be computed in chunks"):
@@ -161,3 +170,45 @@ def test_window_animation(anim) -> None:
     for a, b in ((3, 4), (-1, 3), (0, anim.n_frames + 1), (5, 2)):
         with pytest.raises(ValueError, match="window"):
             window_animation(anim, a, b)
+
+
+STEPPED = {
+    "twos": Style((Stepped(every=2),), name="twos"),
+    "threes_offset_noise": Style(
+        (Speed(alpha=1.0, normalize=True), Stepped(every=3, offset=1), Noise(scale=0.2)),
+        name="t3",
+    ),
+    "composed": Style((Stepped(every=2), Scale(1.5), Stepped(every=3, offset=2)), name="c"),
+}
+
+
+@pytest.mark.parametrize("name", list(STEPPED))
+def test_stepped_timing_in_chunks_is_the_whole_clips(anim, name: str) -> None:
+    """Stepped timing chunks: each output frame shows the whole smear's source frame,
+    with its rows, for chunks of any size and for ranges that start anywhere."""
+    style = STEPPED[name]
+    o = WeightOptions()
+    ref = smear_animation(anim, weights=o, style=style, positions=False)
+    T = anim.n_frames
+    np.testing.assert_array_equal(output_frames(style, T), ref.frames)
+    assert chunkable(style)[0]
+    assert (np.arange(T) - ref.frames).max() <= lookback(style)
+    stats = clip_stats(anim, o, style)
+
+    def check(got, a: int, b: int) -> None:
+        assert got[0].start == a and got[-1].stop == b
+        assert [c.stop for c in got[:-1]] == [c.start for c in got[1:]]
+        frames = np.concatenate([c.frames for c in got])
+        np.testing.assert_array_equal(frames, ref.frames[a:b])
+        np.testing.assert_array_equal(np.concatenate([c.beta for c in got]), ref.beta[a:b])
+        for field, whole in (("delta_bar", ref.delta_bar), ("delta_hat", ref.delta_hat)):
+            rows = np.concatenate([getattr(c, field) for c in got])
+            np.testing.assert_array_equal(rows, whole[frames], err_msg=field)
+
+    for size in (1, 2, 5, T + 1):
+        chunks = iter_chunks(anim, size, options=o, style=style, stats=stats)
+        check(list(output_chunks(chunks, style, T)), 0, T)
+    for a, b in ((1, T), (T // 2, T - 1), (T - 1, T)):  # a range: from its first's source
+        s0 = int(output_frames(style, T)[a])
+        chunks = iter_chunks(anim, 2, options=o, style=style, stats=stats, start=s0, stop=b)
+        check(list(output_chunks(chunks, style, T, first=a)), a, b)

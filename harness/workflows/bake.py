@@ -66,7 +66,7 @@ from harness.styles import (
 )
 from smear import AnimatedMesh, SmearResult, Style, compute_weights, smear_animation
 from smear.camera import to_camera_space
-from smear.chunks import chunkable, clip_stats, iter_chunks
+from smear.chunks import chunkable, clip_stats, iter_chunks, output_chunks, output_frames
 from smear.pipeline import result_to_world, stretch_frames
 
 log = logging.getLogger(__name__)
@@ -545,22 +545,22 @@ def _chunk_frames_out(
     lo: dict[str, float],
     hi: dict[str, float],
 ) -> tuple[float, float]:
-    """The stretched frames of chunk ``ch`` (a :class:`smear.chunks.Chunk`) into ``P``
-    (Eq. 6), checked finite; ``lo``/``hi`` widened to its weights' and ``beta``'s ranges.
-    Returns the seconds stretching took and the chunk's largest displacement (shared by
-    the serial chunked bake and its workers)."""
-    frames = np.arange(ch.start, ch.stop, dtype=np.int64)
+    """The stretched frames of output chunk ``ch`` (a :class:`smear.chunks.OutputChunk`)
+    into ``P`` (Eq. 6; held frames of stepped timing stretched once), checked finite;
+    ``lo``/``hi`` widened to the ranges of its source rows' weights and of its ``beta``
+    (as the whole bake's manifest has them). Returns the seconds stretching took and the
+    chunk's largest displacement (shared by the serial chunked bake and its workers)."""
     t0 = time.perf_counter()
     if spec.elongate:
-        stretch_frames(anim.X, ch.beta, frames, out=P)
+        stretch_frames(anim.X, ch.beta, ch.frames, out=P)
     else:
-        np.take(anim.X, frames, axis=0, out=P)
+        np.take(anim.X, ch.frames, axis=0, out=P)
     seconds = time.perf_counter() - t0
     _check_positions(P, anim, spec)
-    for name, rows in (("weights", ch.delta_bar), ("beta", ch.beta)):
+    for name, rows in (("weights", ch.source.delta_bar), ("beta", ch.beta)):
         lo[name] = min(lo[name], float(rows.min()))
         hi[name] = max(hi[name], float(rows.max()))
-    return seconds, _max_displacement(P, anim.X, frames)
+    return seconds, _max_displacement(P, anim.X, ch.frames)
 
 
 def _chunk_rows(ch: Any, P: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
@@ -581,7 +581,9 @@ def _chunked_result(
     anim: AnimatedMesh, write_frames: bool, lo: dict[str, float], hi: dict[str, float]
 ) -> tuple[SmearResult, list[str], dict[str, list[float]]]:
     """What a bake by chunks returns: a result of empty arrays (:func:`bake` maps them
-    from ``smear.npz``), the files written and the manifest's ranges."""
+    from ``smear.npz``, whose ``(T,n)`` arrays have a row per output frame, so its
+    ``frames`` are the identity, whatever the file's), the files written and the
+    manifest's ranges."""
     T, n = anim.n_frames, anim.n_vertices
     empty = np.empty((0, n))
     res = SmearResult(
@@ -605,13 +607,15 @@ def _chunked_result(
 ROW_ENTRIES = ("delta_hat", "weights", "beta", "positions")
 
 
-def _preallocated_npz(out: Path, anim: AnimatedMesh) -> PreallocatedNpz:
+def _preallocated_npz(out: Path, anim: AnimatedMesh, style: Style) -> PreallocatedNpz:
     """``smear.npz`` laid out in the whole bake's order with its ``(T,n)`` entries and
-    ``positions`` as holes, to be written in place a chunk (or a range) at a time."""
+    ``positions`` as holes, to be written in place a chunk (or a range) at a time; its
+    ``frames`` are the source frame of each output frame (:func:`smear.chunks.
+    output_frames`: held frames with stepped timing)."""
     T, n = anim.n_frames, anim.n_vertices
     rows = (np.float64, (T, n))
     entries = _npz_entries(
-        anim, delta_hat=rows, weights=rows, beta=rows, frames=np.arange(T, dtype=np.int64)
+        anim, delta_hat=rows, weights=rows, beta=rows, frames=output_frames(style, T)
     )
     return PreallocatedNpz(out / "smear.npz", {**entries, "positions": (np.float64, (T, n, 3))})
 
@@ -642,7 +646,7 @@ def _bake_by_chunks(
     # a memory-mapped clip's pages are let go after each block (release_pages): what a
     # chunk read does not stay resident, so the peak does not grow with the clip
     stats = clip_stats(anim, spec.weights, style, on_block=lambda: release_pages(anim.X))
-    npz = _preallocated_npz(out, anim)
+    npz = _preallocated_npz(out, anim, style)
     path = npz.path
     specs = {name: npz.spec(name) for name in ROW_ENTRIES}
     crcs = dict.fromkeys(ROW_ENTRIES, 0)
@@ -663,7 +667,9 @@ def _bake_by_chunks(
     max_disp = 0.0
     pending = None
     try:
-        chunks = iter_chunks(anim, chunk, options=spec.weights, style=style, stats=stats)
+        chunks = output_chunks(
+            iter_chunks(anim, chunk, options=spec.weights, style=style, stats=stats), style, T
+        )
         with tqdm(
             total=T, desc="baking frames", unit="frame", disable=not progress, leave=False
         ) as bar:
@@ -734,7 +740,7 @@ def _bake_by_workers(
     t0 = time.perf_counter()
     stats = clip_stats(anim, spec.weights, style, on_block=lambda: release_pages(anim.X))
     release_pages(anim.X)
-    npz = _preallocated_npz(out, anim)
+    npz = _preallocated_npz(out, anim, style)
     specs = {name: npz.spec(name) for name in ROW_ENTRIES}
     if write_frames:
         (out / "frames").mkdir(exist_ok=True)

@@ -5,7 +5,9 @@ frames are cut into as many contiguous ranges as there are workers and each rang
 on its own, a chunk of frames at a time, by :func:`bake_range`: its weights read ``k + 1``
 frames past each end of the range (the halo), its Catmull-Rom stretch (Eq. 6) two more, so
 the numbers are the serial bake's, bit for bit. The clip's global values (mesh size, peak
-speed) come from one first pass in this process and are handed to every range.
+speed) come from one first pass in this process and are handed to every range. With
+stepped timing a range starts from the kept frame its first output frame shows
+(:func:`smear.chunks.output_chunks`).
 
 What goes where:
 
@@ -23,7 +25,7 @@ What goes where:
 Local workers are processes started with ``spawn`` (never a fork of a process with
 threads); with ``--scheduler``, a Dask distributed cluster runs the ranges, which needs the
 input and output folders on a file system that its workers share (as on a cluster with a
-network file system). Styles that need the whole clip (stepped timing, custom functions),
+network file system). Styles that need the whole clip (custom functions),
 effects and camera-space smears are refused.
 """
 
@@ -99,7 +101,7 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
     from harness.io.npzwrite import write_rows
     from harness.styles import build_style, check_beta, style_errors
     from harness.workflows.bake import _chunk_frames_out, _chunk_plys, _chunk_rows
-    from smear.chunks import ClipStats, iter_chunks
+    from smear.chunks import ClipStats, iter_chunks, output_chunks, output_frames
 
     t_start = time.perf_counter()
     # the bake checked this file (or wrote it): not read again just to check it
@@ -121,15 +123,24 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
         def update(self, k: int = 1) -> None:
             pass
 
-    chunks = iter_chunks(
-        anim,
-        job.chunk,
-        options=spec.weights,
-        style=style,
-        stats=stats,
-        start=job.start,
-        stop=job.stop,
+    # from the source frame the range's first output frame shows (stepped timing holds
+    # frames from before it); output_chunks serves the range's output frames
+    source0 = int(output_frames(style, anim.n_frames)[job.start])
+    chunks = output_chunks(
+        iter_chunks(
+            anim,
+            job.chunk,
+            options=spec.weights,
+            style=style,
+            stats=stats,
+            start=source0,
+            stop=job.stop,
+        ),
+        style,
+        anim.n_frames,
+        first=job.start,
     )
+
     while True:
         t0 = time.perf_counter()
         with style_errors(spec):
