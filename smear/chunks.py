@@ -259,7 +259,8 @@ def smear_chunk(
     stats: ClipStats,
 ) -> Chunk:
     """Weights (Eqs. 1-4) and ``beta`` (Eq. 5) of the clip's frames ``[start, stop)``,
-    computed on a window around them: the same numbers as the whole clip's.
+    computed on a window around them: the same numbers as the whole clip's (per source
+    frame: with stepped timing, :func:`output_chunks` holds them).
 
     Raises
     ------
