@@ -24,6 +24,19 @@ def update_golden(request: pytest.FixtureRequest) -> bool:
 
 
 @pytest.fixture(autouse=True)
+def _no_memory_override(monkeypatch: pytest.MonkeyPatch):
+    """Each test starts without ``--max-memory`` or ``SMEAR_MAX_MEMORY`` and leaves none
+    behind (``smear --max-memory`` through the CLI runner sets the process's limit and the
+    variable, for worker processes)."""
+    from harness import budget
+
+    monkeypatch.delenv(budget.ENV_VAR, raising=False)
+    budget.set_memory_limit(None)
+    yield
+    budget.set_memory_limit(None)
+
+
+@pytest.fixture(autouse=True)
 def _metric_plots_only_where_looked_at(request: pytest.FixtureRequest, monkeypatch) -> None:
     """Batch runs draw a PNG per metric (about a second per run); a test that does not
     look at them (no ``plots`` marker) gets a stub that makes the folder and draws nothing."""

@@ -255,21 +255,7 @@ def test_a_range_job_crosses_processes(tmp_path: Path) -> None:
     assert isinstance(err, InputError) and (err.path, err.problem) == ("a.npz", "bad frames")
 
 
-@pytest.fixture
-def no_memory_override(monkeypatch: pytest.MonkeyPatch):
-    """``smear --max-memory`` sets the process's limit (and SMEAR_MAX_MEMORY, for its
-    children): cleared before and after, so that no other test sees it."""
-    from harness import budget
-
-    monkeypatch.delenv(budget.ENV_VAR, raising=False)
-    budget.set_memory_limit(None)
-    yield
-    budget.set_memory_limit(None)
-
-
-def test_a_cache_past_the_budget_bakes_mapped_by_chunks(
-    tmp_path: Path, no_memory_override: None
-) -> None:
+def test_a_cache_past_the_budget_bakes_mapped_by_chunks(tmp_path: Path) -> None:
     """`smear --max-memory` below what a whole bake of an uncompressed cache needs: the
     cache is mapped (not refused), `auto` bakes it a chunk at a time, and the files are
     those of a bake with memory to spare (and of two workers sharing it)."""

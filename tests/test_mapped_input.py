@@ -11,7 +11,6 @@ import sys
 import textwrap
 import zipfile
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -25,15 +24,6 @@ from harness.io.npzcache import _Getter, load_npz, save_npz
 from smear.animation import AnimatedMesh, AnimationError
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(autouse=True)
-def _no_memory_override(monkeypatch: pytest.MonkeyPatch) -> Any:
-    """Each test starts without --max-memory or SMEAR_MAX_MEMORY, and leaves none behind."""
-    monkeypatch.delenv(budget.ENV_VAR, raising=False)
-    budget.set_memory_limit(None)
-    yield
-    budget.set_memory_limit(None)
 
 
 def strip_faces(n: int) -> np.ndarray:

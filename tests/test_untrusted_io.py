@@ -44,15 +44,6 @@ from smear.weights import smoothing_kernel, temporal_smoothing
 SMEAR = [sys.executable, "-c", "from harness.cli import main; main()"]
 
 
-@pytest.fixture(autouse=True)
-def _no_memory_override(monkeypatch: pytest.MonkeyPatch) -> Any:
-    """Each test starts without --max-memory or SMEAR_MAX_MEMORY, and leaves none behind."""
-    monkeypatch.delenv(budget.ENV_VAR, raising=False)
-    budget.set_memory_limit(None)
-    yield
-    budget.set_memory_limit(None)
-
-
 def _limit(monkeypatch: pytest.MonkeyPatch, size: str) -> None:
     monkeypatch.setenv(budget.ENV_VAR, size)
 
