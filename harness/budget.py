@@ -46,6 +46,8 @@ __all__ = [
     "format_bytes",
     "memory_limit",
     "parse_size",
+    "peak_rss",
+    "ru_maxrss",
     "set_memory_limit",
 ]
 
@@ -269,3 +271,25 @@ def chunk_frames_for(
     per_process = (lim - resident) / max(1, processes)
     spare = per_process - chunked_bake_bytes(n_vertices, 0, halo=halo)
     return max(1, int(spare / (max(1, n_vertices) * CHUNK_BYTES_PER_VERTEX_FRAME)))
+
+
+def ru_maxrss() -> int:
+    """``ru_maxrss`` of this process in bytes (KiB on Linux, bytes on macOS)."""
+    import resource
+    import sys
+
+    scale = 1 if sys.platform == "darwin" else 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * scale
+
+
+def peak_rss() -> int:
+    """Peak resident bytes of this process itself: ``VmHWM`` of ``/proc/self/status``,
+    else :func:`ru_maxrss` (which, on Linux, a new process inherits from its parent)."""
+    try:
+        text = Path("/proc/self/status").read_text()
+    except OSError:
+        return ru_maxrss()
+    for line in text.splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    return ru_maxrss()

@@ -330,8 +330,9 @@ def _style_from_options(
     metavar="N|auto",
     default="auto",
     show_default=True,
-    help="Bake N frames at a time (bounded memory; the same files); auto: the whole clip "
-    "if it fits the memory budget, else the largest chunk that does.",
+    help="Bake N frames at a time (bounded memory; the same files); auto: chunks of 10 "
+    "frames for a large clip of a frame-local style (fewer if the memory budget asks), "
+    "else the whole clip when it fits.",
 )
 @click.option(
     "--workers",

@@ -356,3 +356,28 @@ def write_rows(
     finally:
         os.close(fd)
     return zlib.crc32(raw, crc)
+
+
+class RowWriter:
+    """Consecutive rows of a :class:`PreallocatedNpz`'s holes written from row ``first``
+    on (a whole clip, or a worker's range), each entry's CRC-32 carried along:
+    :meth:`put` the next rows of every entry, then :meth:`piece` gives what
+    :meth:`PreallocatedNpz.finish` combines."""
+
+    def __init__(
+        self, path: str | os.PathLike[str], specs: Mapping[str, tuple[int, int, int]], first: int
+    ) -> None:
+        self.path, self.specs, self.first = os.fspath(path), dict(specs), int(first)
+        self.crc = dict.fromkeys(self.specs, 0)
+        self.rows = 0
+
+    def put(self, blocks: Mapping[str, NDArray[Any]]) -> None:
+        """Write the next rows of every entry (``blocks[name]``, the same count each)."""
+        row = self.first + self.rows
+        for name, spec in self.specs.items():
+            self.crc[name] = write_rows(self.path, spec, row, blocks[name], self.crc[name])
+        self.rows += int(next(iter(blocks.values())).shape[0])
+
+    def piece(self, name: str) -> tuple[int, int, int]:
+        """``(first row, crc32, bytes)`` of what was written of entry ``name``."""
+        return self.first, self.crc[name], self.rows * self.specs[name][2]

@@ -49,10 +49,10 @@ from harness.io.mapped import release_pages
 from harness.io.npzwrite import (
     NpzWriter,
     PreallocatedNpz,
+    RowWriter,
     map_npz_array,
     npz_writer,
     save_npz,
-    write_rows,
 )
 from harness.io.ply import write_ply, write_ply_sequence
 from harness.styles import (
@@ -131,9 +131,9 @@ def bake(
         in memory, nor, for a frame-local style without effects (:mod:`smear.chunks`), its
         weights and ``beta``; the files hold the same bytes as without it, and the
         result's ``positions`` (and the arrays not kept) are read-only memory maps of
-        ``smear.npz``. Not with camera-space styles. ``"auto"`` (the default): the whole
-        clip at once when its bake fits the memory budget (:mod:`harness.budget`), else
-        the most frames a chunk that fits can hold (:func:`harness.budget.chunk_frames_for`);
+        ``smear.npz``. Not with camera-space styles. ``"auto"`` (the default): see
+        :func:`_auto_chunk` (chunks of :data:`AUTO_CHUNK_FRAMES` frames for a large clip of
+        a frame-local style, the whole clip otherwise when it fits the memory budget);
         None: the whole clip.
     workers : int
         Share the clip's frames among this many local processes
@@ -167,14 +167,24 @@ def bake(
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     spec = style or default_style_spec()
+    with style_errors(spec):  # errors of the style name its file
+        built = build_style(spec, anim)
+    whole_clip = _whole_clip_reason(spec, built)
     parallel = workers > 1 or scheduler is not None
     if parallel:
-        _check_parallel(anim, spec)
+        if whole_clip:
+            raise InputError(
+                spec.source,
+                f"style {spec.name!r} cannot be shared among workers: {whole_clip}; "
+                "drop --workers/--scheduler",
+            )
         if scheduler is None:
             _check_local_workers(anim, workers)
     chunk_source = "given"
     if chunk_frames == "auto" or (chunk_frames is None and parallel):
-        chunk_frames, chunk_source = _auto_chunk(anim, spec, workers=workers, parallel=parallel)
+        chunk_frames, chunk_source = _auto_chunk(
+            anim, spec, frame_local=not whole_clip, workers=workers, parallel=parallel
+        )
     if chunk_frames is not None and spec.weights.camera_space:
         raise InputError(
             spec.source,
@@ -215,6 +225,8 @@ def bake(
                     "chunk_frames_from": chunk_source,
                 },
                 chunk=chunk_frames,
+                style=built,
+                frame_local=not whole_clip,
                 workers=workers,
                 scheduler=scheduler,
                 scheduler_timeout=scheduler_timeout,
@@ -249,24 +261,15 @@ def bake(
     return BakeResult(out_dir=out, result=res, timings=timings, files=(*files, "manifest.json"))
 
 
-def _check_parallel(anim: AnimatedMesh, spec: StyleSpec) -> None:
-    """Refuse a bake shared among workers that needs the whole clip in one place."""
-    why = ""
+def _whole_clip_reason(spec: StyleSpec, style: Style) -> str:
+    """Why ``spec`` needs the whole clip in one place (its weights or effects are not
+    computed a window at a time, :mod:`smear.chunks`), or "" when it does not."""
     if spec.effects:
-        why = f"it draws {' and '.join(spec.effects)}, computed over the whole clip"
-    elif spec.weights.camera_space:
-        why = "it smears in camera space, which bakes the whole clip at once"
-    else:
-        with style_errors(spec):
-            ok, reason = chunkable(build_style(spec, anim))
-        if not ok:
-            why = f"{reason} (it needs the whole clip)"
-    if why:
-        raise InputError(
-            spec.source,
-            f"style {spec.name!r} cannot be shared among workers: {why}; "
-            "drop --workers/--scheduler",
-        )
+        return f"it draws {' and '.join(spec.effects)}, computed over the whole clip"
+    if spec.weights.camera_space:
+        return "it smears in camera space, which bakes the whole clip at once"
+    ok, reason = chunkable(style)
+    return "" if ok else f"{reason} (it needs the whole clip)"
 
 
 #: ``--chunk-frames auto`` bakes a frame-local style by chunks once a whole bake would
@@ -310,7 +313,7 @@ def _check_local_workers(anim: AnimatedMesh, workers: int) -> None:
 
 
 def _auto_chunk(
-    anim: AnimatedMesh, spec: StyleSpec, *, workers: int, parallel: bool
+    anim: AnimatedMesh, spec: StyleSpec, *, frame_local: bool, workers: int, parallel: bool
 ) -> tuple[int | None, str]:
     """``--chunk-frames auto``: the whole clip when its bake fits the memory budget and
     either is small (:data:`AUTO_CHUNK_ABOVE`) or its style needs the whole clip for its
@@ -332,10 +335,7 @@ def _auto_chunk(
     need = f"needs about {format_bytes(whole)}"
     if spec.weights.camera_space:
         return None, f"auto: the whole clip (camera space; {need})"
-    local = not spec.effects
-    if local:
-        with style_errors(spec):
-            local = chunkable(build_style(spec, anim))[0]
+    local = frame_local
     if not parallel and whole <= limit and (whole <= AUTO_CHUNK_ABOVE or not local):
         return None, f"auto: the whole clip ({need})"
     resident = 0 if is_mapped(anim.X) else anim.X.nbytes
@@ -403,17 +403,13 @@ class _StreamedNpz:
         """Create the file and write its first array (``delta_hat``), then let it go."""
         self._w = npz_writer(self.path)
         name = next(iter(self.rest))
-        self._put(name, self.rest.pop(name))
+        self._w.write(name, self.rest.pop(name))
 
     def open(self) -> None:
         assert self._w is not None
         for name in list(self.rest):
-            self._put(name, self.rest.pop(name))  # written: need not stay in memory
+            self._w.write(name, self.rest.pop(name))  # written: need not stay in memory
         self._entry = self._w.begin("positions", np.float64, self.shape)
-
-    def _put(self, name: str, a: Any) -> None:
-        assert self._w is not None
-        self._w.write(name, a)
 
     def put(self, block: NDArray[np.float64]) -> None:
         self._entry.write(block)
@@ -509,8 +505,7 @@ def _stream_frames(
                 t0 = time.perf_counter()
                 # this buffer's last write (two chunks back) was waited for a chunk ago
                 P = buffers[i % 2][: c.stop - c0]
-                # read once, and only when used: a chunked bake's rows come from a file
-                beta = res.beta[c] if spec.elongate or write_frames else None
+                beta = res.beta[c]
                 if spec.elongate:
                     stretch_frames(anim.X, beta, res.frames[c], out=P)
                 else:
@@ -647,13 +642,7 @@ def _bake_by_chunks(
     # chunk read does not stay resident, so the peak does not grow with the clip
     stats = clip_stats(anim, spec.weights, style, on_block=lambda: release_pages(anim.X))
     npz = _preallocated_npz(out, anim, style)
-    path = npz.path
-    specs = {name: npz.spec(name) for name in ROW_ENTRIES}
-    crcs = dict.fromkeys(ROW_ENTRIES, 0)
-
-    def put(c0: int, rows: dict[str, NDArray[np.float64]]) -> None:  # on the writer thread
-        for name in ROW_ENTRIES:  # in frame order: each CRC continues the last
-            crcs[name] = write_rows(path, specs[name], c0, rows[name], crcs[name])
+    rows = RowWriter(npz.path, {name: npz.spec(name) for name in ROW_ENTRIES}, first=0)
 
     lo = {"weights": np.inf, "beta": np.inf}
     hi = {"weights": -np.inf, "beta": -np.inf}
@@ -686,7 +675,7 @@ def _bake_by_chunks(
                 max_disp = max(max_disp, disp)
                 if pending is not None:
                     pending.result()  # the previous chunk is written: two in memory at most
-                pending = writer.submit(put, ch.start, _chunk_rows(ch, P))
+                pending = writer.submit(rows.put, _chunk_rows(ch, P))  # in frame order
                 if write_frames:
                     _chunk_plys(out, anim, ch, P, binary=binary, bar=bar)
                 else:
@@ -694,7 +683,7 @@ def _bake_by_chunks(
                 release_pages(anim.X)  # a memory-mapped clip: the frames read leave memory
             if pending is not None:
                 pending.result()
-        npz.finish({name: [(0, crcs[name], specs[name][1])] for name in ROW_ENTRIES})
+        npz.finish({name: [rows.piece(name)] for name in ROW_ENTRIES})
     except BaseException:
         if pending is not None:
             pending.cancel()
@@ -819,6 +808,8 @@ def _bake_into(
     extra: dict[str, Any] | None,
     camera: NDArray[np.float64] | None = None,
     chunk: int | None = None,
+    style: Style | None = None,
+    frame_local: bool = False,
     workers: int = 1,
     scheduler: Any = None,
     scheduler_timeout: float | None = None,
@@ -836,12 +827,11 @@ def _bake_into(
         anim = to_camera_space(anim, camera)
 
     effects = build_effects(spec)
-    by_chunks = None  # a frame-local style: weights and styles a chunk at a time too
-    if chunk is not None and camera is None and not effects.any:
+    if style is None:
         with style_errors(spec):
             style = build_style(spec, anim)
-        if chunkable(style)[0]:
-            by_chunks = style
+    # a frame-local style: weights and styles a chunk at a time too
+    by_chunks = style if chunk is not None and frame_local else None
     ranges: dict[str, list[float]] | None = None
     workers_info: dict[str, Any] | None = None
     if by_chunks is not None and (workers > 1 or scheduler is not None):
@@ -886,7 +876,7 @@ def _bake_into(
             res = smear_animation(
                 anim,
                 weights=spec.weights,
-                style=build_style(spec, anim),
+                style=style,
                 precomputed=weights,
                 effects=replace(effects, multiples=None, lines=None),
                 positions=chunk is None,

@@ -43,7 +43,9 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from tqdm import tqdm
 
+from harness.budget import peak_rss
 from harness.io.mapped import is_mapped, release_pages
 from harness.styles import StyleSpec
 
@@ -80,17 +82,6 @@ def split_frames(n_frames: int, n_ranges: int) -> list[tuple[int, int]]:
     return list(itertools.pairwise(cuts))
 
 
-def _peak_rss() -> int | None:
-    """This process's high-water mark of resident memory (``VmHWM``), when known."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return None
-
-
 def bake_range(job: RangeJob) -> dict[str, Any]:
     """Bake frames ``[job.start, job.stop)`` (runs in a worker): their PLY frames and their
     rows of ``smear.npz``'s arrays (written in place), a chunk at a time; returns the
@@ -98,7 +89,7 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
     largest displacement, seconds per stage and the worker process's peak resident
     memory."""
     from harness.io.npzcache import load_npz
-    from harness.io.npzwrite import write_rows
+    from harness.io.npzwrite import RowWriter
     from harness.styles import build_style, check_beta, style_errors
     from harness.workflows.bake import _chunk_frames_out, _chunk_plys, _chunk_rows
     from smear.chunks import ClipStats, iter_chunks, output_chunks, output_frames
@@ -112,16 +103,13 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
         style = build_style(spec, anim)
     stats = ClipStats(scale=job.scale, first_frame=np.array(anim.X[0]), peak_speed=job.peak_speed)
     n = anim.n_vertices
-    crcs = dict.fromkeys(job.specs, 0)
+    rows = RowWriter(job.npz_path, job.specs, first=job.start)
     lo = {"weights": np.inf, "beta": np.inf}
     hi = {"weights": -np.inf, "beta": -np.inf}
     seconds = {"weights": 0.0, "stylize_stretch": 0.0, "write": 0.0}
     max_disp = 0.0
+    no_bar = tqdm(disable=True)  # no progress bar in a worker
     buf = np.empty((min(job.chunk, job.stop - job.start), n, 3))
-
-    class _NoBar:
-        def update(self, k: int = 1) -> None:
-            pass
 
     # from the source frame the range's first output frame shows (stepped timing holds
     # frames from before it); output_chunks serves the range's output frames
@@ -154,26 +142,21 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
         seconds["stylize_stretch"] += dt
         max_disp = max(max_disp, disp)
         t0 = time.perf_counter()
-        rows = _chunk_rows(ch, P)
-        for name, where in job.specs.items():  # in frame order: each CRC continues the last
-            crcs[name] = write_rows(job.npz_path, where, ch.start, rows[name], crcs[name])
+        rows.put(_chunk_rows(ch, P))  # in frame order: each CRC continues the last
         if job.write_frames:
-            _chunk_plys(Path(job.out_dir), anim, ch, P, binary=job.binary, bar=_NoBar())
+            _chunk_plys(Path(job.out_dir), anim, ch, P, binary=job.binary, bar=no_bar)
         seconds["write"] += time.perf_counter() - t0
         release_pages(anim.X)  # a mapped clip: the frames read leave this process
     return {
         "start": job.start,
         "stop": job.stop,
-        "crc": {
-            name: (job.start, crc, (job.stop - job.start) * job.specs[name][2])
-            for name, crc in crcs.items()
-        },
+        "crc": {name: rows.piece(name) for name in job.specs},
         "lo": lo,
         "hi": hi,
         "max_displacement": max_disp,
         "seconds": seconds,
         "wall_s": time.perf_counter() - t_start,
-        "peak_rss_bytes": _peak_rss(),
+        "peak_rss_bytes": peak_rss(),
         "pid": os.getpid(),
     }
 

@@ -55,7 +55,6 @@ with a ``stopped: ...`` note), so an estimate too low cannot bring out the OOM k
 from __future__ import annotations
 
 import json
-import resource
 import shutil
 import subprocess
 import sys
@@ -64,7 +63,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from harness.budget import format_bytes, memory_limit
+from harness.budget import format_bytes, memory_limit, peak_rss, ru_maxrss
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -351,24 +350,6 @@ def format_scale_report(r: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _ru_maxrss() -> int:
-    """``ru_maxrss`` of this process in bytes (KiB on Linux, bytes on macOS)."""
-    scale = 1 if sys.platform == "darwin" else 1024
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * scale
-
-
-def _peak_rss() -> int:
-    """Peak resident bytes of this process itself: ``VmHWM``, else ``ru_maxrss``."""
-    try:
-        text = Path("/proc/self/status").read_text()
-    except OSError:
-        return _ru_maxrss()
-    for line in text.splitlines():
-        if line.startswith("VmHWM:"):
-            return int(line.split()[1]) * 1024
-    return _ru_maxrss()
-
-
 def _measure(
     n: int,
     frames: int,
@@ -383,7 +364,7 @@ def _measure(
     from harness.styles import default_style_spec
     from harness.workflows.bake import bake
 
-    baseline = _peak_rss()
+    baseline = peak_rss()
     t0 = time.perf_counter()
     positions_file = Path(out_dir).parent / "positions.npy" if mapped else None
     anim = two_bone_cylinder(n_vertices=n, n_frames=frames, positions_file=positions_file)
@@ -403,7 +384,7 @@ def _measure(
     manifest = json.loads((Path(out_dir) / "manifest.json").read_text())
     options = manifest.get("options", {})
     worker_peaks = [int(b) for b in manifest.get("workers", {}).get("peak_rss_bytes", []) if b]
-    peak = _peak_rss()
+    peak = peak_rss()
     return {
         "vertices": anim.n_vertices,
         "frames": anim.n_frames,
@@ -424,7 +405,7 @@ def _measure(
         "workers_peak_rss_bytes": worker_peaks,
         # the processes' peaks added up (they need not peak at once: an upper bound)
         "peak_rss_total_bytes": peak + sum(worker_peaks),
-        "ru_maxrss_bytes": _ru_maxrss(),
+        "ru_maxrss_bytes": ru_maxrss(),
     }
 
 
