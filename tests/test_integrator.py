@@ -90,6 +90,27 @@ def test_studio_render_is_deterministic(pose):
     np.testing.assert_array_equal(a, b)
 
 
+def test_skipped_rays_change_no_pixel(pose):
+    """Shadow rays toward lights that give nothing there, and sky rays toward black sky,
+    are not traced: the image equals the one that traces them all, bit for bit."""
+    spec = SceneSpec().replace(render=RAW | {"spp": 16, "seed": 5})
+    r = _renderer(pose, spec)
+    r.update()
+    mi = r.mi
+    images = {}
+    for skip in (True, False):
+        integrator = mi.load_dict(
+            {"type": "studio_direct", "hide_emitters": True, "skip_dark": skip}
+        )
+        images[skip] = np.array(mi.render(r.scene, integrator=integrator, seed=5, spp=16))
+    np.testing.assert_array_equal(images[True], images[False])
+    # the subject is in the picture (it has sides that face away from each light)
+    assert images[True][..., 3].mean() > 0.05
+    # and the renderer's own integrator is the one that skips
+    r.render(frame=0)
+    np.testing.assert_array_equal(r.last.raw, images[True].astype(np.float32))
+
+
 def test_transparent_background_has_the_same_alpha(pose):
     spec = SceneSpec().replace(render=RAW | {"spp": 4, "background": "transparent"})
     s = _renderer(pose, spec).render(frame=0)

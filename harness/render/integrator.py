@@ -17,6 +17,20 @@ This integrator computes the same direct illumination without that choice:
   shadow ray toward it; a direction that meets a light's sphere counts as shadowed, since
   that light's own sample already carries what the sphere gives there.
 
+Two things keep the rays to those that can change the pixel, without changing it:
+
+* a light's shadow ray is traced only where its unshadowed contribution (BSDF x cosine x
+  the light's weight) is not zero, and the sky's only where the sky is not black in the
+  sampled direction (it is black below the horizon): elsewhere the ray's answer is
+  multiplied by zero. The image is bit-identical to tracing every ray (tested with
+  ``skip_dark = false``);
+* camera rays are traced as *coherent* (Embree's mode for rays of neighbouring pixels, as
+  Mitsuba's ``path`` does for its first bounce).
+
+Measured on the Knight frame of ``smear bench --quality`` (one-off A/B of the render alone,
+16 spp, four alternated runs each, 2026-12-23): min 1.53 s, median 1.68 s with both against
+2.00 / 2.14 s without; the skipped rays alone 1.71 / 1.87 s.
+
 Both estimators are unbiased for the same integral as ``path`` with ``max_depth = 2`` and
 hidden emitters, so a converged ``studio_direct`` render equals a converged ``path`` one
 (tested; 52 dB between 512-spp and 4096-spp renders of the Knight frame), while at 16 spp
@@ -59,11 +73,14 @@ def register(mi: Any) -> None:
         def __init__(self, props: Any) -> None:
             super().__init__(props)
             self.hide_emitters = bool(props.get("hide_emitters", True))
+            self.skip_dark = bool(props.get("skip_dark", True))
 
         def sample(
             self, scene: Any, sampler: Any, ray: Any, medium: Any = None, active: Any = True
         ) -> tuple[Any, Any, list[Any]]:
-            si = scene.ray_intersect(ray, active)
+            si = scene.ray_intersect(
+                ray, ray_flags=mi.RayFlags.All, coherent=mi.Bool(True), active=active
+            )
             valid = active & si.is_valid()
             bsdf = si.bsdf(ray)
             ctx = mi.BSDFContext()
@@ -75,19 +92,24 @@ def register(mi: Any) -> None:
                     continue
                 ds, weight = em.sample_direction(si, sampler.next_2d(valid), valid)
                 ok = valid & (ds.pdf > 0.0)
+                c = bsdf.eval(ctx, si, si.to_local(ds.d), ok) * weight  # BSDF x cosine
+                if self.skip_dark:
+                    ok &= dr.max(c) > 0.0
                 lit = ok & ~scene.ray_test(si.spawn_ray_to(ds.p), ok)
-                f = bsdf.eval(ctx, si, si.to_local(ds.d), lit)  # BSDF x cosine
-                L += dr.select(lit, f * weight, 0.0)
+                L += dr.select(lit, c, 0.0)
             if env is not None:
                 bs, bsdf_weight = bsdf.sample(
                     ctx, si, sampler.next_1d(valid), sampler.next_2d(valid), valid
                 )
                 d = si.to_world(bs.wo)
                 ok = valid & (bs.pdf > 0.0)
-                open_sky = ok & ~scene.ray_test(si.spawn_ray(d), ok)
                 toward = dr.zeros(mi.SurfaceInteraction3f)
                 toward.wi = -d
-                L += dr.select(open_sky, bsdf_weight * env.eval(toward, open_sky), 0.0)
+                c = bsdf_weight * env.eval(toward, ok)
+                if self.skip_dark:
+                    ok &= dr.max(c) > 0.0
+                open_sky = ok & ~scene.ray_test(si.spawn_ray(d), ok)
+                L += dr.select(open_sky, c, 0.0)
                 if not self.hide_emitters:
                     miss = active & ~si.is_valid()
                     seen = dr.zeros(mi.SurfaceInteraction3f)
@@ -98,7 +120,7 @@ def register(mi: Any) -> None:
             return L, valid, []
 
         def to_string(self) -> str:
-            return f"StudioDirect[hide_emitters={self.hide_emitters}]"
+            return f"StudioDirect[hide_emitters={self.hide_emitters}, skip_dark={self.skip_dark}]"
 
     mi.register_integrator(NAME, lambda props: StudioDirect(props))
     _REGISTERED.add(variant)
