@@ -64,9 +64,25 @@ def _log_traceback(ctx: click.Context) -> None:
     help="Refuse inputs whose bake would need more memory than SIZE (e.g. 4G, 512M; "
     "default: half the available memory, or SMEAR_MAX_MEMORY).",
 )
+@click.option(
+    "--threads",
+    type=click.IntRange(min=1, max=256),
+    metavar="N",
+    help="Threads for the weights' blocks of frames (default: SMEAR_THREADS, else the "
+    "CPUs, at most 4; workers of a batch or bake use 1 each).",
+)
 @click.version_option(package_name="smear-frames")
-def main(verbose: int, quiet: bool, max_memory: str | None) -> None:
+def main(verbose: int, quiet: bool, max_memory: str | None, threads: int | None) -> None:
     """Smear frames for animated meshes (Basset, Bénard, Barla 2023)."""
+    from smear import parallel
+
+    if threads is not None:
+        parallel.set_threads(threads)
+    else:
+        try:
+            parallel.threads()  # a bad SMEAR_THREADS is a usage error, here
+        except ValueError as err:
+            raise click.UsageError(str(err)) from None
     if max_memory is not None:
         from harness.budget import parse_size, set_memory_limit
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Iterator
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -177,6 +177,7 @@ def iter_chunks(
     if not 0 <= start < stop <= T:
         raise ValueError(f"frames [{start}, {stop}) of a {T}-frame clip")
     raw = dataclasses.replace(options, smoothing=0)
+    cache: dict[str, Any] = {}  # what the weights compute from the skin, once per clip
     have0, have = 0, np.empty((0, anim.n_vertices))  # delta_hat of frames [have0, ...)
     for c0 in range(start, stop, chunk):
         c1 = min(stop, c0 + chunk)
@@ -188,9 +189,10 @@ def iter_chunks(
             a, b = max(0, new0 - 1), min(T, hi + 1)
             if b - a < 2:
                 a = max(0, b - 2)
-            dh = compute_weights(window_animation(anim, a, b), raw, scale=stats.scale)
+            window = window_animation(anim, a, b)
+            dh = compute_weights(window, raw, scale=stats.scale, cache=cache)
             have = np.concatenate([have, dh.delta_hat[new0 - a : hi - a]])
-        delta_bar = temporal_smoothing(have, k=k)[c0 - lo : c1 - lo]
+        delta_bar = temporal_smoothing(have, k=k, rows=(c0 - lo, c1 - lo))
         yield Chunk(
             c0,
             c1,

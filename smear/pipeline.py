@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -112,7 +112,11 @@ class SmearResult(NamedTuple):
 
 
 def compute_weights(
-    anim: AnimatedMesh, options: WeightOptions | None = None, *, scale: float | None = None
+    anim: AnimatedMesh,
+    options: WeightOptions | None = None,
+    *,
+    scale: float | None = None,
+    cache: dict[str, Any] | None = None,
 ) -> Weights:
     """Displacement weights of an animated mesh, Eqs. (1)-(4).
 
@@ -123,6 +127,10 @@ def compute_weights(
     scale : float, optional
         The mesh's size for the zero tolerances (default: the bounding-box diagonal of
         the first frame; :mod:`smear.chunks` passes a clip's to each of its windows).
+    cache : dict, optional
+        For calls on windows of one clip with the same options: what the plane weights
+        compute from the skin is kept there (see
+        :func:`smear.weights.displacement_weights`).
 
     Returns
     -------
@@ -167,6 +175,7 @@ def compute_weights(
             bone_axis=opt.bone_axis,
             collinearity=opt.collinearity,
             scale=scale,
+            cache=cache,
         )
     elif opt.per_part:
         assert anim.part_ids is not None
@@ -176,9 +185,10 @@ def compute_weights(
             skin_weights=np.ones((anim.n_vertices, 1)),
             velocity=opt.velocity,
             scale=scale,
+            cache=cache,
         )
     else:
-        delta_hat = displacement_weights(anim.X, velocity=opt.velocity, scale=scale)
+        delta_hat = displacement_weights(anim.X, velocity=opt.velocity, scale=scale, cache=cache)
     return Weights(delta_hat=delta_hat, delta_bar=temporal_smoothing(delta_hat, k=opt.smoothing))
 
 

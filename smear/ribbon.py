@@ -5,7 +5,8 @@ replaces it by a *ribbon* through the bone axis whose normal turns along the bon
 direction the head joint moves to the direction the tail joint moves, and normalizes at the
 joints so that weights are continuous across them. This module follows the description in
 ``shared/paper/ribbon_weights_2024.md`` step by step (the step numbers below are its own),
-vectorized over (vertex, bone) pairs and chunks of frames.
+vectorized over (vertex, bone) pairs and chunks of frames (the blocks of frames on a few
+threads, :mod:`smear.parallel`: the same bits with any number).
 
 Per bone ``g`` and frame ``f``:
 
@@ -59,6 +60,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from smear.parallel import map_blocks
 from smear.weights import VertexSums, mesh_scale
 
 FloatArray = NDArray[np.float64]
@@ -290,7 +292,8 @@ def ribbon_weights(
     # however many frames the product takes at once (at most two terms are not zeros);
     # else they are taken on chunks of ``step`` frames.
     joint_rows = block if n_children.max(initial=0) <= 2 else step
-    for b0 in range(0, T, block):
+
+    def one_block(b0: int) -> None:  # writes out[b0 : b0 + block] only
         b1 = min(T, b0 + block)
         nb = b1 - b0
         w0 = np.empty((nb, P))
@@ -354,6 +357,8 @@ def ribbon_weights(
                     acc[:, run] += terms[r, seg]
             if sums is not None:
                 acc[:, sums.owners] += sums(terms[r])
+
+    map_blocks(one_block, range(0, T, block), work=T * P)  # blocks of frames, on threads
     return out
 
 

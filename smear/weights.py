@@ -21,11 +21,12 @@ Choices where the paper is silent (all documented in the functions below):
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from smear.parallel import MIN_WORK, map_blocks, threads
 from smear.velocity import VelocityMethod, velocities
 
 FloatArray = NDArray[np.float64]
@@ -203,6 +204,7 @@ def displacement_weights(
     collinearity: bool = True,
     chunk_bytes: int = 1 << 21,
     scale: float | None = None,
+    cache: dict[str, Any] | None = None,
 ) -> FloatArray:
     """Per-vertex displacement weights ``delta_hat_i(f)`` (Eqs. 1-3, skinning blend).
 
@@ -239,6 +241,10 @@ def displacement_weights(
         The mesh's size, to which the zero tolerances are relative: by default the
         bounding-box diagonal of ``X[0]`` (a window of a longer clip passes its clip's,
         so that the window's frames get the clip's numbers).
+    cache : dict, optional
+        Keeps what follows from the skin alone (the body parts' weights, or the pairs and
+        their gathering), for the next call on the same mesh and skin: the windows of one
+        clip (:func:`smear.chunks.iter_chunks`) pass one dict. Never shared between skins.
 
     Returns
     -------
@@ -251,40 +257,38 @@ def displacement_weights(
     if T < 2:
         raise ValueError(f"displacement weights need at least 2 frames, got {T}")
     if skin_indices is None:
-        groups = dense_groups(None, None, n_vertices=n, n_groups=1)
         heads = tails = None
+        n_bones = 1
     else:
         n_bones = int(np.max(skin_indices)) + 1 if heads is None else int(np.shape(heads)[1])
         if heads is not None and np.shape(heads) != (T, n_bones, 3):
             raise ValueError(f"bone heads must be ({T},{n_bones},3), got {np.shape(heads)}")
         if tails is not None and np.shape(tails) != (T, n_bones, 3):
             raise ValueError(f"bone tails must have the shape of heads, got {np.shape(tails)}")
-        pairs = _pairs(skin_indices, skin_weights, n)
-        if pairs[0].size and int(pairs[1].max()) >= n_bones:
-            raise ValueError(f"skin indices reach bone {int(pairs[1].max())}, only {n_bones}")
-        if pairs[0].size and 4 * pairs[0].size < n * pairs[3].size:
-            # few bones per vertex among many bones: work on (vertex, bone) pairs only
-            out = _sparse_weights(
-                X,
-                pairs,
-                heads,
-                tails,
-                velocity=velocity,
-                bone_axis=bone_axis,
-                collinearity=collinearity,
-                chunk_bytes=chunk_bytes,
-                scale=scale,
-            )
-            np.clip(out, -1.0, 1.0, out=out)  # only rounding can leave [-1, 1]
-            return out
-        groups = dense_groups(skin_indices, skin_weights, n_vertices=n, n_groups=n_bones)
-    # Only groups that own vertices matter: drop the others (e.g. joints without weights).
-    used = np.flatnonzero(groups.mask.any(axis=0))
-    W = np.ascontiguousarray(groups.W[:, used])
-    maskf = groups.mask[:, used].astype(np.float64)
-    Cw = np.ascontiguousarray(groups.centroid_weights[used])
+    key = ("displacement_weights", n, skin_indices is None, n_bones)
+    layout = None if cache is None else cache.get("displacement_weights")
+    if layout is None or layout[0] != key:
+        layout = (key, _skin_layout(skin_indices, skin_weights, n, n_bones=n_bones))
+        if cache is not None:
+            cache["displacement_weights"] = layout
+    parts = layout[1]
+    if isinstance(parts, _SparseLayout):
+        # few bones per vertex among many bones: work on (vertex, bone) pairs only
+        out = _sparse_weights(
+            X,
+            parts,
+            heads,
+            tails,
+            velocity=velocity,
+            bone_axis=bone_axis,
+            collinearity=collinearity,
+            chunk_bytes=chunk_bytes,
+            scale=scale,
+        )
+        np.clip(out, -1.0, 1.0, out=out)  # only rounding can leave [-1, 1]
+        return out
+    used, Cw, WT, maskT, everyone = parts
     G = used.size
-    everyone = bool(groups.mask[:, used].all())
     if G == 0:
         return np.zeros((T, n), dtype=np.float64)
     scale = mesh_scale(X, scale)
@@ -298,11 +302,10 @@ def displacement_weights(
         collinearity=collinearity,
         scale=scale,
     )
-    WT = np.ascontiguousarray(W.T)  # (G,n)
-    maskT = np.ascontiguousarray(maskf.T)
     out = np.empty((T, n), dtype=np.float64)
     step = max(1, chunk_bytes // max(1, 8 * n * G))
-    for t0 in range(0, T, step):
+
+    def one_block(t0: int) -> None:
         t1 = min(T, t0 + step)
         # (t,G,n) layout: the reductions over vertices run along contiguous memory.
         D = np.matmul(planes.normals[t0:t1], X[t0:t1].transpose(0, 2, 1))  # p_i . n_hat_g
@@ -316,8 +319,74 @@ def displacement_weights(
         )  # Eq. (3)
         D *= WT
         np.matmul(s[:, None, :], D, out=out[t0:t1, None, :])
-    np.clip(out, -1.0, 1.0, out=out)  # only rounding can leave [-1, 1]
+        np.clip(out[t0:t1], -1.0, 1.0, out=out[t0:t1])  # only rounding can leave [-1, 1]
+
+    # one thread: the two products are BLAS's, which has threads of its own
+    for t0 in range(0, T, step):
+        one_block(t0)
     return out
+
+
+class _DenseLayout(NamedTuple):
+    """The body parts of :func:`displacement_weights`'s dense path: the groups that own
+    vertices, their centroid weights ``(G,n)``, skin weights and membership ``(G,n)``,
+    and whether every vertex is in every group."""
+
+    used: IntArray
+    centroid_weights: FloatArray
+    WT: FloatArray
+    maskT: FloatArray
+    everyone: bool
+
+
+class _SparseLayout(NamedTuple):
+    """The (vertex, bone) pairs of :func:`_sparse_weights`, sorted by bone, and what
+    follows from them alone."""
+
+    vertices: IntArray
+    starts: IntArray
+    weights: FloatArray
+    counts: IntArray
+    centroid_weights: FloatArray  # per pair, summing to 1 over each bone's pairs
+    used: IntArray
+    sums: VertexSums
+    cols: IntArray  # (3,P) columns of the pairs' coordinates in a (t, 3n) view of X
+
+
+def _skin_layout(
+    indices: IntArray | None, weights: FloatArray | None, n: int, *, n_bones: int
+) -> _DenseLayout | _SparseLayout:
+    """What :func:`displacement_weights` computes from the skin alone (its dense or its
+    sparse path, whichever the skin takes)."""
+    if indices is None:
+        groups = dense_groups(None, None, n_vertices=n, n_groups=1)
+    else:
+        pairs = _pairs(indices, weights, n)
+        vv, gg, ww, starts = pairs
+        if vv.size and int(gg.max()) >= n_bones:
+            raise ValueError(f"skin indices reach bone {int(gg.max())}, only {n_bones}")
+        if vv.size and 4 * vv.size < n * starts.size:
+            counts = np.diff(np.r_[starts, vv.size])
+            return _SparseLayout(
+                vertices=vv,
+                starts=starts,
+                weights=ww,
+                counts=counts,
+                centroid_weights=ww / np.repeat(np.add.reduceat(ww, starts), counts),
+                used=gg[starts],
+                sums=VertexSums(vv),
+                cols=3 * vv[None] + np.arange(3)[:, None],
+            )
+        groups = dense_groups(indices, weights, n_vertices=n, n_groups=n_bones)
+    # Only groups that own vertices matter: drop the others (e.g. joints without weights).
+    used = np.flatnonzero(groups.mask.any(axis=0))
+    return _DenseLayout(
+        used=used,
+        centroid_weights=np.ascontiguousarray(groups.centroid_weights[used]),
+        WT=np.ascontiguousarray(groups.W[:, used].T),
+        maskT=np.ascontiguousarray(groups.mask[:, used].T.astype(np.float64)),
+        everyone=bool(groups.mask[:, used].all()),
+    )
 
 
 def _pairs(
@@ -402,7 +471,7 @@ class VertexSums:
 
 def _sparse_weights(
     X: FloatArray,
-    pairs: tuple[IntArray, IntArray, FloatArray, IntArray],
+    parts: _SparseLayout,
     heads: FloatArray | None,
     tails: FloatArray | None,
     *,
@@ -417,31 +486,34 @@ def _sparse_weights(
     bone, so per-bone sums (centroids) and maxima (Eq. 3) are ``reduceat`` over runs, and
     per-bone values are repeated over the bone's pairs."""
     T, n, _ = X.shape
-    vv, gg, ww, starts = pairs
+    vv, starts, ww, counts, cw, used = parts[:6]
+    sums, cols = parts.sums, parts.cols
     P = vv.size
-    used = gg[starts]
     G = used.size
-    counts = np.diff(np.r_[starts, P])
-    cw = ww / np.repeat(np.add.reduceat(ww, starts), counts)  # per group, summing to 1
     scale = mesh_scale(X, scale)
-    sums = VertexSums(vv)
 
     def each(v: FloatArray) -> FloatArray:  # a (t,G) value for each pair: (t,P)
         return np.repeat(v, counts, axis=1)
 
-    # (t,3,P) positions of the pairs' vertices, gathered from the (t, 3n) rows of X
-    cols = 3 * vv[None] + np.arange(3)[:, None]
+    # (t,3,P) positions of the pairs' vertices, gathered from the (t, 3n) rows of X (cols)
     X2 = X.reshape(T, 3 * n)
     step = max(1, chunk_bytes * 16 // max(1, 8 * 4 * P))
-    whole = step >= T
+    # When every frame's gathered positions fit the budget they are gathered once and
+    # kept, in a block per thread.
+    keep = step >= T
+    if keep and T * P >= MIN_WORK:
+        step = -(-T // threads())
     C = np.empty((T, 3, G))
-    XP = None
-    for t0 in range(0, T, step):
+    kept: dict[int, FloatArray] = {}
+
+    def gather(t0: int) -> None:  # writes C[t0 : t0 + step] and kept[t0] only
         t1 = min(T, t0 + step)
         Xp = np.take(X2[t0:t1], cols, axis=1)  # (t,3,P)
-        if whole:
-            XP = Xp
+        if keep:
+            kept[t0] = Xp
         C[t0:t1] = np.add.reduceat(Xp * cw, starts, axis=2)  # weighted centroids
+
+    map_blocks(gather, range(0, T, step), work=T * P)
     planes = secant_planes(
         np.ascontiguousarray(C.transpose(0, 2, 1)),
         heads=None if heads is None else np.asarray(heads)[:, used],
@@ -453,10 +525,11 @@ def _sparse_weights(
     )
     N = planes.normals
     out = np.zeros((T, n), dtype=np.float64)
-    for t0 in range(0, T, step):
+
+    def one_block(t0: int) -> None:  # writes out[t0 : t0 + step] only
         t1 = min(T, t0 + step)
         f = slice(t0, t1)
-        Xp = XP if XP is not None else np.take(X2[f], cols, axis=1)
+        Xp = kept[t0] if keep else np.take(X2[f], cols, axis=1)
         D = Xp[:, 0] * each(N[f, :, 0])  # p_i . n_hat_g
         tmp = Xp[:, 1] * each(N[f, :, 1])
         D += tmp
@@ -470,6 +543,8 @@ def _sparse_weights(
         D *= ww
         D *= each(s)
         out[f, sums.owners] = sums(D)
+
+    map_blocks(one_block, range(0, T, step), work=T * P)  # blocks of frames, on threads
     return out
 
 
@@ -486,7 +561,9 @@ def smoothing_kernel(k: int) -> FloatArray:
     return np.asarray(w / w.sum(), dtype=np.float64)
 
 
-def temporal_smoothing(delta_hat: FloatArray, *, k: int = 2) -> FloatArray:
+def temporal_smoothing(
+    delta_hat: FloatArray, *, k: int = 2, rows: tuple[int, int] | None = None
+) -> FloatArray:
     """Temporal smoothing of displacement weights, Eq. (4).
 
     ``delta_bar_i(f) = sum_j w_j delta_hat_i(f+j) / sum_j w_j`` over ``j = -k..k`` with
@@ -503,27 +580,39 @@ def temporal_smoothing(delta_hat: FloatArray, *, k: int = 2) -> FloatArray:
     delta_hat : (T,n) float64 array
     k : int
         Half window in frames (the paper uses 2); 0 returns a copy.
+    rows : (int, int), optional
+        Only the output frames ``[r0, r1)`` (the same numbers as those rows of the whole
+        result; :func:`smear.chunks.iter_chunks` smooths its window's middle rows).
 
     Returns
     -------
-    delta_bar : (T,n) float64 array
+    delta_bar : (T,n) float64 array, or ``(r1 - r0, n)`` with ``rows``
     """
     D = np.asarray(delta_hat, dtype=np.float64)
     T = D.shape[0]
     if k < 0:
         raise ValueError(f"smoothing window k must be >= 0, got {k}")
+    r0, r1 = (0, T) if rows is None else (int(rows[0]), int(rows[1]))
+    if not 0 <= r0 <= r1 <= T:
+        raise ValueError(f"rows [{r0}, {r1}) of {T} frames")
     if 0 < T <= k:
-        return _wide_smoothing(D, int(k))
+        return _wide_smoothing(D, int(k))[r0:r1]
     w = smoothing_kernel(k)
-    out = np.empty_like(D)
-    tmp = np.empty(D.shape[1:])
-    # One output frame at a time: no temporaries the size of the whole animation.
-    for f in range(T):
-        row = out[f]
-        np.multiply(D[f], w[k], out=row)
-        for j in range(1, k + 1):
-            row += np.multiply(D[min(f + j, T - 1)], w[k + j], out=tmp)
-            row += np.multiply(D[max(f - j, 0)], w[k - j], out=tmp)
+    out = np.empty((r1 - r0, *D.shape[1:]))
+    block = max(1, -(-(r1 - r0) // threads()))
+
+    def frames(f0: int) -> None:  # writes out[f0 - r0 : f0 - r0 + block] only
+        tmp = np.empty(D.shape[1:])
+        # One output frame at a time: no temporaries the size of the whole animation.
+        for f in range(f0, min(r1, f0 + block)):
+            row = out[f - r0]
+            np.multiply(D[f], w[k], out=row)
+            for j in range(1, k + 1):
+                row += np.multiply(D[min(f + j, T - 1)], w[k + j], out=tmp)
+                row += np.multiply(D[max(f - j, 0)], w[k - j], out=tmp)
+
+    # a block of frames per thread
+    map_blocks(frames, range(r0, r1, block), work=(r1 - r0) * D[0].size if T else 0)
     return out
 
 

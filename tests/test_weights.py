@@ -307,3 +307,61 @@ def test_naive_weights_of_translating_sphere_are_normal_dot_motion():
     N = vertex_normals(V, F)
     np.testing.assert_allclose(D[1], N[:, 2], atol=1e-12)
     assert np.isfinite(naive_weights(np.repeat(V[None], 3, 0), F)).all()
+
+
+def test_smoothing_rows_are_those_rows_of_the_whole_result() -> None:
+    from smear.weights import temporal_smoothing
+
+    rng = np.random.default_rng(4)
+    D = rng.normal(size=(13, 50))
+    for k in (0, 2, 5, 20):  # 20: wider than the clip
+        whole = temporal_smoothing(D, k=k)
+        for r0, r1 in ((0, 13), (0, 1), (3, 9), (12, 13), (5, 5)):
+            np.testing.assert_array_equal(temporal_smoothing(D, k=k, rows=(r0, r1)), whole[r0:r1])
+    for bad in ((-1, 3), (4, 2), (0, 14)):
+        with pytest.raises(ValueError, match="rows"):
+            temporal_smoothing(D, rows=bad)
+
+
+@pytest.mark.parametrize("bones", [2, 12])  # the dense path, the pairs path
+def test_skin_cache_gives_the_same_weights(bones: int) -> None:
+    """A cache kept over windows of one clip holds what follows from the skin; the
+    windows' weights are those computed without it, and another mesh size is recomputed."""
+    from smear.weights import displacement_weights
+
+    rng = np.random.default_rng(bones)
+    T, n = 20, 300
+    heads = rng.normal(size=(T, bones, 3)).cumsum(axis=0) * 0.1
+    tails = heads + rng.normal(size=(1, bones, 3))
+    idx = rng.integers(0, bones, size=(n, 1))
+    X = heads[:, idx[:, 0]] + rng.normal(size=(1, n, 3))
+    kw = dict(skin_indices=idx, skin_weights=np.ones((n, 1)))
+    cache: dict = {}
+    for a, b in ((0, 8), (6, 14), (12, 20)):
+        H, Tl = heads[a:b], tails[a:b]
+        plain = displacement_weights(X[a:b], heads=H, tails=Tl, **kw, scale=1.0)
+        cached = displacement_weights(X[a:b], heads=H, tails=Tl, **kw, scale=1.0, cache=cache)
+        np.testing.assert_array_equal(cached, plain)
+        assert list(cache) == ["displacement_weights"]
+    kept = cache["displacement_weights"]
+    displacement_weights(X[:4], heads=heads[:4], tails=tails[:4], **kw, cache=cache)
+    assert cache["displacement_weights"] is kept  # reused
+    small = displacement_weights(
+        X[:4, :100],
+        heads=heads[:4],
+        tails=tails[:4],
+        skin_indices=idx[:100],
+        skin_weights=np.ones((100, 1)),
+        cache=cache,
+    )
+    assert cache["displacement_weights"] is not kept  # another mesh: recomputed
+    np.testing.assert_array_equal(
+        small,
+        displacement_weights(
+            X[:4, :100],
+            heads=heads[:4],
+            tails=tails[:4],
+            skin_indices=idx[:100],
+            skin_weights=np.ones((100, 1)),
+        ),
+    )

@@ -72,7 +72,13 @@ log = logging.getLogger(__name__)
 
 #: Thread pools of the libraries a job uses; each worker process gets one thread, so that
 #: the number of workers is the parallelism (and N workers run N jobs at once).
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "IGL_NUM_THREADS")
+_THREAD_VARS = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "IGL_NUM_THREADS",
+    "SMEAR_THREADS",  # smear.parallel
+)
 
 #: Seconds a run waits for a Dask scheduler to answer and for a first worker to join.
 DASK_TIMEOUT_S = 60.0
@@ -750,7 +756,8 @@ class _Worker:
 
 @contextlib.contextmanager
 def _single_threaded_children() -> Iterator[None]:
-    """One BLAS thread per worker: the workers are the parallelism."""
+    """One BLAS (and :mod:`smear.parallel`) thread per worker: the workers are the
+    parallelism."""
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     for k in _THREAD_VARS:
         os.environ[k] = "1"
