@@ -156,6 +156,27 @@ def test_denoised_render_is_deterministic(capsule, tmp_path):
     assert np.array_equal(a, b) and np.array_equal(a, c) and np.array_equal(a, d)
 
 
+@needs_oidn
+def test_denoise_quality_reaches_the_filter(capsule):
+    """``render.denoise_quality`` picks OIDN's filter: ``fast`` gives another image than
+    ``high`` from the same buffers, the same one each time."""
+    shown = {}
+    for q in ("high", "fast", "fast"):
+        r = _capsule_renderer(capsule, DENOISED.replace(render={"denoise_quality": q}))
+        img = r.render()
+        if q in shown:
+            np.testing.assert_array_equal(img, shown[q])  # deterministic
+        shown[q] = img
+        raw = r.last.raw
+    assert not np.array_equal(shown["high"], shown["fast"])
+    np.testing.assert_array_equal(shown["fast"][..., 3], raw[..., 3])
+    # both denoise: closer to each other than either is to the raw frame
+    tone_raw = _tone(DENOISED, raw[..., :3])
+    d_hf = float(np.abs(shown["high"][..., :3] - shown["fast"][..., :3]).mean())
+    d_raw = float(np.abs(shown["fast"][..., :3] - tone_raw).mean())
+    assert d_hf < d_raw
+
+
 # ----------------------------------------------------------------------------- 2. fallback
 
 REASON = "pyoidn missing (test)"
@@ -500,6 +521,9 @@ def test_quality_presets():
     assert wide.render.width / wide.render.height == pytest.approx(320 / 240, abs=2e-3)
     draft = apply_quality(base, "draft")
     assert draft.render.spp == 4 and draft.render.aux_spp == 1 and draft.render.denoise
+    assert draft.render.denoise_quality == "fast"  # OIDN's preview quality
+    assert final.render.denoise_quality == "high"
+    assert apply_quality(base, "default").render.denoise_quality == "high"
     assert (draft.render.width, draft.render.height) == (320, 320)  # resolution untouched
     assert apply_quality(base, "draft", resolution=True).render.width == PRESETS["draft"].size
     half = apply_quality(base, "draft", figure=True)
@@ -521,6 +545,7 @@ def test_quality_presets():
         ({"render": {"exposure": 50.0}}, ["exposure"]),
         ({"render": {"denoise": "yes"}}, ["denoise"]),
         ({"render": {"aux_spp": 0}}, ["aux_spp"]),
+        ({"render": {"denoise_quality": "ultra"}}, ["denoise_quality", "ultra"]),
         ({"light": {"environment": "hdri"}}, ["environment"]),
     ],
 )

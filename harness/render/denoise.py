@@ -65,7 +65,11 @@ def _run(
     """One RT filter execution over ``images`` (``color``/``albedo``/``normal``)."""
     import pyoidn
 
-    qualities = {"high": pyoidn.OIDN_QUALITY_HIGH, "balanced": pyoidn.OIDN_QUALITY_BALANCED}
+    qualities = {
+        "high": pyoidn.OIDN_QUALITY_HIGH,
+        "balanced": pyoidn.OIDN_QUALITY_BALANCED,
+        "fast": pyoidn.OIDN_QUALITY_FAST,
+    }
     dev = _device()
     first = next(iter(images.values()))
     out = np.empty_like(first)
@@ -120,7 +124,8 @@ def denoise(
         World-space shading normals in [-1, 1] (0 where nothing is hit).
     prefilter : bool
         Denoise ``albedo`` and ``normal`` first and tell the filter they are clean.
-    quality : {"high", "balanced"}
+    quality : {"high", "balanced", "fast"}
+        OIDN's filter quality (``fast``: previews, about half the time of ``high``).
 
     Returns
     -------

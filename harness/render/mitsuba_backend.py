@@ -634,7 +634,13 @@ class MitsubaRenderer:
             self.scene.sensors()[0].sampler().set_sample_count(self.spp)
             t3 = time.perf_counter()
             albedo, normal = aux[..., 0:3], aux[..., 3:6]
-            rgb = denoise(raw, albedo=albedo, normal=normal, prefilter=r.aux_prefilter)
+            rgb = denoise(
+                raw,
+                albedo=albedo,
+                normal=normal,
+                prefilter=r.aux_prefilter,
+                quality=r.denoise_quality,
+            )
             timing.aux, timing.denoise = t3 - t2, time.perf_counter() - t3
         shown[..., :3] = tone_map(rgb, exposure=r.exposure, tone=r.tone)
         if self._flat_scene is not None:

@@ -4,13 +4,17 @@ A preset sets the sampling and denoising keys of ``[render]`` and a resolution d
 everything else of the scene stays as configured. Measured PSNR and seconds of each preset
 (``smear bench --quality``) are in the README.
 
-=========  =====  =======  =======  =========  ==========  ============
-preset     spp    aux_spp  denoise  prefilter  resolution  figure scale
-=========  =====  =======  =======  =========  ==========  ============
-draft      4      1        yes      no         256         0.5
-default    16     4        yes      no         512         1
-final      64     16       yes      no         1024        2 (>= 1024)
-=========  =====  =======  =======  =========  ==========  ============
+=========  =====  =======  ===============  =========  ==========  ============
+preset     spp    aux_spp  denoise          prefilter  resolution  figure scale
+=========  =====  =======  ===============  =========  ==========  ============
+draft      4      1        yes, ``fast``    no         256         0.5
+default    16     4        yes, ``high``    no         512         1
+final      64     16       yes, ``high``    no         1024        2 (>= 1024)
+=========  =====  =======  ===============  =========  ==========  ============
+
+``fast`` is OIDN's quality for previews: on the Knight frame of ``smear bench --quality``
+at 4 spp it denoises in about half the time of ``high`` for 0.2 dB less (and 0.3 dB less
+at 16 spp, so the other presets keep ``high``).
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ class Quality:
     spp, aux_spp : int
         Samples of the beauty and of the denoiser's albedo + normal pass.
     denoise, aux_prefilter : bool
+    denoise_quality : str
+        OIDN's filter quality (``render.denoise_quality``).
     size : int
         Default square resolution of ``smear render`` and ``smear compare``.
     figure_scale : float
@@ -47,10 +53,21 @@ class Quality:
     size: int
     figure_scale: float
     min_panel: int = 0
+    denoise_quality: str = "high"
+
+    def render_keys(self) -> dict[str, object]:
+        """The ``[render]`` keys the preset sets (sampling and denoising)."""
+        return {
+            "spp": self.spp,
+            "aux_spp": self.aux_spp,
+            "denoise": self.denoise,
+            "aux_prefilter": self.aux_prefilter,
+            "denoise_quality": self.denoise_quality,
+        }
 
 
 PRESETS: dict[str, Quality] = {
-    "draft": Quality("draft", 4, 1, True, False, 256, 0.5),
+    "draft": Quality("draft", 4, 1, True, False, 256, 0.5, denoise_quality="fast"),
     "default": Quality("default", 16, 4, True, False, 512, 1.0),
     "final": Quality("final", 64, 16, True, False, 1024, 2.0, min_panel=1024),
 }
@@ -75,12 +92,7 @@ def apply_quality(
     side is at least ``min_panel``, keeping the aspect).
     """
     q = get_quality(name)
-    render: dict[str, object] = {
-        "spp": q.spp,
-        "aux_spp": q.aux_spp,
-        "denoise": q.denoise,
-        "aux_prefilter": q.aux_prefilter,
-    }
+    render = q.render_keys()
     if resolution:
         render |= {"width": q.size, "height": q.size}
     elif figure:

@@ -67,6 +67,8 @@ Example (every key optional; these are the studio defaults)::
     denoise = true          # Intel Open Image Denoise on the beauty (raw kept in the EXR)
     aux_spp = 4             # samples of the albedo + normal pass the denoiser reads
     aux_prefilter = false   # denoise albedo and normal first (+0.9 dB, 2.4 s per 512x512 frame)
+    denoise_quality = "high"  # OIDN's filter quality: "high", "balanced" or "fast" (the
+                            # draft preset's: half the time, -0.2 dB on the Knight)
     exposure = 1.0          # stops (x 2^exposure before the tone curve)
     tone = "filmic"         # "filmic" (soft shoulder and toe) or "standard" (plain sRGB)
 
@@ -170,6 +172,7 @@ class RenderSettings:
     denoise: bool = True
     aux_spp: int = 4
     aux_prefilter: bool = False
+    denoise_quality: Literal["high", "balanced", "fast"] = "high"
     exposure: float = 1.0
     tone: Literal["filmic", "standard"] = "filmic"
 
@@ -216,6 +219,7 @@ _CHOICES = {
     ("render", "background"): ("environment", "transparent"),
     ("render", "seed_policy"): ("fixed", "frame"),
     ("render", "tone"): ("filmic", "standard"),
+    ("render", "denoise_quality"): ("high", "balanced", "fast"),
     ("ground", "backdrop"): ("sweep", "plane"),
     ("light", "environment"): ("sky", "uniform"),
 }

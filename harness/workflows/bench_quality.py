@@ -57,7 +57,16 @@ REFERENCE_PASS_SPP = 64
 #: First seed of the reference passes (the presets and the flicker frames use 0..N).
 REFERENCE_SEED = 1_000_000
 #: Render keys that the reference does not share with the presets (not in its cache key).
-SAMPLING_KEYS = ("spp", "aux_spp", "denoise", "aux_prefilter", "seed", "seed_policy", "sampler")
+SAMPLING_KEYS = (
+    "spp",
+    "aux_spp",
+    "denoise",
+    "aux_prefilter",
+    "denoise_quality",
+    "seed",
+    "seed_policy",
+    "sampler",
+)
 #: The reference is Mitsuba's own path tracer (with the scene's ``max_depth``), whatever
 #: integrator the presets use, so a bias of theirs would show as a PSNR ceiling.
 REFERENCE_INTEGRATOR = "path"
@@ -339,6 +348,7 @@ def _measure(*, quick: bool, variant: str | None, cache_dir: Path, repeat: int) 
             ),
             "aux_spp": q.aux_spp,
             "aux_prefilter": q.aux_prefilter,
+            "denoise_quality": q.denoise_quality,
             "denoised": bool(r.denoised),
             "denoise_note": r.denoise_note,
             "integrator": r.integrator_note,
@@ -523,6 +533,8 @@ def format_quality_report(d: dict[str, Any]) -> str:
             f"{p['first_s']:>7.2f} {p['setup_s']:>7.2f}"
         )
         extra = f", aux {p['aux_spp']} spp" + (" prefiltered" if p["aux_prefilter"] else "")
+        if p["denoised"]:
+            extra += f", {p.get('denoise_quality', 'high')} quality"
         notes.append(f"    {name}: {p.get('integrator', '?')}; {p['denoise_note']}{extra}")
     lines += notes + warnings
     n_runs = next(iter(d["presets"].values()))["warm_runs"]

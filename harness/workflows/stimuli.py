@@ -1211,13 +1211,7 @@ def stimulus_payloads(
         if quality is not None:
             from harness.render.quality import get_quality
 
-            q = get_quality(quality)
-            scene["render"] |= {
-                "spp": q.spp,
-                "aux_spp": q.aux_spp,
-                "aux_prefilter": q.aux_prefilter,
-                "denoise": q.denoise,
-            }
+            scene["render"] |= get_quality(quality).render_keys()
         if denoise is not None:
             scene["render"]["denoise"] = bool(denoise)
         payload = {
