@@ -155,6 +155,10 @@ function = "plugin.py:wait_for_kill"
 """
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.slow  # over 1.4 s here: the default run stays under 90 s
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
 def test_signal_to_the_main_process_stops_its_workers(tmp_path, sig):
@@ -165,6 +169,9 @@ def test_signal_to_the_main_process_stops_its_workers(tmp_path, sig):
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         start_new_session=True,  # the signal goes to the main process only
+        # a test run started in the background (``cmd &``) ignores SIGINT, and the child
+        # would inherit that: give it the default, as a terminal's Ctrl-C would find it
+        preexec_fn=_default_sigint,
     )
     try:
         deadline = time.time() + 60
