@@ -319,3 +319,45 @@ def test_sequence_refuses_a_non_finite_frame_naming_its_file(tmp_path: Path) -> 
     props["delta"][1, 0] = np.inf
     with pytest.raises(InputError, match=r"f1\.ply.*'delta'.*vertex 0"):
         write_ply_sequence(paths, np.stack([V, V, V]), F, vertex_properties=props)
+
+
+def test_sequence_reuses_the_faces_of_an_earlier_chunk(tmp_path: Path, monkeypatch) -> None:
+    """Chunks of one bake share a ``reuse`` dict: the faces are checked and encoded by the
+    first call only, and every file has write_ply's bytes, the first frame of a later
+    chunk included. Another faces object, vertex count or set of properties starts over."""
+    import harness.io.ply as ply
+
+    rng = np.random.default_rng(5)
+    V, F = grid_mesh(6)
+    X = V[None] + rng.normal(scale=0.1, size=(6, *V.shape))
+    props = {"delta": rng.random((6, len(V)))}
+    encodes = []
+    real = ply.write_ply
+    monkeypatch.setattr(ply, "write_ply", lambda *a, **k: (encodes.append(1), real(*a, **k)))
+    reuse: dict = {}
+    paths = [tmp_path / f"f{t}.ply" for t in range(6)]
+    calls = []
+    for c in (slice(0, 2), slice(2, 4), slice(4, 6)):  # three chunks of two frames
+        ply.write_ply_sequence(
+            paths[c],
+            X[c],
+            F,
+            vertex_properties={k: a[c] for k, a in props.items()},
+            on_frame=lambda: calls.append(1),
+            reuse=reuse,
+        )
+    assert len(encodes) == 1 and len(calls) == 6
+    for t in range(6):
+        one = tmp_path / f"one_{t}.ply"
+        real(one, X[t], F, vertex_properties={"delta": props["delta"][t]})
+        assert paths[t].read_bytes() == one.read_bytes()
+    # a non-finite first frame of a reused chunk still names its file
+    bad = X[:2].copy()
+    bad[0, 2, 0] = np.inf
+    with pytest.raises(InputError, match=r"f0\.ply.*vertex 2"):
+        ply.write_ply_sequence(
+            paths[:2], bad, F, vertex_properties={"delta": props["delta"][:2]}, reuse=reuse
+        )
+    encodes.clear()
+    ply.write_ply_sequence(paths[:2], X[:2], F.copy(), reuse=reuse)  # another F, no props
+    assert len(encodes) == 1

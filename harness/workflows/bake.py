@@ -446,10 +446,12 @@ def _write_frames(
     *,
     binary: bool,
     bar: Any,
+    reuse: dict[str, Any] | None = None,
 ) -> None:
-    """The PLY files of the frames ``P`` (one per path), ``bar`` updated after each."""
+    """The PLY files of the frames ``P`` (one per path), ``bar`` updated after each;
+    ``reuse`` keeps the encoded faces for the next chunk (:func:`write_ply_sequence`)."""
     if binary:
-        write_ply_sequence(paths, P, F, vertex_properties=props, on_frame=bar.update)
+        write_ply_sequence(paths, P, F, vertex_properties=props, on_frame=bar.update, reuse=reuse)
         return
     for j, path in enumerate(paths):
         write_ply(
@@ -496,6 +498,7 @@ def _stream_frames(
     # stretched into the other (no fresh allocation per chunk)
     width = min(chunk, S)
     buffers = [np.empty((width, anim.n_vertices, 3)) for _ in range(min(2, -(-S // width)))]
+    reuse: dict[str, Any] = {}  # the PLY faces and header, encoded once
     try:
         with tqdm(
             total=S, desc="writing frames", unit="frame", disable=not progress, leave=False
@@ -519,7 +522,7 @@ def _stream_frames(
                 if write_frames:
                     props = {"delta": delta_out[c], "beta": beta}
                     paths = [frame_dir / name for name in names[c]]
-                    _write_frames(paths, P, anim.F, props, binary=binary, bar=bar)
+                    _write_frames(paths, P, anim.F, props, binary=binary, bar=bar, reuse=reuse)
                 else:
                     bar.update(c.stop - c0)
             pending.result()
@@ -564,12 +567,20 @@ def _chunk_rows(ch: Any, P: NDArray[np.float64]) -> dict[str, NDArray[np.float64
 
 
 def _chunk_plys(
-    out: Path, anim: AnimatedMesh, ch: Any, P: NDArray[np.float64], *, binary: bool, bar: Any
+    out: Path,
+    anim: AnimatedMesh,
+    ch: Any,
+    P: NDArray[np.float64],
+    *,
+    binary: bool,
+    bar: Any,
+    reuse: dict[str, Any] | None = None,
 ) -> None:
-    """The PLY files of chunk ``ch``'s frames ``P`` into ``out/frames``."""
+    """The PLY files of chunk ``ch``'s frames ``P`` into ``out/frames`` (``reuse``: one
+    dict for all the chunks of a bake, see :func:`_write_frames`)."""
     paths = [out / "frames" / f"frame_{f:04d}.ply" for f in range(ch.start, ch.stop)]
     props = {"delta": ch.delta_bar, "beta": ch.beta}
-    _write_frames(paths, P, anim.F, props, binary=binary, bar=bar)
+    _write_frames(paths, P, anim.F, props, binary=binary, bar=bar, reuse=reuse)
 
 
 def _chunked_result(
@@ -655,6 +666,7 @@ def _bake_by_chunks(
     buffers = [np.empty((width, n, 3)) for _ in range(min(2, -(-T // width)))]
     max_disp = 0.0
     pending = None
+    ply_reuse: dict[str, Any] = {}  # the PLY faces and header, encoded once
     try:
         chunks = output_chunks(
             iter_chunks(anim, chunk, options=spec.weights, style=style, stats=stats), style, T
@@ -677,7 +689,7 @@ def _bake_by_chunks(
                     pending.result()  # the previous chunk is written: two in memory at most
                 pending = writer.submit(rows.put, _chunk_rows(ch, P))  # in frame order
                 if write_frames:
-                    _chunk_plys(out, anim, ch, P, binary=binary, bar=bar)
+                    _chunk_plys(out, anim, ch, P, binary=binary, bar=bar, reuse=ply_reuse)
                 else:
                     bar.update(ch.stop - ch.start)
                 release_pages(anim.X)  # a memory-mapped clip: the frames read leave memory

@@ -110,6 +110,7 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
     max_disp = 0.0
     no_bar = tqdm(disable=True)  # no progress bar in a worker
     buf = np.empty((min(job.chunk, job.stop - job.start), n, 3))
+    ply_reuse: dict[str, Any] = {}  # the PLY faces and header, encoded once per range
 
     # from the source frame the range's first output frame shows (stepped timing holds
     # frames from before it); output_chunks serves the range's output frames
@@ -144,7 +145,9 @@ def bake_range(job: RangeJob) -> dict[str, Any]:
         t0 = time.perf_counter()
         rows.put(_chunk_rows(ch, P))  # in frame order: each CRC continues the last
         if job.write_frames:
-            _chunk_plys(Path(job.out_dir), anim, ch, P, binary=job.binary, bar=no_bar)
+            _chunk_plys(
+                Path(job.out_dir), anim, ch, P, binary=job.binary, bar=no_bar, reuse=ply_reuse
+            )
         seconds["write"] += time.perf_counter() - t0
         release_pages(anim.X)  # a mapped clip: the frames read leave this process
     return {
