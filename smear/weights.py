@@ -265,7 +265,7 @@ def displacement_weights(
             raise ValueError(f"bone heads must be ({T},{n_bones},3), got {np.shape(heads)}")
         if tails is not None and np.shape(tails) != (T, n_bones, 3):
             raise ValueError(f"bone tails must have the shape of heads, got {np.shape(tails)}")
-    key = ("displacement_weights", n, skin_indices is None, n_bones)
+    key = (n, skin_indices is None, n_bones)
     layout = None if cache is None else cache.get("displacement_weights")
     if layout is None or layout[0] != key:
         layout = (key, _skin_layout(skin_indices, skin_weights, n, n_bones=n_bones))
@@ -304,8 +304,8 @@ def displacement_weights(
     )
     out = np.empty((T, n), dtype=np.float64)
     step = max(1, chunk_bytes // max(1, 8 * n * G))
-
-    def one_block(t0: int) -> None:
+    # one thread: the two products are BLAS's, which has threads of its own
+    for t0 in range(0, T, step):
         t1 = min(T, t0 + step)
         # (t,G,n) layout: the reductions over vertices run along contiguous memory.
         D = np.matmul(planes.normals[t0:t1], X[t0:t1].transpose(0, 2, 1))  # p_i . n_hat_g
@@ -319,11 +319,7 @@ def displacement_weights(
         )  # Eq. (3)
         D *= WT
         np.matmul(s[:, None, :], D, out=out[t0:t1, None, :])
-        np.clip(out[t0:t1], -1.0, 1.0, out=out[t0:t1])  # only rounding can leave [-1, 1]
-
-    # one thread: the two products are BLAS's, which has threads of its own
-    for t0 in range(0, T, step):
-        one_block(t0)
+    np.clip(out, -1.0, 1.0, out=out)  # only rounding can leave [-1, 1]
     return out
 
 
@@ -486,8 +482,8 @@ def _sparse_weights(
     bone, so per-bone sums (centroids) and maxima (Eq. 3) are ``reduceat`` over runs, and
     per-bone values are repeated over the bone's pairs."""
     T, n, _ = X.shape
-    vv, starts, ww, counts, cw, used = parts[:6]
-    sums, cols = parts.sums, parts.cols
+    vv, starts, ww, counts = parts.vertices, parts.starts, parts.weights, parts.counts
+    cw, used, sums, cols = parts.centroid_weights, parts.used, parts.sums, parts.cols
     P = vv.size
     G = used.size
     scale = mesh_scale(X, scale)
@@ -612,7 +608,7 @@ def temporal_smoothing(
                 row += np.multiply(D[max(f - j, 0)], w[k - j], out=tmp)
 
     # a block of frames per thread
-    map_blocks(frames, range(r0, r1, block), work=(r1 - r0) * D[0].size if T else 0)
+    map_blocks(frames, range(r0, r1, block), work=D[r0:r1].size)
     return out
 
 

@@ -335,15 +335,14 @@ def _auto_chunk(
     need = f"needs about {format_bytes(whole)}"
     if spec.weights.camera_space:
         return None, f"auto: the whole clip (camera space; {need})"
-    local = frame_local
-    if not parallel and whole <= limit and (whole <= AUTO_CHUNK_ABOVE or not local):
+    if not parallel and whole <= limit and (whole <= AUTO_CHUNK_ABOVE or not frame_local):
         return None, f"auto: the whole clip ({need})"
     resident = 0 if is_mapped(anim.X) else anim.X.nbytes
     processes = workers if parallel else 1
     fit = chunk_frames_for(
         n, halo=weights_halo(spec.weights), processes=processes, resident=resident
     )
-    c = min(fit, AUTO_CHUNK_FRAMES) if local else fit
+    c = min(fit, AUTO_CHUNK_FRAMES) if frame_local else fit
     c = max(1, min(c, -(-T // max(1, processes)), T))
     why = "fits" if c == fit else "of a frame-local style, within"
     return c, f"auto: {c} frames per chunk ({why} {format_bytes(limit)}; the whole clip {need})"
@@ -1040,7 +1039,7 @@ def _max_displacement(P: NDArray[np.float64], X: NDArray[np.float64], frames: An
     for t0 in range(0, T, step):
         f = frames[t0 : t0 + step]
         # consecutive frames (no stepped timing) as a slice: no gathered copy of X
-        run = f.size and int(f[-1]) - int(f[0]) + 1 == f.size and bool((np.diff(f) == 1).all())
+        run = f.size > 0 and bool((np.diff(f) == 1).all())
         d = P[t0 : t0 + step] - (X[int(f[0]) : int(f[-1]) + 1] if run else X[f])
         best = max(best, float(np.einsum("tnc,tnc->tn", d, d).max(initial=0.0)))
     return float(np.sqrt(best))
