@@ -61,7 +61,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smear.parallel import map_blocks
-from smear.weights import VertexSums, mesh_scale
+from smear.weights import mesh_scale
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -73,10 +73,11 @@ EPS = 1e-9
 DIR_EPS = 1e-12
 #: Below this ``sin(omega)`` the direction is interpolated linearly (the add-on's value).
 SLERP_MIN_SIN = 0.1
-#: Fewest numbers per bone in a chunk of frames (under it, numpy's per-call cost dominates).
-MIN_BLOCK = 16384
-#: Numbers per (frame, pair) array of the per-pair steps (a block of frames that stays in cache).
-SUB_BLOCK = 65536
+#: Numbers per (frame, pair) array of a block of frames (so that its arrays stay in cache).
+SUB_BLOCK = 131072
+#: About how many numpy passes over its (frame, pair) arrays a block takes: the work that
+#: :func:`smear.parallel.map_blocks` weighs against the threads' cost.
+PAIR_PASSES = 48
 #: Pairs from which a bone's per-pair steps run apart from the others' (per-frame values broadcast).
 LONG_ROW = 4096
 
@@ -167,10 +168,9 @@ def ribbon_weights(
         vertices follow the ancestor's ribbon, and a bone whose children are all pruned
         takes its own ``m`` as tail-joint value.
     chunk_bytes : int
-        Cache budget for the temporary ``(frames, pairs)`` blocks: the joint values are
-        taken on chunks of frames (each still holding enough frames for every bone to
-        have about MIN_BLOCK numbers), the per-pair steps on blocks of at most
-        SUB_BLOCK numbers per array.
+        Cache budget for the temporary ``(frames, pairs)`` arrays: the frames go through
+        every step in blocks of at most ``min(SUB_BLOCK, chunk_bytes / 8)`` numbers per
+        array (at least one frame). The result does not depend on the blocks.
     scale : float, optional
         The mesh's size for the zero tolerances (default: the bounding-box diagonal of
         ``X[0]``; a window of a longer clip passes its clip's).
@@ -222,11 +222,11 @@ def ribbon_weights(
 
     has_vertices = np.zeros(B, dtype=bool)
     has_vertices[gg] = True
-    children = np.zeros((B, B))  # children[P, c] = 1
     child = np.flatnonzero(parents >= 0)
-    children[parents[child], child] = 1.0
-    n_children = children.sum(axis=1)
-    n_kept_children = (children * kept_children[None]).sum(axis=1)
+    n_children = np.bincount(parents[child], minlength=B).astype(np.float64)
+    n_kept_children = np.bincount(
+        parents[child], weights=kept_children[child].astype(np.float64), minlength=B
+    )
     roots = parents < 0
     starts = np.flatnonzero(np.r_[True, gg[1:] != gg[:-1]])  # first pair of each bone
     bones_with_pairs = gg[starts]
@@ -234,17 +234,30 @@ def ribbon_weights(
     # per bone and frame, the scalars the per-pair terms are built from
     slerp = sin_o > SLERP_MIN_SIN
     inv_sin = np.where(slerp, 1.0 / np.where(slerp, sin_o, 1.0), 0.0)
-    rows = np.stack([U0, U1, A], axis=2)  # (T,B,3,3): rows U0, U1, a
-    h_rows = np.einsum("tbk,tbjk->tbj", H, rows)  # h.U0, h.U1, h.a
     inv_L = np.where(has_axis, 1.0 / Ls, 0.0)
+    U0a = np.einsum("tbk,tbk->tb", U0, A)
+    U1a = np.einsum("tbk,tbk->tb", U1, A)
+    # the parts of U0 and U1 orthogonal to the axis: n is along c0 U0p + c1 U1p (step 6)
+    U0p = U0 - U0a[..., None] * A
+    U1p = U1 - U1a[..., None] * A
+    # One product per pair and an offset per bone give (p - h) . U0p, (p - h) . U1p and
+    # s = 1 - (p - h) . a / L (step 4; 1/2 without an axis).
+    rows = np.stack([U0p, U1p, -A * inv_L[..., None]], axis=2)  # (T,B,3,3)
+    offsets = np.stack(
+        [
+            -np.einsum("tbk,tbk->tb", H, U0p),
+            -np.einsum("tbk,tbk->tb", H, U1p),
+            np.where(has_axis, 1.0 + np.einsum("tbk,tbk->tb", H, A) * inv_L, 0.5),
+        ],
+        axis=2,
+    )  # (T,B,3)
     frames = _BoneFrames(
-        inv_L=inv_L,
         at_one=np.where(slerp, sin_o * inv_sin, 1.0),
-        U0a=np.einsum("tbk,tbk->tb", U0, A),
-        U1a=np.einsum("tbk,tbk->tb", U1, A),
-        twice_U01=2.0 * np.einsum("tbk,tbk->tb", U0, U1),
-        q0=(n0 > 0).astype(np.float64),  # |U0|^2: 1, or 0 for a joint that does not move
-        q1=(n1 > 0).astype(np.float64),
+        U0a=U0a,
+        U1a=U1a,
+        A=np.einsum("tbk,tbk->tb", U0p, U0p),
+        B2=2.0 * np.einsum("tbk,tbk->tb", U0p, U1p),
+        C=np.einsum("tbk,tbk->tb", U1p, U1p),
     )
     ends = np.r_[starts[1:], gg.size]
     counts = ends - starts
@@ -254,13 +267,9 @@ def ribbon_weights(
         # a bone whose vertices are one run of indices reads them as a slice (no copy)
         run = slice(int(vb[0]), int(vb[-1]) + 1) if vb[-1] - vb[0] + 1 == vb.size else None
         segments.append((int(g), slice(int(i), int(j)), run))
-    # per-vertex sums of the pairs' terms: bones whose vertices are one run add a slice;
-    # the others' pairs are gathered in vertex order and summed per vertex
-    gathered = [seg for _, seg, run in segments if run is None]
-    sums = None
-    if gathered:
-        gidx = np.concatenate([np.arange(seg.start, seg.stop) for seg in gathered])
-        sums = VertexSums(vv, gidx)
+    # per-vertex sums of the pairs' terms: slices added when every bone's vertices are one
+    # run of indices, else a bincount of every pair per frame (in the pairs' order)
+    gathered = any(run is None for _, _, run in segments)
     P = gg.size
     used = bones_with_pairs
     # Bones are processed in groups of consecutive ones: a bone with at least LONG_ROW
@@ -279,19 +288,18 @@ def ribbon_weights(
             local.append((g, slice(sg.start - gp.start, sg.stop - gp.start), run))
         groups.append((j, j1, gp, local))
         j = j1
-    # Frames per chunk of the joint values (a chunk holds enough frames for each bone to
-    # have about MIN_BLOCK numbers), and per block of the (frame, pair) arrays of steps 4-9
-    # (about SUB_BLOCK numbers each, so that they stay in cache: ``chunk_bytes``).
-    per_bone = max(1, P // max(1, len(segments)))
-    step = max(1, int(chunk_bytes) // max(1, 8 * 12 * P), -(-MIN_BLOCK // per_bone))
+    # Frames per block (at most SUB_BLOCK numbers per (frame, pair) array, so that a
+    # block's arrays stay in cache: ``chunk_bytes``), the clip cut into blocks of equal
+    # size; each block goes through every step, joint values included, on its own (the
+    # blocks run on threads, and the result does not depend on them).
     widest = max(gp.stop - gp.start for _, _, gp, _ in groups)
-    sub = max(1, min(SUB_BLOCK, int(chunk_bytes) // 8) // widest)
-    block = step * -(-sub // step)  # whole chunks, at least one block of pairs
+    block = max(1, min(SUB_BLOCK, int(chunk_bytes) // 8) // widest)
+    block = -(-T // -(-T // block))
     p = np.maximum(parents, 0)
-    # With at most two children per bone, the sums at the tail joints are the same numbers
-    # however many frames the product takes at once (at most two terms are not zeros);
-    # else they are taken on chunks of ``step`` frames.
-    joint_rows = block if n_children.max(initial=0) <= 2 else step
+    # the children's m are summed at their parent's tail joint one child at a time, in the
+    # order of the bones (the same numbers for any block of frames)
+    kids = np.flatnonzero(parents >= 0)
+    kid_parent = parents[kids]
 
     def one_block(b0: int) -> None:  # writes out[b0 : b0 + block] only
         b1 = min(T, b0 + block)
@@ -307,28 +315,26 @@ def ribbon_weights(
                 ww[gp],
                 local,
                 rows[b0:b1],
-                h_rows[b0:b1][:, bones],
+                offsets[b0:b1][:, bones],
                 frames.sliced(slice(b0, b1), bones),
                 omega[b0:b1][:, bones],
                 inv_sin[b0:b1][:, bones],
                 slerp[b0:b1][:, bones],
                 counts[j0:j1],
-                sub,
                 blend=w0[:, gp],
                 out=terms[:, gp],
             )
-        J_head = np.empty((nb, B))
-        J_tail = np.empty((nb, B))
-        for c0 in range(0, nb, joint_rows):
-            c = slice(c0, min(nb, c0 + joint_rows))
-            mc = m[c]
-            active = (has_vertices[None] & ~still[b0 + c0 : b0 + c.stop]).astype(np.float64)
-            S = mc + (mc * active) @ children.T  # sum collected at each bone's tail joint
-            root_sum = (mc * roots[None]).sum(axis=1, keepdims=True)
-            J_head[c] = np.where(roots[None], root_sum, S[:, p] / (n_children[p] + 1.0)[None])
-            J_tail[c] = np.where(
-                (n_kept_children > 0)[None], S / (n_children + 1.0)[None], mc
-            )  # all bones count as having a vertex group
+        # joint values: S = m + the m of the children that have vertices and move
+        active = has_vertices[None] & ~still[b0:b1]
+        collected = np.zeros((nb, B))
+        moving = np.where(active[:, kids], m[:, kids], 0.0)
+        np.add.at(collected.T, kid_parent, moving.T)  # in the children's order
+        S = m + collected  # sum collected at each bone's tail joint
+        root_sum = m[:, roots].sum(axis=1, keepdims=True)
+        J_head = np.where(roots[None], root_sum, S[:, p] / (n_children[p] + 1.0)[None])
+        J_tail = np.where(
+            (n_kept_children > 0)[None], S / (n_children + 1.0)[None], m
+        )  # all bones count as having a vertex group
         J_head, J_tail = J_head[:, used], J_tail[:, used]
         dJ = J_head - J_tail
         st = still[b0:b1][:, used]
@@ -336,45 +342,45 @@ def ribbon_weights(
         # no pair of a moving bone has D <= tol
         fine = np.minimum(J_head, J_tail) > 2.0 * tol + 1e-15 * np.maximum(J_head, J_tail)
         fine &= ~st
-        for s0 in range(0, nb, sub):
-            r = slice(s0, min(nb, s0 + sub))
-            # delta_hat terms: c w delta / D with D = w0 J_head + w1 J_tail, 0 where
-            # D <= tol or the bone is still
-            for j0, j1, gp, _ in groups:
-                part = terms[r, gp]
-                cn = counts[j0:j1]
-                D = np.multiply(w0[r, gp], _each(dJ[r, j0:j1], cn))
-                D += _each(J_tail[r, j0:j1], cn)
-                with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                    np.divide(part, D, out=part)  # zeroed below where D <= tol
-                if not fine[r, j0:j1].all():
-                    zero = D <= tol
-                    zero |= _each(st[r, j0:j1], cn)
-                    part[zero] = 0.0
-            acc = out[b0 + r.start : b0 + r.stop]
+        # delta_hat terms: c w delta / D with D = w0 J_head + w1 J_tail, 0 where D <= tol
+        # or the bone is still
+        for j0, j1, gp, _ in groups:
+            part = terms[:, gp]
+            cn = counts[j0:j1]
+            D = np.multiply(w0[:, gp], _each(dJ[:, j0:j1], cn))
+            D += _each(J_tail[:, j0:j1], cn)
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                np.divide(part, D, out=part)  # zeroed below where D <= tol
+            if not fine[:, j0:j1].all():
+                zero = D <= tol
+                zero |= _each(st[:, j0:j1], cn)
+                part[zero] = 0.0
+        acc = out[b0:b1]
+        if gathered:
+            for i in range(nb):  # a loop over the block's frames
+                acc[i] = np.bincount(vv, weights=terms[i], minlength=n)
+        else:
             for _, seg, run in segments:
-                if run is not None:
-                    acc[:, run] += terms[r, seg]
-            if sums is not None:
-                acc[:, sums.owners] += sums(terms[r])
+                acc[:, run] += terms[:, seg]
 
-    map_blocks(one_block, range(0, T, block), work=T * P)  # blocks of frames, on threads
+    # blocks of frames, on threads (the per-pair steps take about PAIR_PASSES passes)
+    map_blocks(one_block, range(0, T, block), work=T * P * PAIR_PASSES)
     return out
 
 
 class _BoneFrames(NamedTuple):
     """Per (frame, bone) scalars of steps 1-3 that the per-pair terms are built from:
-    ``1/L`` (0 without an axis), ``at_one`` (the coefficient step 5 gives a weight of 1:
-    ``sin(omega)/sin(omega)`` as computed, or 1 where interpolated linearly), ``U0 . a``,
-    ``U1 . a``, ``2 U0 . U1`` and ``|U0|^2, |U1|^2``."""
+    ``at_one`` (the coefficient step 5 gives a weight of 1: ``sin(omega)/sin(omega)`` as
+    computed, or 1 where interpolated linearly), ``U0 . a``, ``U1 . a``, and with ``U0p``,
+    ``U1p`` the parts of ``U0``, ``U1`` orthogonal to ``a``: ``|U0p|^2``, ``2 U0p . U1p``
+    and ``|U1p|^2``."""
 
-    inv_L: FloatArray
     at_one: FloatArray
     U0a: FloatArray
     U1a: FloatArray
-    twice_U01: FloatArray
-    q0: FloatArray
-    q1: FloatArray
+    A: FloatArray
+    B2: FloatArray
+    C: FloatArray
 
     def sliced(self, sl: slice, bones: IntArray) -> _BoneFrames:
         return _BoneFrames(*(np.ascontiguousarray(v[sl][:, bones]) for v in self))
@@ -385,11 +391,12 @@ def _along_rows(
     vv: IntArray,
     segments: list[tuple[int, slice, slice | None]],
     rows: FloatArray,
-    h_rows: FloatArray,
+    offsets: FloatArray,
     counts: IntArray,
 ) -> FloatArray:
-    """``(p - h) . (U0, U1, a)`` of a group's pairs, ``(t,3,P)``: one batched 3x3 product
-    per bone (transposed views go to BLAS as they are), then the head's products."""
+    """``rows . p + offsets`` of a group's pairs, ``(t,3,P)``: ``(p - h) . U0p``,
+    ``(p - h) . U1p`` and ``s``, one batched 3x3 product per bone (transposed views go to
+    BLAS as they are), then the offsets (``(t,bones,3)``, the group's bones) added."""
     R = np.empty((Xc.shape[0], 3, vv.size))
     XP = None
     for g, seg, run in segments:  # a loop over bones (the skeleton's size)
@@ -400,7 +407,7 @@ def _along_rows(
                 XP = np.take(Xc, vv, axis=1)
             Xg = XP[:, seg]
         np.matmul(rows[:, g], Xg.transpose(0, 2, 1), out=R[:, :, seg])
-    R -= _each(h_rows.transpose(0, 2, 1), counts)
+    R += _each(offsets.transpose(0, 2, 1), counts)
     return R
 
 
@@ -410,76 +417,29 @@ def _group_terms(
     ww: FloatArray,
     segments: list[tuple[int, slice, slice | None]],
     rows: FloatArray,
-    h_rows: FloatArray,
+    offsets: FloatArray,
     fr: _BoneFrames,
     omega: FloatArray,
     inv_sin: FloatArray,
     slerp: BoolArray,
     counts: IntArray,
-    sub: int,
     *,
     blend: FloatArray,
     out: FloatArray,
 ) -> FloatArray:
-    """Steps 4-9 for a group of bones on a block of frames, ``sub`` frames at a time,
-    vectorized over (frame, pair).
+    """Steps 4-9 for a group of bones on a block of frames, vectorized over (frame, pair).
 
     ``Xc`` is ``(t,n,3)``; ``vv, ww`` the group's pairs' vertices and skin weights,
-    sorted by bone (``segments``, ``counts``); ``rows`` is ``(t,B,3,3)``; ``h_rows``,
-    ``fr``, ``omega``, ``inv_sin`` and ``slerp`` hold the per-frame values of the group's
-    bones. ``blend`` and ``out`` are ``(t,P)`` arrays that receive ``w0`` and the terms
-    ``c_ig w_ig delta_ig``; returns ``m_g`` per frame for those bones.
+    sorted by bone (``segments``, ``counts``); ``rows`` is ``(t,B,3,3)`` and ``offsets``
+    ``(t,bones,3)`` (:func:`_along_rows`); ``fr``, ``omega``, ``inv_sin`` and ``slerp`` hold
+    the per-frame values of the group's bones. ``blend`` and ``out`` are ``(t,P)`` arrays
+    that receive ``w0`` and the terms ``c_ig w_ig delta_ig``; returns ``m_g`` per frame
+    for those bones.
     """
-    nt = Xc.shape[0]
-    m = np.empty((nt, counts.size))
-    for s0 in range(0, nt, sub):
-        r = slice(s0, min(nt, s0 + sub))
-        R = _along_rows(Xc[r], vv, segments, rows[r], h_rows[r], counts)
-        with np.errstate(divide="ignore", invalid="ignore"):  # flat pairs are set to 0
-            # step 4: s = 1 - x / L, on (t,1,P) views (1/L broadcast for one bone)
-            x, il, w0 = R[:, 2:], _each(fr.inv_L[r], counts), blend[r, None]
-            np.multiply(x, -il[:, None], out=w0)
-            w0 += 1.0
-            m[r] = _pair_terms(
-                R,
-                ww,
-                _BoneFrames(*(v[r] for v in fr)),
-                omega[r],
-                inv_sin[r],
-                slerp[r],
-                counts,
-                w0=blend[r],
-                out=out[r],
-            )
-    return m
-
-
-def _pair_terms(
-    R: FloatArray,
-    ww: FloatArray,
-    fr: _BoneFrames,
-    omega: FloatArray,
-    inv_sin: FloatArray,
-    slerp: BoolArray,
-    counts: IntArray,
-    *,
-    w0: FloatArray,
-    out: FloatArray,
-) -> FloatArray:
-    """Steps 4-9 once ``w0`` holds ``s = 1 - x / L``, on a chunk of frames.
-
-    ``R`` is :func:`_along_rows`'s ``(t,3,P)``; the other arguments as in
-    :func:`_group_terms` for these frames. Returns ``m_g`` per frame.
-    """
-
-    def each(v: NDArray[Any]) -> NDArray[Any]:
-        return _each(v, counts)
-
-    rU0, rU1, x = R[:, 0], R[:, 1], R[:, 2]
-    # step 4 (continued): s = 1/2 without an axis, w0 = smoothstep(clamp(s))
-    no_axis = fr.inv_L <= 0
-    if no_axis.any():
-        w0[np.broadcast_to(each(no_axis), w0.shape)] = 0.5
+    R = _along_rows(Xc, vv, segments, rows, offsets, counts)
+    w0 = blend
+    w0[...] = R[:, 2]  # s (step 4)
+    # step 4 (continued): w0 = smoothstep(clamp(s))
     np.maximum(w0, 0.0, out=w0)  # clamp (as np.clip, in two cheaper passes)
     np.minimum(w0, 1.0, out=w0)
     w1 = w0 * -2.0  # smoothstep in place: w0 <- w0^2 (3 - 2 w0)
@@ -489,33 +449,33 @@ def _pair_terms(
     np.subtract(1.0, w0, out=w1)
     # step 5: coefficients of U0 and U1 in d (slerp where sin(omega) > 0.1)
     c0, c1 = _direction_coefficients(w0, w1, fr.at_one, omega, inv_sin, slerp, counts)
-    # steps 6-8 from scalars: d . a, |d|^2 and (p - h) . d
+
+    def each(v: NDArray[Any]) -> NDArray[Any]:
+        return _each(v, counts)
+
+    # step 8: c = 1 - (d . a)^2 (d not re-normalized)
     tmp = np.empty_like(w1)
     da = c0 * each(fr.U0a)
     np.multiply(c1, each(fr.U1a), out=tmp)
     da += tmp
-    da2 = np.multiply(da, da, out=tmp)
-    coll = 1.0 - da2  # step 8 (d not re-normalized)
-    # |d|^2 = q0 c0^2 + q1 c1^2 + 2 (U0 . U1) c0 c1 (q = 1 for a moving joint)
-    dd = c0 * c0
-    if not fr.q0.all():
-        dd *= each(fr.q0)
-    cc = c1 * c1
-    if not fr.q1.all():
-        cc *= each(fr.q1)
-    dd += cc
-    np.multiply(c0, c1, out=cc)
-    cc *= each(fr.twice_U01)
-    dd += cc
-    dd -= da2
-    perp = np.sqrt(dd, out=dd)  # |d - (d . a) a| (NaN for dd < 0: flat below)
-    num = c0 * rU0
-    np.multiply(c1, rU1, out=cc)
-    num += cc
-    np.multiply(da, x, out=cc)
-    num -= cc
-    ribbon = perp > DIR_EPS
-    np.divide(num, perp, out=num)  # flat pairs are set below
+    da *= da
+    coll = np.subtract(1.0, da, out=da)
+    # steps 6-7: d - (d . a) a = c0 U0p + c1 U1p, whose squared length is
+    # c0 (c0 |U0p|^2 + c1 2 U0p . U1p) + c1^2 |U1p|^2; delta = (p - h) . that / its length
+    dd = c0 * each(fr.A)
+    np.multiply(c1, each(fr.B2), out=tmp)
+    dd += tmp
+    dd *= c0
+    np.multiply(c1, c1, out=tmp)
+    tmp *= each(fr.C)
+    dd += tmp
+    num = np.multiply(c0, R[:, 0], out=w1 if c1 is not w1 else None)
+    np.multiply(c1, R[:, 1], out=tmp)
+    num += tmp
+    with np.errstate(divide="ignore", invalid="ignore"):  # flat pairs are set below
+        perp = np.sqrt(dd, out=dd)  # NaN for a rounded dd < 0
+        ribbon = perp > DIR_EPS
+        np.divide(num, perp, out=num)
     if not ribbon.all():
         num[~ribbon] = 0.0  # d along the axis: no ribbon normal, delta = 0
     delta = num

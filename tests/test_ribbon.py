@@ -221,9 +221,9 @@ def test_vertex_order_and_frame_chunks_do_not_change_the_weights(monkeypatch) ->
     kw = dict(heads=heads, tails=tails, parents=np.array([-1, 0, 1]))
     ref = ribbon_weights(X, skin_indices=idx, skin_weights=w, **kw)
     assert np.isfinite(ref).all() and np.abs(ref).max() > 0.1
-    monkeypatch.setattr("smear.ribbon.MIN_BLOCK", 1)  # chunk_bytes=1: one frame per chunk
-    np.testing.assert_allclose(
-        ribbon_weights(X, skin_indices=idx, skin_weights=w, **kw, chunk_bytes=1), ref, atol=1e-13
+    # chunk_bytes=1: blocks of one frame; the joint values' sums are the same numbers
+    np.testing.assert_array_equal(
+        ribbon_weights(X, skin_indices=idx, skin_weights=w, **kw, chunk_bytes=1), ref
     )
     perm = rng.permutation(n)
     for chunk in (1 << 22, 1):
