@@ -74,6 +74,7 @@ def _log_traceback(ctx: click.Context) -> None:
 @click.version_option(package_name="smear-frames")
 def main(verbose: int, quiet: bool, max_memory: str | None, threads: int | None) -> None:
     """Smear frames for animated meshes (Basset, Bénard, Barla 2023)."""
+    from harness.allocator import tune_malloc
     from smear import parallel
 
     if threads is not None:
@@ -83,6 +84,10 @@ def main(verbose: int, quiet: bool, max_memory: str | None, threads: int | None)
             parallel.threads()  # a bad SMEAR_THREADS is a usage error, here
         except ValueError as err:
             raise click.UsageError(str(err)) from None
+    try:
+        tune_malloc()  # freed numpy temporaries kept for reuse (harness.allocator)
+    except ValueError as err:
+        raise click.UsageError(str(err)) from None
     if max_memory is not None:
         from harness.budget import parse_size, set_memory_limit
 
