@@ -596,20 +596,33 @@ def temporal_smoothing(
     w = smoothing_kernel(k)
     out = np.empty((r1 - r0, *D.shape[1:]))
     block = max(1, -(-(r1 - r0) // threads()))
+    # output frames a few at a time (about SMOOTH_ROWS numbers: they stay in cache), each
+    # frame's terms added in the same order as one frame at a time
+    step = max(1, SMOOTH_ROWS // max(1, D[0].size))
 
-    def frames(f0: int) -> None:  # writes out[f0 - r0 : f0 - r0 + block] only
-        tmp = np.empty(D.shape[1:])
-        # One output frame at a time: no temporaries the size of the whole animation.
-        for f in range(f0, min(r1, f0 + block)):
-            row = out[f - r0]
-            np.multiply(D[f], w[k], out=row)
+    def shifted(f0: int, f1: int, j: int) -> FloatArray:
+        """Frames ``f + j`` for ``f`` in ``[f0, f1)``, clamped to the clip: a view inside."""
+        if f0 + j >= 0 and f1 - 1 + j <= T - 1:
+            return D[f0 + j : f1 + j]
+        return D[np.clip(np.arange(f0 + j, f1 + j), 0, T - 1)]
+
+    def frames(b0: int) -> None:  # writes out[b0 - r0 : b0 - r0 + block] only
+        for f0 in range(b0, min(r1, b0 + block), step):
+            f1 = min(r1, b0 + block, f0 + step)
+            rows_out = out[f0 - r0 : f1 - r0]
+            tmp = np.empty_like(rows_out)
+            np.multiply(D[f0:f1], w[k], out=rows_out)
             for j in range(1, k + 1):
-                row += np.multiply(D[min(f + j, T - 1)], w[k + j], out=tmp)
-                row += np.multiply(D[max(f - j, 0)], w[k - j], out=tmp)
+                rows_out += np.multiply(shifted(f0, f1, j), w[k + j], out=tmp)
+                rows_out += np.multiply(shifted(f0, f1, -j), w[k - j], out=tmp)
 
     # a block of frames per thread
     map_blocks(frames, range(r0, r1, block), work=D[r0:r1].size)
     return out
+
+
+#: Numbers per step of the smoothing's output frames (a few frames of a small mesh).
+SMOOTH_ROWS = 1 << 16
 
 
 _WIDE_BLOCK = 1 << 22  # weight-matrix entries per row block of _wide_smoothing
