@@ -365,3 +365,18 @@ def test_skin_cache_gives_the_same_weights(bones: int) -> None:
             skin_weights=np.ones((100, 1)),
         ),
     )
+
+
+def test_smoothing_in_steps_of_several_frames_gives_the_same_bits(monkeypatch) -> None:
+    # Steps of several output frames (slices, or clamped index arrays at the clip's ends)
+    # against one frame at a time: each frame's terms are added in the same order.
+    from smear import weights
+
+    rng = np.random.default_rng(11)
+    for T, n, k in ((58, 50, 2), (4, 30, 3), (9, 20, 1), (6, 10, 5)):
+        D = rng.normal(size=(T, n))
+        for rows in (None, (1, T - 1), (T // 2, T)):
+            monkeypatch.setattr(weights, "SMOOTH_ROWS", 1)
+            one = weights.temporal_smoothing(D, k=k, rows=rows)
+            monkeypatch.setattr(weights, "SMOOTH_ROWS", 7 * n)  # 7 frames a step
+            np.testing.assert_array_equal(weights.temporal_smoothing(D, k=k, rows=rows), one)
