@@ -199,19 +199,23 @@ def stretch(
         if not 2 <= f <= T - 3
     }
     bs = min(block, n)
-    basis = np.empty((6, 3 * bs))
+    basis = np.empty((6, bs))
     basis[0] = 1.0
-    weights = np.empty((5, 3 * bs))
+    weights = np.empty((5, bs))
     # Blocks of vertices, all frames inside: a block's weights and key frames stay in cache
-    # and consecutive frames share four of their five keys.
+    # and consecutive frames share four of their five keys. The weights are per vertex;
+    # each coordinate is one sum of products over the five keys (strided views).
     for v0 in range(0, n, bs):
         v1 = min(n, v0 + bs)
         cols = slice(3 * v0, 3 * v1)
-        m = 3 * (v1 - v0)
+        m = v1 - v0
         for r, f in enumerate(f_all):
             keys = ends[int(f)][:, cols] if int(f) in ends else flat[f - 2 : f + 3, cols]
+            keys = keys.reshape(5, m, 3)
             _five_key_weights(beta[r, v0:v1], basis[:, :m], weights[:, :m])
-            np.einsum("mj,mj->j", weights[:, :m], keys, out=oflat[r, cols])
+            o = oflat[r, cols].reshape(m, 3)
+            for c in range(3):
+                np.einsum("mj,mj->j", weights[:, :m], keys[:, :, c], out=o[:, c])
     # Vertices moved by a frame or more leave the five-frame window: evaluate them exactly.
     r_far, v_far = _far_pairs(beta)
     _exact_far(X, out, f_all, r_far, v_far, beta[r_far, v_far])
@@ -294,14 +298,12 @@ def _five_key_weights(beta: FloatArray, basis: FloatArray, out: FloatArray) -> N
     Parameters
     ----------
     beta : (n,) float64 array
-    basis : (6, 3n) float64 buffer, row 0 all ones
-        Filled with the basis functions, repeated for x, y, z.
-    out : (5, 3n) float64 buffer
-        Filled with the weights, repeated for x, y, z (aligned with flattened frames).
+    basis : (6, n) float64 buffer, row 0 all ones
+        Filled with the basis functions.
+    out : (5, n) float64 buffer
+        Filled with the weights of the five frames (rows) for each vertex.
     """
-    b = basis[1].reshape(-1, 3)
-    for c in range(3):
-        b[:, c] = beta
+    np.copyto(basis[1], beta)
     # A huge |beta| (overwritten by the caller) may overflow its powers: no warning for it.
     with np.errstate(over="ignore", invalid="ignore"):
         np.multiply(basis[1], basis[1], out=basis[2])  # beta^2
