@@ -29,7 +29,14 @@ import ctypes
 import logging
 import os
 
-__all__ = ["ENV", "MMAP_THRESHOLD", "TRIM_THRESHOLD", "malloc_choice", "tune_malloc"]
+__all__ = [
+    "ENV",
+    "MMAP_THRESHOLD",
+    "TRIM_THRESHOLD",
+    "malloc_choice",
+    "malloc_settings",
+    "tune_malloc",
+]
 
 log = logging.getLogger(__name__)
 
@@ -99,3 +106,19 @@ def tune_malloc() -> bool:
         os.environ[k] = str(v)
     log.debug("malloc: mmap threshold %d, trim threshold %d", MMAP_THRESHOLD, TRIM_THRESHOLD)
     return True
+
+
+def malloc_settings() -> dict[str, object]:
+    """What a benchmark's results should say about malloc: :data:`ENV`'s choice and the
+    thresholds in the environment (this process's, when :func:`tune_malloc` set them or
+    glibc read them at start-up), ``None`` where unset."""
+    try:
+        choice: str = malloc_choice()
+    except ValueError:
+        choice = "invalid"
+    env = {k: os.environ.get(k) for k in _GLIBC_VARS}
+    return {
+        "choice": choice,
+        "mmap_threshold": env["MALLOC_MMAP_THRESHOLD_"],
+        "trim_threshold": env["MALLOC_TRIM_THRESHOLD_"],
+    }

@@ -1119,9 +1119,12 @@ def bench(
         batch_result = run_batch_bench()
         click.echo(format_batch_report(batch_result))
     if json_path:
+        from harness.allocator import malloc_settings
         from harness.io.manifest import base_manifest, write_json
+        from smear.parallel import threads
 
         data = base_manifest("bench")
+        data["settings"] = {"threads": threads(), "malloc": malloc_settings()}
         data["results"] = rows
         if render_result is not None:
             data["render"] = render_result

@@ -11,7 +11,13 @@ import pytest
 from click.testing import CliRunner
 
 from harness import allocator
-from harness.allocator import MMAP_THRESHOLD, TRIM_THRESHOLD, malloc_choice, tune_malloc
+from harness.allocator import (
+    MMAP_THRESHOLD,
+    TRIM_THRESHOLD,
+    malloc_choice,
+    malloc_settings,
+    tune_malloc,
+)
 from harness.cli import main
 
 VARS = ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_")
@@ -72,3 +78,14 @@ def test_every_command_tunes_malloc(clean_env) -> None:
     result = CliRunner().invoke(main, ["info", "builtin:cylinder"])
     assert result.exit_code == 0, result.output
     assert os.environ["MALLOC_MMAP_THRESHOLD_"] == str(MMAP_THRESHOLD)
+
+
+@pytest.mark.skipif(not _glibc(), reason="the C library is not glibc")
+def test_settings_say_what_is_in_effect(clean_env) -> None:
+    assert malloc_settings() == {"choice": "tuned", "mmap_threshold": None, "trim_threshold": None}
+    tune_malloc()
+    assert malloc_settings() == {
+        "choice": "tuned",
+        "mmap_threshold": str(MMAP_THRESHOLD),
+        "trim_threshold": str(TRIM_THRESHOLD),
+    }

@@ -200,7 +200,12 @@ def test_bench_quick(tmp_path):
     code, out, _ = _run(["bench", "--quick", "--json", str(js), "--assets", str(tmp_path)])
     assert code == 0
     assert "cylinder" in out and "knight_spin" in out and "skipped" in out
-    rows = json.loads(js.read_text())["results"]
+    data = json.loads(js.read_text())
+    rows = data["results"]
+    from smear.parallel import threads
+
+    assert data["settings"]["threads"] == threads()  # what the numbers were measured with
+    assert data["settings"]["malloc"]["choice"] in ("tuned", "system")
     cyl = [r for r in rows if r["case"] == "cylinder"]
     assert cyl and all(r["weights_ms_per_frame"] > 0 for r in cyl)
     assert all(0 < r["peak_over_positions"] < 10 for r in cyl)
