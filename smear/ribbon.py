@@ -222,10 +222,11 @@ def ribbon_weights(
 
     has_vertices = np.zeros(B, dtype=bool)
     has_vertices[gg] = True
-    child = np.flatnonzero(parents >= 0)
-    n_children = np.bincount(parents[child], minlength=B).astype(np.float64)
+    child = np.flatnonzero(parents >= 0)  # every bone with a parent, in order
+    child_parent = parents[child]
+    n_children = np.bincount(child_parent, minlength=B).astype(np.float64)
     n_kept_children = np.bincount(
-        parents[child], weights=kept_children[child].astype(np.float64), minlength=B
+        child_parent, weights=kept_children[child].astype(np.float64), minlength=B
     )
     roots = parents < 0
     starts = np.flatnonzero(np.r_[True, gg[1:] != gg[:-1]])  # first pair of each bone
@@ -298,8 +299,6 @@ def ribbon_weights(
     p = np.maximum(parents, 0)
     # the children's m are summed at their parent's tail joint one child at a time, in the
     # order of the bones (the same numbers for any block of frames)
-    kids = np.flatnonzero(parents >= 0)
-    kid_parent = parents[kids]
 
     def one_block(b0: int) -> None:  # writes out[b0 : b0 + block] only
         b1 = min(T, b0 + block)
@@ -327,8 +326,8 @@ def ribbon_weights(
         # joint values: S = m + the m of the children that have vertices and move
         active = has_vertices[None] & ~still[b0:b1]
         collected = np.zeros((nb, B))
-        moving = np.where(active[:, kids], m[:, kids], 0.0)
-        np.add.at(collected.T, kid_parent, moving.T)  # in the children's order
+        moving = np.where(active[:, child], m[:, child], 0.0)
+        np.add.at(collected.T, child_parent, moving.T)  # in the children's order
         S = m + collected  # sum collected at each bone's tail joint
         root_sum = m[:, roots].sum(axis=1, keepdims=True)
         J_head = np.where(roots[None], root_sum, S[:, p] / (n_children[p] + 1.0)[None])
