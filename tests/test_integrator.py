@@ -1,8 +1,9 @@
-"""``studio_direct`` (every light sampled at every hit) against Mitsuba's ``path``.
+"""``studio_direct`` (every light sampled at every hit) against Mitsuba's ``volpath``.
 
-Both integrate the same direct light (``max_depth = 2``, hidden emitters), so converged
-renders must agree; at equal samples ``studio_direct`` must be clearly less noisy (it does
-not choose one light per sample). Images are 48x48 so the tests stay fast.
+Both integrate the same direct light (``max_depth = 2``, hidden emitters, lights that
+cast no shadow), so converged renders must agree; at equal samples ``studio_direct`` must
+be clearly less noisy (it does not choose one light per sample). Images are 48x48 so the
+tests stay fast.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def converged(pose):
     """Each integrator at 1024 spp (16 passes of 64, seeds 0..15)."""
     spec = SceneSpec().replace(render=RAW | {"spp": 64, "seed_policy": "frame"})
     out = {}
-    for name in ("auto", "path"):
+    for name in ("auto", "volpath"):
         r = _renderer(pose, spec, integrator=name)
         out[name] = (_mean_image(r, 16), r.integrator_note)
     return out
@@ -58,11 +59,11 @@ def converged(pose):
 
 def test_studio_is_chosen_for_direct_light(converged):
     assert converged["auto"][1].startswith("studio_direct")
-    assert converged["path"][1] == "path (requested)"
+    assert converged["volpath"][1] == "volpath (requested)"
 
 
-def test_studio_and_path_converge_to_the_same_image(converged):
-    studio, path = converged["auto"][0], converged["path"][0]
+def test_studio_and_volpath_converge_to_the_same_image(converged):
+    studio, path = converged["auto"][0], converged["volpath"][0]
     # the same film sample positions: the same coverage
     np.testing.assert_array_equal(studio[..., 3], path[..., 3])
     rgb_s, rgb_p = studio[..., :3], path[..., :3]
@@ -72,15 +73,15 @@ def test_studio_and_path_converge_to_the_same_image(converged):
 
 
 def test_studio_is_less_noisy_at_equal_samples(pose, converged):
-    """Against the converged path image, 16 spp of studio_direct beat 16 spp of path by
-    several dB (one light sampled at random per sample is most of path's noise here)."""
+    """Against the converged volpath image, 16 spp of studio_direct beat 16 spp of volpath
+    by several dB (one light sampled at random per sample is most of volpath's noise)."""
     spec = SceneSpec().replace(render=RAW | {"spp": 16})
-    ref = converged["path"][0][..., :3]
+    ref = converged["volpath"][0][..., :3]
     scores = {}
-    for name in ("auto", "path"):
+    for name in ("auto", "volpath"):
         img = _renderer(pose, spec, integrator=name).render(frame=0)
         scores[name] = psnr(img[..., :3], ref)
-    assert scores["auto"] > scores["path"] + 3.0, scores
+    assert scores["auto"] > scores["volpath"] + 3.0, scores
 
 
 def test_studio_render_is_deterministic(pose):
@@ -99,9 +100,7 @@ def test_skipped_rays_change_no_pixel(pose):
     mi = r.mi
     images = {}
     for skip in (True, False):
-        integrator = mi.load_dict(
-            {"type": "studio_direct", "hide_emitters": True, "skip_dark": skip}
-        )
+        integrator = r.studio_integrator(skip_dark=skip)
         images[skip] = np.array(mi.render(r.scene, integrator=integrator, seed=5, spp=16))
     np.testing.assert_array_equal(images[True], images[False])
     # the subject is in the picture (it has sides that face away from each light)
@@ -114,7 +113,7 @@ def test_skipped_rays_change_no_pixel(pose):
 def test_transparent_background_has_the_same_alpha(pose):
     spec = SceneSpec().replace(render=RAW | {"spp": 4, "background": "transparent"})
     s = _renderer(pose, spec).render(frame=0)
-    p = _renderer(pose, spec, integrator="path").render(frame=0)
+    p = _renderer(pose, spec, integrator="volpath").render(frame=0)
     np.testing.assert_array_equal(s[..., 3], p[..., 3])
     assert (s[..., 3] == 0).mean() > 0.3  # the subject does not fill the frame
     assert np.all(s[s[..., 3] == 0][:, :3] == 0)  # nothing behind: black, transparent
@@ -129,7 +128,7 @@ def test_visible_sky_is_shown_like_path(pose):
     s = _renderer(pose, spec)
     assert s.integrator_note.startswith("studio_direct")
     si = s.render(frame=0)
-    p = _renderer(pose, spec, integrator="path").render(frame=0)
+    p = _renderer(pose, spec, integrator="volpath").render(frame=0)
     np.testing.assert_array_equal(si[..., 3], np.ones((SIZE, SIZE), np.float32))
     np.testing.assert_array_equal(p[..., 3], si[..., 3])
     # looking up, the top row sees only sky (above the horizon): the same radiance with
@@ -141,20 +140,50 @@ def test_visible_sky_is_shown_like_path(pose):
 def test_other_cases_keep_path(pose):
     V, F = pose
     deep = SceneSpec().replace(render=RAW | {"spp": 1, "max_depth": 3})
-    assert _renderer(pose, deep).integrator_note.startswith("path (max_depth = 3")
+    assert _renderer(pose, deep).integrator_note.startswith("volpath (max_depth = 3")
     see_through = [
         single_part(F, V.shape[0], color=(0.8, 0.8, 0.8)),
         RenderPart("overlay", np.arange(V.shape[0]), F, opacity=0.5),
     ]
     spec = SceneSpec().replace(render=RAW | {"spp": 1})
     r = _renderer(pose, spec, parts=see_through)
-    assert r.integrator_note.startswith("path (a see-through part")
+    assert r.integrator_note.startswith("volpath (a see-through part")
+    with pytest.raises(ValueError, match="does not use studio_direct"):
+        r.studio_integrator()
     ok, why = studio_integrator_reason(variant="scalar_rgb", max_depth=2, opaque=True)
-    assert not ok and why.startswith("path (scalar variant")
+    assert not ok and why.startswith("volpath (scalar variant")
     ok, _ = studio_integrator_reason(variant="cuda_ad_rgb", max_depth=2, opaque=True)
     assert ok
     with pytest.raises(ValueError, match="integrator must be"):
         _renderer(pose, spec, integrator="bdpt")
+
+
+def test_studio_traces_no_light_sphere(pose):
+    """The lights are sampled from a scene of their own: the traced scene holds the subject
+    and the backdrop only (and volpath's holds the spheres, which its rays cross)."""
+    spec = SceneSpec().replace(render=RAW | {"spp": 1})
+    s = _renderer(pose, spec)
+    assert not any(shape.is_emitter() for shape in s.scene.shapes())
+    assert len(s.studio_integrator().lights) == 3
+    p = _renderer(pose, spec, integrator="volpath")
+    assert sum(shape.is_emitter() for shape in p.scene.shapes()) == 3
+
+
+@pytest.mark.parametrize("integrator", ["auto", "volpath"])
+def test_a_light_casts_no_shadow_of_another(pose, integrator):
+    """A dim rim light put right between the subject and the key (same direction, nearer,
+    and wider than the key seen from the subject) does not shadow the key's light: the
+    image is the one without it. (With the spheres among the occluders, the subject lost
+    the key.)"""
+    lit = {"key_azimuth": -55.0, "key_elevation": 40.0, "fill_intensity": 0.0}
+    blocker = lit | {"rim_intensity": 1e-6, "rim_azimuth": -55.0, "rim_elevation": 40.0}
+    spec = SceneSpec().replace(render=RAW | {"spp": 64})
+    alone = _renderer(pose, spec.replace(light=lit | {"rim_intensity": 0.0}), integrator=integrator)
+    both = _renderer(pose, spec.replace(light=blocker), integrator=integrator)
+    a = _mean_image(alone, 4)[..., :3]
+    b = _mean_image(both, 4)[..., :3]
+    assert abs(b.mean() / a.mean() - 1.0) < 0.01
+    assert psnr(b, a) > 35.0
 
 
 def test_spp_not_a_power_of_two_is_warned(pose, caplog):

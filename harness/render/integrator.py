@@ -1,7 +1,7 @@
 """``studio_direct``: direct light of the studio rig, every light sampled at every hit.
 
-Mitsuba's ``path`` integrator at ``max_depth = 2`` takes one light sample per camera sample
-and *chooses* which light it samples (in proportion to the lights' sampling weights). In a
+Mitsuba's ``path`` and ``volpath`` integrators take one light sample per camera sample and
+*choose* which light they sample (in proportion to the lights' sampling weights). In a
 studio with a key, a fill, a rim and a sky, that choice is most of the noise: a pixel lit
 by the key gets the key's light times 1/0.56 when the key is picked and nothing from it
 otherwise. Measured on the Knight frame of ``smear bench --quality`` (512x512, 16 spp,
@@ -14,8 +14,17 @@ This integrator computes the same direct illumination without that choice:
   sampler stratifies every light's soft shadow over the pixel's samples) with a shadow ray;
 * the **sky** (the environment emitter) is sampled through the BSDF (a cosine-weighted
   direction for the diffuse clay and glTF materials, the best match to a smooth sky) with a
-  shadow ray toward it; a direction that meets a light's sphere counts as shadowed, since
-  that light's own sample already carries what the sphere gives there.
+  shadow ray toward it.
+
+**The lights are not in the scene it traces.** Their spheres live in a scene of their own
+(:attr:`StudioDirect.lights`, set by the renderer), so they are sampled but never hit: a
+light casts no shadow of another light (with the spheres among the occluders, the rim's
+sphere cast a soft shadow of the key over the backdrop behind the subject, 23% of the
+key's samples there) and does not hide the sky behind it. This is what ``volpath`` computes
+with the spheres in its scene, since their ``null`` BSDF lets its rays through; it is the
+reference of the tests and of ``smear bench --quality``. Without the two Embree user
+shapes in the traced scene, a 16-spp Knight frame also renders in 1.15 s against 1.41 s
+(one-off timing, 2026-12-24).
 
 Two things keep the rays to those that can change the pixel, without changing it:
 
@@ -27,20 +36,15 @@ Two things keep the rays to those that can change the pixel, without changing it
 * camera rays are traced as *coherent* (Embree's mode for rays of neighbouring pixels, as
   Mitsuba's ``path`` does for its first bounce).
 
-Measured on the Knight frame of ``smear bench --quality`` (one-off A/B of the render alone,
-16 spp, four alternated runs each, 2026-12-23): min 1.53 s, median 1.68 s with both against
-2.00 / 2.14 s without; the skipped rays alone 1.71 / 1.87 s.
-
-Both estimators are unbiased for the same integral as ``path`` with ``max_depth = 2`` and
-hidden emitters, so a converged ``studio_direct`` render equals a converged ``path`` one
-(tested; 52 dB between 512-spp and 4096-spp renders of the Knight frame), while at 16 spp
-its denoised image scores 42.8 dB against 39.3 dB, for about 15% less time per sample.
+Both estimators are unbiased for the same integral as ``volpath`` with ``max_depth = 2``
+and hidden emitters, so converged renders agree (tested; 52 dB between 512-spp
+``studio_direct`` and 4096-spp ``volpath`` on a 128x128 Knight frame, one-off script).
 
 It is chosen by :class:`harness.render.mitsuba_backend.MitsubaRenderer` for direct light
 (``max_depth = 2``) on the JIT variants when every part is opaque; see
 :func:`studio_integrator_reason`. Interreflections (``max_depth >= 3``), see-through parts
-(``mask`` BSDFs) and ``scalar_rgb`` (where a Python integrator runs once per sample) keep
-Mitsuba's ``path``.
+(``mask`` BSDFs) and ``scalar_rgb`` (where a Python integrator runs once per sample) use
+Mitsuba's ``volpath``, with the light spheres in the scene.
 """
 
 from __future__ import annotations
@@ -48,17 +52,20 @@ from __future__ import annotations
 from typing import Any
 
 NAME = "studio_direct"
+#: Mitsuba's integrator for what ``studio_direct`` does not do (its rays pass through the
+#: lights' ``null`` spheres, so the light is the same).
+FALLBACK = "volpath"
 _REGISTERED: set[str] = set()
 
 
 def studio_integrator_reason(*, variant: str, max_depth: int, opaque: bool) -> tuple[bool, str]:
     """``(use studio_direct, why)`` for a scene."""
     if max_depth != 2:
-        return False, f"path (max_depth = {max_depth}: interreflections)"
+        return False, f"{FALLBACK} (max_depth = {max_depth}: interreflections)"
     if not opaque:
-        return False, "path (a see-through part needs the path integrator's null interactions)"
+        return False, f"{FALLBACK} (a see-through part needs its null interactions)"
     if variant.startswith("scalar"):
-        return False, "path (scalar variant: a Python integrator would run once per sample)"
+        return False, f"{FALLBACK} (scalar variant: a Python integrator would run once per sample)"
     return True, f"{NAME} (direct light, every light sampled at every hit)"
 
 
@@ -74,6 +81,9 @@ def register(mi: Any) -> None:
             super().__init__(props)
             self.hide_emitters = bool(props.get("hide_emitters", True))
             self.skip_dark = bool(props.get("skip_dark", True))
+            #: The area lights to sample (emitters of another scene, whose shapes the
+            #: traced scene does not hold); ``None``: the traced scene's own.
+            self.lights: list[Any] | None = None
 
         def sample(
             self, scene: Any, sampler: Any, ray: Any, medium: Any = None, active: Any = True
@@ -85,11 +95,11 @@ def register(mi: Any) -> None:
             bsdf = si.bsdf(ray)
             ctx = mi.BSDFContext()
             L = mi.Color3f(0.0)
-            env = None
-            for em in scene.emitters():  # traced once per render: a few lights
-                if em.is_environment():
-                    env = em
-                    continue
+            lights = self.lights
+            if lights is None:
+                lights = [em for em in scene.emitters() if not em.is_environment()]
+            env = scene.environment()
+            for em in lights:  # traced once per render: a few lights
                 ds, weight = em.sample_direction(si, sampler.next_2d(valid), valid)
                 ok = valid & (ds.pdf > 0.0)
                 c = bsdf.eval(ctx, si, si.to_local(ds.d), ok) * weight  # BSDF x cosine
@@ -120,7 +130,11 @@ def register(mi: Any) -> None:
             return L, valid, []
 
         def to_string(self) -> str:
-            return f"StudioDirect[hide_emitters={self.hide_emitters}, skip_dark={self.skip_dark}]"
+            n = "scene" if self.lights is None else len(self.lights)
+            return (
+                f"StudioDirect[hide_emitters={self.hide_emitters}, "
+                f"skip_dark={self.skip_dark}, lights={n}]"
+            )
 
     mi.register_integrator(NAME, lambda props: StudioDirect(props))
     _REGISTERED.add(variant)

@@ -18,9 +18,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.render.denoise import denoise, denoiser_status
+from harness.render.integrator import FALLBACK, studio_integrator_reason
 from harness.render.integrator import NAME as STUDIO
 from harness.render.integrator import register as register_studio
-from harness.render.integrator import studio_integrator_reason
 from harness.render.scene import (
     CameraPose,
     SceneSpec,
@@ -182,9 +182,11 @@ class MitsubaRenderer:
     vertex_colors : bool
         Create a per-vertex color attribute used as reflectance (weight views); with
         ``material.unlit_weights`` the painted values are shown exactly, unshaded.
-    integrator : {"auto", "path"}
+    integrator : {"auto", "volpath"}
         ``auto``: :mod:`harness.render.integrator`'s ``studio_direct`` where it applies,
-        else Mitsuba's ``path``; ``path`` always (references, comparisons).
+        else Mitsuba's ``volpath``; ``volpath`` always (references, comparisons). Either
+        way the lights' spheres cast no shadow and hide nothing (``studio_direct`` does
+        not trace them; ``volpath``'s rays pass through their ``null`` BSDF).
 
     Attributes
     ----------
@@ -227,10 +229,10 @@ class MitsubaRenderer:
         backdrop = spec.ground.enabled and r.background != "transparent"
         # lights are never seen directly; with a backdrop the sky is not either
         hide = bool(r.background == "transparent" or backdrop)
-        if self.integrator not in ("auto", "path"):
-            raise ValueError(f"integrator must be 'auto' or 'path', got {self.integrator!r}")
-        if self.integrator == "path":
-            studio, self.integrator_note = False, "path (requested)"
+        if self.integrator not in ("auto", FALLBACK):
+            raise ValueError(f"integrator must be 'auto' or {FALLBACK!r}, got {self.integrator!r}")
+        if self.integrator == FALLBACK:
+            studio, self.integrator_note = False, f"{FALLBACK} (requested)"
         else:
             studio, self.integrator_note = studio_integrator_reason(
                 variant=str(mi.variant()),
@@ -242,7 +244,7 @@ class MitsubaRenderer:
             scene["integrator"] = {"type": STUDIO, "hide_emitters": hide}
         else:
             scene["integrator"] = {
-                "type": "path",
+                "type": FALLBACK,
                 "max_depth": int(r.max_depth),
                 "hide_emitters": hide,
             }
@@ -250,7 +252,9 @@ class MitsubaRenderer:
         scene["sensor"] = self._sensor_dict(filt)
         self._add_environment(scene)
         self._rig = rig_frame(center, self._floor, self._rig_direction(), up)
-        self._add_lights(scene)
+        # studio_direct samples the lights from a scene of their own, which it never traces
+        lights: dict[str, Any] = {"type": "scene"} if studio else scene
+        self._add_lights(lights)
         self._backdrop = backdrop
         if backdrop:
             scene["backdrop"] = self._backdrop_shape()
@@ -261,6 +265,12 @@ class MitsubaRenderer:
             self._keys.append(key)
         self.scene = mi.load_dict(scene)
         self.params = mi.traverse(self.scene)
+        self._light_scene: Any = None
+        self._light_params = self.params
+        if studio:
+            self._light_scene = mi.load_dict(lights)
+            self._light_params = mi.traverse(self._light_scene)
+            self.scene.integrator().lights = list(self._light_scene.emitters())
         self.spp = int(self.scene.sensors()[0].sampler().sample_count())
         if self.spp != r.spp:
             log.info("%s sampler: %d spp rounded to %d", r.sampler, r.spp, self.spp)
@@ -472,7 +482,7 @@ class MitsubaRenderer:
             c = self._light_center(rig, az, el, dist, rho, pose)
             if self._light_centers.get(i) is None or not np.allclose(self._light_centers[i], c):
                 self._light_centers[i] = c
-                self.params[f"{name}_light.to_world"] = (
+                self._light_params[f"{name}_light.to_world"] = (
                     T().translate([float(x) for x in c]).scale(float(rho))
                 )
         if turned and self._backdrop:
@@ -552,12 +562,23 @@ class MitsubaRenderer:
     def _param_sets(self) -> list[Any]:
         return [self.params] + ([self._flat_params] if self._flat_scene is not None else [])
 
+    def studio_integrator(self, **props: Any) -> Any:
+        """A new ``studio_direct`` integrator that samples this renderer's lights (``props``:
+        its properties, e.g. ``skip_dark``); for a renderer that uses ``studio_direct``."""
+        if self._light_scene is None:
+            raise ValueError(f"this renderer does not use {STUDIO}: {self.integrator_note}")
+        integrator = self.mi.load_dict({"type": STUDIO, "hide_emitters": True} | props)
+        integrator.lights = list(self._light_scene.emitters())
+        return integrator
+
     def update(self) -> None:
         """Apply the pending position, color and camera changes to the scene (:meth:`render`
         does it first; call it to use the scene otherwise, e.g. for an effects pass over an
         image rendered by another renderer with the same subject)."""
         for params in self._param_sets():
             params.update()
+        if self._light_scene is not None:
+            self._light_params.update()
 
     def set_positions(self, V: FloatArray) -> None:
         """Move every part to the global vertex positions ``V`` ``(n,3)``."""

@@ -6,7 +6,7 @@ shared assets, the middle frame of ``builtin:capsule_bend`` (and the case name s
 In a fresh subprocess (so that the timings are the renders' own):
 
 * **reference**: a 4096-spp raw render (no denoising) of exactly the same scene by
-  Mitsuba's ``path`` integrator (:data:`REFERENCE_INTEGRATOR`, whatever the presets use), as 64
+  Mitsuba's ``volpath`` integrator (:data:`REFERENCE_INTEGRATOR`, whatever the presets use), as 64
   passes of 64 spp with the scene's own sampler (multijitter by default) and seeds
   ``REFERENCE_SEED + pass`` (apart from the seeds the presets use, so that their noise is
   not correlated with it), averaged (the box filter makes the average of equal passes the
@@ -67,11 +67,13 @@ SAMPLING_KEYS = (
     "seed_policy",
     "sampler",
 )
-#: The reference is Mitsuba's own path tracer (with the scene's ``max_depth``), whatever
+#: The reference is Mitsuba's own volumetric path tracer (with the scene's ``max_depth``;
+#: its rays pass through the lights' ``null`` spheres, as the studio's light does), whatever
 #: integrator the presets use, so a bias of theirs would show as a PSNR ceiling.
-REFERENCE_INTEGRATOR = "path"
+REFERENCE_INTEGRATOR = "volpath"
 #: Bumped when the way the reference is made changes (invalidates the cached files).
-KEY_VERSION = 1
+#: 2: ``volpath`` (lights that cast no shadow of each other) instead of ``path``.
+KEY_VERSION = 2
 #: Targets (512x512, 2 cores): minimum PSNR (dB) and maximum warm median seconds per preset,
 #: and the largest mean frame-to-frame change of a still subject (8-bit levels).
 TARGETS: dict[str, Any] = {
