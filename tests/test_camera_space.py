@@ -414,7 +414,7 @@ def test_render_looks_through_the_gltf_camera(tmp_path, monkeypatch) -> None:
     args += ["--frames", "2:4", "--res", "32", "--spp", "1", "--no-denoise", "--no-video"]
     res = CliRunner().invoke(main, args)
     assert res.exit_code == 0, res.output
-    assert (tmp_path / "r" / "frames" / "frame_0001.png").is_file()
+    assert (tmp_path / "r" / "frames" / "frame_0003.png").is_file()
     M = load_gltf(path).cameras["cam"].world
     assert len(seen) == 2
     for pose, k in zip(seen, (2, 3), strict=True):

@@ -161,7 +161,7 @@ def test_render_draws_the_effects_unless_told_not_to(bake_dir: Path, tmp_path: P
             ],
         )
         assert res.exit_code == 0, res.output
-        outs[effects] = read_image(out / "frames" / "frame_0000.exr")
+        outs[effects] = read_image(out / "frames" / "frame_0020.exr")
         m = json.loads((out / "manifest.json").read_text())
         assert (
             m["effects"] == {"all": ["multiples", "lines"], "none": [], "lines": ["lines"]}[effects]

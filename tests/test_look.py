@@ -212,7 +212,7 @@ def test_denoiser_fallback_warns_once_and_records_why(capsule, monkeypatch, capl
     assert m["denoised"] is False and REASON in m["denoiser"]
     on_disk = json.loads((tmp_path / "out" / "manifest.json").read_text())
     assert on_disk["denoised"] is False and REASON in on_disk["denoiser"]
-    layers = read_exr_layers(tmp_path / "out" / "frames" / "frame_0000.exr")
+    layers = read_exr_layers(tmp_path / "out" / "frames" / f"frame_{FRAME:04d}.exr")
     assert set(layers) == {"", "raw"}
 
 
@@ -235,7 +235,7 @@ def test_cli_quality_and_no_denoise(tmp_path, flags, denoise, spp):
     assert m["denoised"] is (denoise and denoiser_status()[0])
     if flags == ["--quality", "draft"]:
         assert m["scene"]["render"]["aux_spp"] == PRESETS["draft"].aux_spp
-    exr = out / "frames" / "frame_0000.exr"
+    exr = out / "frames" / "frame_0020.exr"
     layers = read_exr_layers(exr)
     expected = {"", "raw"} | ({"albedo", "normal"} if m["denoised"] else set())
     assert set(layers) == expected

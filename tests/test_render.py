@@ -363,6 +363,36 @@ def test_sequence_reuses_scene_and_kernel(capsule, monkeypatch):
     assert launched and all(k.get("cache_hit") or k.get("cache_disk") for k in launched)
 
 
+def test_render_cli_names_frames_by_source_frame(tmp_path):
+    """``--frames 3:5`` writes frame_0003 and frame_0004 (the manifest's frames), not
+    frame_0000 and frame_0001."""
+    out = tmp_path / "r"
+    r = CliRunner().invoke(
+        main,
+        [
+            "render",
+            "builtin:capsule_bend",
+            "--frames",
+            "3:5",
+            "--out",
+            str(out),
+            "--res",
+            "16",
+            "--spp",
+            "1",
+            "--no-denoise",
+        ],
+    )
+    assert r.exit_code == 0, r.output
+    names = sorted(p.name for p in (out / "frames").iterdir())
+    assert names == ["frame_0003.exr", "frame_0003.png", "frame_0004.exr", "frame_0004.png"]
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["frames"] == [3, 4]
+    assert sorted(f for f in m["outputs"] if f.startswith("frames/")) == [
+        f"frames/{n}" for n in names
+    ]
+
+
 def test_render_cli_bake_dir_sequence_turntable_mp4(tmp_path):
     bake_dir = tmp_path / "bake"
     r = CliRunner().invoke(

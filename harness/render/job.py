@@ -2,8 +2,10 @@
 
 Output folder::
 
-    OUT/frames/frame_0000.exr/.png   one per frame (sequence): linear EXR (RGBA as shown,
-                                     denoised; layers raw.*, albedo.*, normal.*) + sRGB PNG
+    OUT/frames/frame_0000.exr/.png   one per frame (sequence), numbered by the source frame
+                                     (--frames 30:32: frame_0030, frame_0031): linear EXR
+                                     (RGBA as shown, denoised; layers raw.*, albedo.*,
+                                     normal.*) + sRGB PNG
     OUT/sequence.mp4, sequence.gif   when several frames are rendered
     OUT/turntable/view_0000.exr/.png  with --turntable N, and turntable.mp4/.gif
     OUT/manifest.json                scene description, variant and why, timings, source
@@ -275,11 +277,14 @@ def _render_into(
             weights=None if values is None else values[idx],
             variant=variant,
             progress=progress,
-            on_frame=(exrs := ExrWriter(out / "frames", stem="frame")),
+            # files named by their source frame (--frames 30:32: frame_0030, frame_0031)
+            on_frame=(exrs := ExrWriter(out / "frames", stem="frame", numbers=idx)),
             effects=effect_frames(src.multiples, src.lines, idx),
             camera_frames=idx,
         )
-        files += exrs.files + write_images(res, out / "frames", stem="frame", exr=False)
+        files += exrs.files + write_images(
+            res, out / "frames", stem="frame", exr=False, numbers=idx
+        )
         if video and idx.size > 1:
             files += write_videos(res.images, out / "sequence", fps=src.fps)
         what = {"frames": [int(i) for i in idx]}

@@ -252,21 +252,28 @@ def render_frames(
     return result
 
 
+def _number(numbers: Sequence[int] | None, k: int) -> int:
+    return k if numbers is None else int(numbers[k])
+
+
 class ExrWriter:
     """An ``on_frame`` callback of :func:`render_frames` writing ``stem_0000.exr`` as each
     frame is rendered: the shown image as the main RGBA, the raw beauty as layer ``raw`` and
-    the denoiser's albedo and normal as layers ``albedo`` and ``normal``. ``files`` lists
-    what it wrote."""
+    the denoiser's albedo and normal as layers ``albedo`` and ``normal``. The ``k``-th image
+    is numbered ``numbers[k]`` (e.g. the source frames of ``--frames 30:32``: ``frame_0030``,
+    ``frame_0031``), else ``k``. ``files`` lists what it wrote."""
 
-    def __init__(self, out_dir: Path, *, stem: str = "frame") -> None:
-        self.out_dir, self.stem = out_dir, stem
+    def __init__(
+        self, out_dir: Path, *, stem: str = "frame", numbers: Sequence[int] | None = None
+    ) -> None:
+        self.out_dir, self.stem, self.numbers = out_dir, stem, numbers
         self.files: list[str] = []
         out_dir.mkdir(parents=True, exist_ok=True)
 
     def __call__(self, k: int, buffers: FrameBuffers) -> None:
         from harness.render.images import write_exr
 
-        path = self.out_dir / f"{self.stem}_{k:04d}.exr"
+        path = self.out_dir / f"{self.stem}_{_number(self.numbers, k):04d}.exr"
         with atomic_path(path) as tmp:
             write_exr(tmp, buffers.shown, layers=buffers.layers())
         self.files.append(str(path))
@@ -279,15 +286,17 @@ def write_images(
     stem: str = "frame",
     exr: bool = True,
     png: bool = True,
+    numbers: Sequence[int] | None = None,
 ) -> list[str]:
     """Write each image as ``stem_0000.exr`` / ``.png`` into ``out_dir`` (each file under a
-    temporary name, renamed when complete)."""
+    temporary name, renamed when complete), the ``i``-th numbered ``numbers[i]`` (else
+    ``i``)."""
     from harness.render.images import write_exr, write_png
 
     out_dir.mkdir(parents=True, exist_ok=True)
     files = []
     for i, img in enumerate(result.images):
-        base = out_dir / f"{stem}_{i:04d}"
+        base = out_dir / f"{stem}_{_number(numbers, i):04d}"
         if exr:
             with atomic_path(base.with_suffix(".exr")) as tmp:
                 write_exr(tmp, img)
