@@ -169,6 +169,26 @@ def test_studio_traces_no_light_sphere(pose):
     assert sum(shape.is_emitter() for shape in p.scene.shapes()) == 3
 
 
+def test_lights_turn_with_the_camera(pose):
+    """The spheres studio_direct samples (a scene of their own) follow the rig when the
+    camera turns (turntables), as volpath's in-scene spheres do."""
+    from harness.render.scene import turntable_cameras
+
+    V, _ = pose
+    spec = SceneSpec().replace(render=RAW | {"spp": 1, "width": 16, "height": 16})
+    r = _renderer(pose, spec)
+    seen = []
+    for cam in turntable_cameras(V, spec.camera, 4)[:3]:
+        r.set_camera(cam)
+        r.render(frame=0)
+        lights = r.studio_integrator().lights
+        got = [np.array(e.get_shape().bbox().center()).ravel() for e in lights]
+        want = [r._light_centers[i] for i in range(3)]
+        np.testing.assert_allclose(got, want, atol=1e-5)
+        seen.append(np.round(got, 3).tobytes())
+    assert len(set(seen)) == 3  # three views, three placements
+
+
 @pytest.mark.parametrize("integrator", ["auto", "volpath"])
 def test_a_light_casts_no_shadow_of_another(pose, integrator):
     """A dim rim light put right between the subject and the key (same direction, nearer,
