@@ -206,6 +206,21 @@ def test_a_light_casts_no_shadow_of_another(pose, integrator):
     assert psnr(b, a) > 35.0
 
 
+@pytest.mark.parametrize("integrator", ["auto", "volpath"])
+def test_intensities_below_float32_are_off(pose, integrator):
+    """An intensity that is 0 in Mitsuba's float32 (1e-320) is a light that is off: the
+    scene loads (a scene whose emitters all weigh 0 would not) and that light adds nothing."""
+    spec = SceneSpec().replace(render=RAW | {"spp": 4})
+    off = {"env_intensity": 0.0, "fill_intensity": 0.0, "rim_intensity": 0.0}
+    ref = _renderer(pose, spec.replace(light=off), integrator=integrator).render(frame=0)
+    tiny = off | {"env_intensity": 1e-320, "rim_intensity": 1e-320}
+    img = _renderer(pose, spec.replace(light=tiny), integrator=integrator).render(frame=0)
+    np.testing.assert_array_equal(img, ref)
+    dark = tiny | {"key_intensity": 1e-320}
+    img = _renderer(pose, spec.replace(light=dark), integrator=integrator).render(frame=0)
+    assert np.all(img[..., :3] == 0.0)
+
+
 def test_spp_not_a_power_of_two_is_warned(pose, caplog):
     """Mitsuba accumulates such sample counts in no fixed order (measured: 49 spp differ
     by an ulp between two renders, 64 do not), so the user is told once."""

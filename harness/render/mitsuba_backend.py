@@ -308,7 +308,7 @@ class MitsubaRenderer:
         """The sky (zenith to horizon, black below: no sample is spent under the floor) or
         a uniform environment."""
         mi, lt = self.mi, self.spec.light
-        if lt.env_intensity <= 0:
+        if not _lit(lt.env_intensity):
             return
         if lt.environment == "uniform":
             scene["environment"] = {
@@ -335,7 +335,7 @@ class MitsubaRenderer:
         self._light_centers: dict[int, FloatArray] = {}
         for name in ("key", "fill", "rim"):
             intensity = float(getattr(lt, f"{name}_intensity"))
-            if intensity <= 0:
+            if not _lit(intensity):
                 continue
             az = float(getattr(lt, f"{name}_azimuth"))
             el = float(getattr(lt, f"{name}_elevation"))
@@ -692,6 +692,13 @@ class MitsubaRenderer:
         )
         self.timings.append(timing)
         return shown
+
+
+def _lit(intensity: float) -> bool:
+    """Whether a light of this intensity (or irradiance weight) gives anything: Mitsuba
+    holds it as float32, where 1e-320 is 0 (and a scene whose emitters all weigh 0 fails
+    to load: "no probability mass")."""
+    return bool(np.float32(intensity) > 0)
 
 
 def _outline_width(height: int) -> int:
