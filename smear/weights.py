@@ -607,10 +607,11 @@ def temporal_smoothing(
         return D[np.clip(np.arange(f0 + j, f1 + j), 0, T - 1)]
 
     def frames(b0: int) -> None:  # writes out[b0 - r0 : b0 - r0 + block] only
+        buf = np.empty((min(step, block), *D.shape[1:]))  # one per thread, reused per step
         for f0 in range(b0, min(r1, b0 + block), step):
             f1 = min(r1, b0 + block, f0 + step)
             rows_out = out[f0 - r0 : f1 - r0]
-            tmp = np.empty_like(rows_out)
+            tmp = buf[: f1 - f0]
             np.multiply(D[f0:f1], w[k], out=rows_out)
             for j in range(1, k + 1):
                 rows_out += np.multiply(shifted(f0, f1, j), w[k + j], out=tmp)
