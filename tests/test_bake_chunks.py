@@ -139,6 +139,32 @@ def test_a_failing_chunk_keeps_the_earlier_bake(anim, tmp_path: Path, monkeypatc
     assert _files(out) == before  # the earlier bake is untouched
 
 
+def test_a_failing_ply_write_fails_the_bake(anim, tmp_path: Path, monkeypatch) -> None:
+    """A PLY file that cannot be written half-way through a chunked bake: its error
+    (naming the file) is the bake's, no later chunk is written, the earlier bake is kept
+    and no writer thread is left running."""
+    import threading
+
+    out = tmp_path / "o"
+    bake(anim, out)
+    before = _files(out)
+    calls = {"n": 0}
+    real = bake_module.write_ply_sequence
+
+    def failing(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise InputError("frames/frame_0002.ply", "cannot write vertex property 'delta'")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(bake_module, "write_ply_sequence", failing)
+    with pytest.raises(InputError, match="frame_0002.ply: cannot write"):
+        bake(anim, out, chunk_frames=2)
+    assert calls["n"] == 2  # no chunk's files written after the failure was seen
+    assert _files(out) == before
+    assert not [t for t in threading.enumerate() if t.name.startswith("bake-")]
+
+
 def test_cli_chunk_frames_bakes_the_same_files(tmp_path: Path) -> None:
     for name, extra in (("w", []), ("c", ["--chunk-frames", "3"])):
         res = CliRunner().invoke(
