@@ -158,7 +158,7 @@ def test_a_failing_ply_write_fails_the_bake(anim, tmp_path: Path, monkeypatch) -
         return real(*args, **kwargs)
 
     monkeypatch.setattr(bake_module, "write_ply_sequence", failing)
-    with pytest.raises(InputError, match="frame_0002.ply: cannot write"):
+    with pytest.raises(InputError, match=r"frame_0002\.ply: cannot write"):
         bake(anim, out, chunk_frames=2)
     assert calls["n"] == 2  # no chunk's files written after the failure was seen
     assert _files(out) == before

@@ -1,9 +1,10 @@
 """``studio_direct`` (every light sampled at every hit) against Mitsuba's ``volpath``.
 
 Both integrate the same direct light (``max_depth = 2``, hidden emitters, lights that
-cast no shadow), so converged renders must agree; at equal samples ``studio_direct`` must
-be clearly less noisy (it does not choose one light per sample). Images are 48x48 so the
-tests stay fast.
+cast no shadow; shadow rays from the flat triangles, ``shadow_terminator = "none"``: the
+offset is tested in ``test_terminator.py``), so converged renders must agree; at equal
+samples ``studio_direct`` must be clearly less noisy (it does not choose one light per
+sample). Images are 48x48 so the tests stay fast.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from harness.workflows.bench_quality import psnr
 from smear import smear_animation
 
 SIZE = 48
-RAW = {"denoise": False, "width": SIZE, "height": SIZE, "seed": 0}
+RAW = {"denoise": False, "width": SIZE, "height": SIZE, "seed": 0, "shadow_terminator": "none"}
 
 
 @pytest.fixture(scope="module")

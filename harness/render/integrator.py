@@ -36,9 +36,37 @@ Two things keep the rays to those that can change the pixel, without changing it
 * camera rays are traced as *coherent* (Embree's mode for rays of neighbouring pixels, as
   Mitsuba's ``path`` does for its first bounce).
 
-Both estimators are unbiased for the same integral as ``volpath`` with ``max_depth = 2``
-and hidden emitters, so converged renders agree (tested; 52 dB between 512-spp
-``studio_direct`` and 4096-spp ``volpath`` on a 128x128 Knight frame, one-off script).
+**The shadow terminator.** A mesh shaded with interpolated vertex normals is lit as the
+smooth surface those normals describe, but its shadow rays leave the flat triangles: near
+the terminator, where a triangle turns away from a light its shading normal still faces,
+the neighbouring triangles block the ray, and dark, jagged triangles appear in light that
+should fall off smoothly (on the Knight's low-poly helmet, on the dents of the thrown
+object at 1024 px). With ``terminator_offset`` (the default, ``render.shadow_terminator =
+"offset"``) the shadow rays start from the point the vertex normals imply instead:
+Hanika's construction ("Hacking the shadow terminator", Ray Tracing Gems II, 2021), which
+Cycles calls its geometry offset. With ``p_i``, ``n_i`` the hit triangle's vertices and
+normals and ``b_i`` the hit's barycentric coordinates,
+
+    p' = p - sum_i b_i min(0, (p - p_i) . n_i) n_i,
+
+the barycentric mean of ``p`` lifted onto each vertex's tangent plane where it lies below
+it. It moves nothing on flat or concave parts (``p`` above every tangent plane) and at
+most a fraction of a triangle on convex ones, always towards the side the camera ray came
+from (the normals are turned to that side first: on a thin, one-layer sheet such as a cape
+seen from behind, lifting towards the other side would let the light through). Only the
+shadow rays move; the shading point, its normals and the light samples stay. The image
+then differs from ``volpath``'s where a terminator crosses coarse triangles: 3.5% of the
+pixels of the Knight frame of ``smear bench --quality`` (default preset) by more than 2
+8-bit levels, 1.3% by more than 8 (one-off script, 2026-12-24); ``shadow_terminator =
+"none"`` gives the exact integral. The backdrop (flat, and concave towards the camera),
+where the offset moves nothing, is left out of it (:attr:`StudioDirect.unlifted`): with
+it, the offset cost 18-27% of the Knight frame's render time, without it nothing
+measurable (1.22 / 1.36 s against 1.20 / 1.43 s, min / median of five, alternated).
+
+With ``terminator_offset`` off, both estimators are unbiased for the same integral as
+``volpath`` with ``max_depth = 2`` and hidden emitters, so converged renders agree
+(tested; 52 dB between 512-spp ``studio_direct`` and 4096-spp ``volpath`` on a 128x128
+Knight frame, one-off script).
 
 It is chosen by :class:`harness.render.mitsuba_backend.MitsubaRenderer` for direct light
 (``max_depth = 2``) on the JIT variants when every part is opaque; see
@@ -81,6 +109,11 @@ def register(mi: Any) -> None:
             super().__init__(props)
             self.hide_emitters = bool(props.get("hide_emitters", True))
             self.skip_dark = bool(props.get("skip_dark", True))
+            self.terminator_offset = bool(props.get("terminator_offset", True))
+            #: Shapes whose shadow rays the offset would not move, skipped (its cost is
+            #: per hit): the backdrop, flat or concave towards the camera (set by the
+            #: renderer; tested to change no pixel).
+            self.unlifted: list[Any] = []
             #: The area lights to sample (emitters of another scene, whose shapes the
             #: traced scene does not hold); ``None``: the traced scene's own.
             self.lights: list[Any] | None = None
@@ -95,6 +128,13 @@ def register(mi: Any) -> None:
             bsdf = si.bsdf(ray)
             ctx = mi.BSDFContext()
             L = mi.Color3f(0.0)
+            # where the shadow rays start (the module notes: the shadow terminator)
+            src = si
+            if self.terminator_offset:
+                lift = mi.Bool(valid)  # a copy: &= would change valid itself
+                for shape in self.unlifted:  # a few shapes
+                    lift = lift & (si.shape != mi.ShapePtr(shape))
+                src = shadow_origin(mi, si, ray.d, lift)
             lights = self.lights
             if lights is None:
                 lights = [em for em in scene.emitters() if not em.is_environment()]
@@ -105,7 +145,7 @@ def register(mi: Any) -> None:
                 c = bsdf.eval(ctx, si, si.to_local(ds.d), ok) * weight  # BSDF x cosine
                 if self.skip_dark:
                     ok &= dr.max(c) > 0.0
-                lit = ok & ~scene.ray_test(si.spawn_ray_to(ds.p), ok)
+                lit = ok & ~scene.ray_test(src.spawn_ray_to(ds.p), ok)
                 L += dr.select(lit, c, 0.0)
             if env is not None:
                 bs, bsdf_weight = bsdf.sample(
@@ -118,7 +158,7 @@ def register(mi: Any) -> None:
                 c = bsdf_weight * env.eval(toward, ok)
                 if self.skip_dark:
                     ok &= dr.max(c) > 0.0
-                open_sky = ok & ~scene.ray_test(si.spawn_ray(d), ok)
+                open_sky = ok & ~scene.ray_test(src.spawn_ray(d), ok)
                 L += dr.select(open_sky, c, 0.0)
                 if not self.hide_emitters:
                     miss = active & ~si.is_valid()
@@ -133,8 +173,47 @@ def register(mi: Any) -> None:
             n = "scene" if self.lights is None else len(self.lights)
             return (
                 f"StudioDirect[hide_emitters={self.hide_emitters}, "
-                f"skip_dark={self.skip_dark}, lights={n}]"
+                f"skip_dark={self.skip_dark}, terminator_offset={self.terminator_offset}, "
+                f"lights={n}]"
             )
 
     mi.register_integrator(NAME, lambda props: StudioDirect(props))
     _REGISTERED.add(variant)
+
+
+def shadow_origin(mi: Any, si: Any, ray_d: Any, active: Any) -> Any:
+    """Where the shadow rays of the hits ``si`` start: ``p'`` of the module notes (an
+    ``Interaction3f`` with ``si``'s geometric normal, so that Mitsuba's ray offsets are
+    the usual ones). ``ray_d``: the camera rays' directions. Hits of shapes that are not
+    meshes with vertex normals keep ``p``."""
+    import drjit as dr
+
+    mesh = mi.MeshPtr(si.shape)
+    on = active & si.shape.is_mesh()
+    on &= mesh.has_vertex_normals()
+    f = mesh.face_indices(si.prim_index, on)
+    q = [mesh.vertex_position(f[k], on) for k in range(3)]
+    n = [mesh.vertex_normal(f[k], on) for k in range(3)]
+    p = si.p
+    # barycentric coordinates of p in the triangle (0 for a degenerate one: p stays)
+    e1, e2, ep = q[1] - q[0], q[2] - q[0], p - q[0]
+    d11, d12, d22 = dr.dot(e1, e1), dr.dot(e1, e2), dr.dot(e2, e2)
+    dp1, dp2 = dr.dot(ep, e1), dr.dot(ep, e2)
+    den = d11 * d22 - d12 * d12
+    inv = dr.select(den > 0.0, dr.rcp(den), 0.0)
+    b1 = (d22 * dp1 - d12 * dp2) * inv
+    b2 = (d11 * dp2 - d12 * dp1) * inv
+    b = [1.0 - b1 - b2, b1, b2]
+    # the normals turned to the side the camera ray came from
+    side = dr.select(dr.dot(si.n, ray_d) > 0.0, -1.0, 1.0)
+    lift = mi.Vector3f(0.0)
+    for k in range(3):
+        nk = n[k] * side
+        lift -= b[k] * dr.minimum(dr.dot(p - q[k], nk), 0.0) * nk
+    out = dr.zeros(mi.Interaction3f)
+    out.p = dr.select(on & (den > 0.0), p + lift, p)
+    out.n = si.n
+    out.t = si.t
+    out.time = si.time
+    out.wavelengths = si.wavelengths
+    return out

@@ -241,7 +241,11 @@ class MitsubaRenderer:
             )
         if studio:
             register_studio(mi)
-            scene["integrator"] = {"type": STUDIO, "hide_emitters": hide}
+            scene["integrator"] = {
+                "type": STUDIO,
+                "hide_emitters": hide,
+                "terminator_offset": r.shadow_terminator == "offset",
+            }
         else:
             scene["integrator"] = {
                 "type": FALLBACK,
@@ -271,6 +275,7 @@ class MitsubaRenderer:
             self._light_scene = mi.load_dict(lights)
             self._light_params = mi.traverse(self._light_scene)
             self.scene.integrator().lights = list(self._light_scene.emitters())
+            self.scene.integrator().unlifted = self._unlifted()
         self.spp = int(self.scene.sensors()[0].sampler().sample_count())
         if self.spp != r.spp:
             log.info("%s sampler: %d spp rounded to %d", r.sampler, r.spp, self.spp)
@@ -567,9 +572,20 @@ class MitsubaRenderer:
         its properties, e.g. ``skip_dark``); for a renderer that uses ``studio_direct``."""
         if self._light_scene is None:
             raise ValueError(f"this renderer does not use {STUDIO}: {self.integrator_note}")
-        integrator = self.mi.load_dict({"type": STUDIO, "hide_emitters": True} | props)
+        base = {
+            "type": STUDIO,
+            "hide_emitters": True,
+            "terminator_offset": self.spec.render.shadow_terminator == "offset",
+        }
+        integrator = self.mi.load_dict(base | props)
         integrator.lights = list(self._light_scene.emitters())
+        integrator.unlifted = self._unlifted()
         return integrator
+
+    def _unlifted(self) -> list[Any]:
+        """The shapes ``studio_direct``'s shadow terminator offset would not move: the
+        backdrop (a floor and a sweep that curves up towards the camera: concave)."""
+        return [s for s in self.scene.shapes() if s.id() == "backdrop"]
 
     def update(self) -> None:
         """Apply the pending position, color and camera changes to the scene (:meth:`render`

@@ -71,6 +71,9 @@ Example (every key optional; these are the studio defaults)::
                             # draft preset's: half the time, -0.2 dB on the Knight)
     exposure = 1.0          # stops (x 2^exposure before the tone curve)
     tone = "filmic"         # "filmic" (soft shoulder and toe) or "standard" (plain sRGB)
+    shadow_terminator = "offset"  # shadow rays from the smooth surface the vertex normals
+                            # describe (no jagged triangles at terminators); "none": from
+                            # the flat triangles, the exact integral (studio_direct only)
 
 Unknown sections or keys are errors naming the key and the file.
 """
@@ -175,6 +178,7 @@ class RenderSettings:
     denoise_quality: Literal["high", "balanced", "fast"] = "high"
     exposure: float = 1.0
     tone: Literal["filmic", "standard"] = "filmic"
+    shadow_terminator: Literal["offset", "none"] = "offset"
 
 
 @dataclass(frozen=True)
@@ -220,6 +224,7 @@ _CHOICES = {
     ("render", "seed_policy"): ("fixed", "frame"),
     ("render", "tone"): ("filmic", "standard"),
     ("render", "denoise_quality"): ("high", "balanced", "fast"),
+    ("render", "shadow_terminator"): ("offset", "none"),
     ("ground", "backdrop"): ("sweep", "plane"),
     ("light", "environment"): ("sky", "uniform"),
 }

@@ -6,8 +6,9 @@ shared assets, the middle frame of ``builtin:capsule_bend`` (and the case name s
 In a fresh subprocess (so that the timings are the renders' own):
 
 * **reference**: a 4096-spp raw render (no denoising) of exactly the same scene by
-  Mitsuba's ``volpath`` integrator (:data:`REFERENCE_INTEGRATOR`, whatever the presets use), as 64
-  passes of 64 spp with the scene's own sampler (multijitter by default) and seeds
+  Mitsuba's ``volpath`` integrator when the scene asks for the exact shadow terminator, else
+  by the presets' own ``studio_direct`` (:func:`reference_integrator`), as 64 passes of 64
+  spp with the scene's own sampler (multijitter by default) and seeds
   ``REFERENCE_SEED + pass`` (apart from the seeds the presets use, so that their noise is
   not correlated with it), averaged (the box filter makes the average of equal passes the
   one render of all their samples). It is cached as an EXR under
@@ -67,13 +68,27 @@ SAMPLING_KEYS = (
     "seed_policy",
     "sampler",
 )
-#: The reference is Mitsuba's own volumetric path tracer (with the scene's ``max_depth``;
-#: its rays pass through the lights' ``null`` spheres, as the studio's light does), whatever
+#: The reference of a scene with the exact shadow terminator (``render.shadow_terminator =
+#: "none"``): Mitsuba's own volumetric path tracer (with the scene's ``max_depth``; its rays
+#: pass through the lights' ``null`` spheres, as the studio's light does), whatever
 #: integrator the presets use, so a bias of theirs would show as a PSNR ceiling.
 REFERENCE_INTEGRATOR = "volpath"
 #: Bumped when the way the reference is made changes (invalidates the cached files).
-#: 2: ``volpath`` (lights that cast no shadow of each other) instead of ``path``.
-KEY_VERSION = 2
+#: 2: ``volpath`` (lights that cast no shadow of each other) instead of ``path``;
+#: 3: the integrator from :func:`reference_integrator` (the shadow terminator offset).
+KEY_VERSION = 3
+
+
+def reference_integrator(spec: Any) -> str:
+    """The renderer's ``integrator`` for the reference of scene ``spec``:
+    :data:`REFERENCE_INTEGRATOR` for the exact integral, or ``"auto"`` (the presets'
+    ``studio_direct``) when its shadow rays leave from the surface the vertex normals
+    describe, which ``volpath`` cannot do: the reference then converges to what the
+    presets estimate (``studio_direct`` converges to ``volpath`` without the offset:
+    tested), so the PSNR measures their noise and the denoiser's error, not the offset."""
+    return REFERENCE_INTEGRATOR if spec.render.shadow_terminator == "none" else "auto"
+
+
 #: Targets (512x512, 2 cores): minimum PSNR (dB) and maximum warm median seconds per preset,
 #: and the largest mean frame-to-frame change of a still subject (8-bit levels).
 TARGETS: dict[str, Any] = {
@@ -186,7 +201,7 @@ def reference_key(
             "pass_spp": REFERENCE_PASS_SPP,
             "sampler": spec.render.sampler,
             "seed": REFERENCE_SEED,
-            "integrator": REFERENCE_INTEGRATOR,
+            "integrator": reference_integrator(spec),
         },
     }
 
@@ -255,6 +270,9 @@ def _reference(
         "seed": REFERENCE_SEED,
         "path": str(path),
         "key": name,
+        "integrator": {"auto": "studio_direct"}.get(
+            key["reference"]["integrator"], key["reference"]["integrator"]
+        ),
     }
     if path.is_file():
         t0 = time.perf_counter()
@@ -277,7 +295,8 @@ def _reference(
         }
     )
     t0 = time.perf_counter()
-    r = _renderer(spec, V, F, cam, variant, integrator=REFERENCE_INTEGRATOR)
+    integrator = reference_integrator(spec)
+    r = _renderer(spec, V, F, cam, variant, integrator=integrator)
     acc: FloatArray | None = None
     for k in range(passes):
         r.render(frame=k)
@@ -498,7 +517,7 @@ def format_quality_report(d: dict[str, Any]) -> str:
     passes = ref.get("passes")
     split = f"{passes} passes of {ref['pass_spp']} spp, " if passes else ""
     lines.append(
-        f"  reference: {ref['spp_used']} spp raw, {REFERENCE_INTEGRATOR} integrator ({split}"
+        f"  reference: {ref['spp_used']} spp raw, {ref['integrator']} integrator ({split}"
         f"{ref['sampler']} sampler, seeds from {ref['seed']}), {source} ({took})"
     )
     lines.append(f"    {ref['path']}")
