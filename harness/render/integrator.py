@@ -54,14 +54,21 @@ it. It moves nothing on flat or concave parts (``p`` above every tangent plane) 
 most a fraction of a triangle on convex ones, always towards the side the camera ray came
 from (the normals are turned to that side first: on a thin, one-layer sheet such as a cape
 seen from behind, lifting towards the other side would let the light through). Only the
-shadow rays move; the shading point, its normals and the light samples stay. The image
-then differs from ``volpath``'s where a terminator crosses coarse triangles: 3.5% of the
+shadow rays move, and only those that leave *below* the flat triangle (towards its back,
+seen from the camera's side), which its own surface would block; a ray that leaves above
+it can be blocked by nothing of a convex surface around it and starts from the triangle
+itself (where the surface is not convex, as on a smeared, self-intersecting frame, that
+keeps the lifted point from reaching into other geometry: on the regression suite's
+noisy Knight frame, lifting every ray turned a lit strip of the shield black). The
+shading point, its normals and the light samples stay. The image
+then differs from ``volpath``'s where a terminator crosses coarse triangles: 1.1% of the
 pixels of the Knight frame of ``smear bench --quality`` (default preset) by more than 2
-8-bit levels, 1.3% by more than 8 (one-off script, 2026-12-24); ``shadow_terminator =
+8-bit levels, 0.45% by more than 8 (one-off script, 2026-12-24); ``shadow_terminator =
 "none"`` gives the exact integral. The backdrop (flat, and concave towards the camera),
 where the offset moves nothing, is left out of it (:attr:`StudioDirect.unlifted`): with
 it, the offset cost 18-27% of the Knight frame's render time, without it nothing
-measurable (1.22 / 1.36 s against 1.20 / 1.43 s, min / median of five, alternated).
+measurable (16 spp, min / median of five renders alternated with the exact terminator's,
+twice: 1.22 / 1.36 s against 1.20 / 1.43 s, and 1.47 / 1.58 s against 1.37 / 1.69 s).
 
 With ``terminator_offset`` off, both estimators are unbiased for the same integral as
 ``volpath`` with ``max_depth = 2`` and hidden emitters, so converged renders agree
@@ -129,12 +136,23 @@ def register(mi: Any) -> None:
             ctx = mi.BSDFContext()
             L = mi.Color3f(0.0)
             # where the shadow rays start (the module notes: the shadow terminator)
-            src = si
+            lifted = None
             if self.terminator_offset:
                 lift = mi.Bool(valid)  # a copy: &= would change valid itself
                 for shape in self.unlifted:  # a few shapes
                     lift = lift & (si.shape != mi.ShapePtr(shape))
-                src = shadow_origin(mi, si, ray.d, lift)
+                lifted = shadow_origin(mi, si, ray.d, lift)
+                # the geometric normal on the camera's side: a shadow ray that leaves
+                # above the flat triangle is blocked by nothing of a convex surface
+                # around it, and starts from the triangle itself
+                up = si.n * dr.select(dr.dot(si.n, ray.d) > 0.0, -1.0, 1.0)
+
+            def start(d: Any) -> Any:
+                """Where the shadow ray towards ``d`` starts (the module notes)."""
+                if lifted is None:
+                    return si
+                return _interaction(mi, si, dr.select(dr.dot(up, d) < 0.0, lifted.p, si.p))
+
             lights = self.lights
             if lights is None:
                 lights = [em for em in scene.emitters() if not em.is_environment()]
@@ -145,7 +163,7 @@ def register(mi: Any) -> None:
                 c = bsdf.eval(ctx, si, si.to_local(ds.d), ok) * weight  # BSDF x cosine
                 if self.skip_dark:
                     ok &= dr.max(c) > 0.0
-                lit = ok & ~scene.ray_test(src.spawn_ray_to(ds.p), ok)
+                lit = ok & ~scene.ray_test(start(ds.d).spawn_ray_to(ds.p), ok)
                 L += dr.select(lit, c, 0.0)
             if env is not None:
                 bs, bsdf_weight = bsdf.sample(
@@ -158,7 +176,7 @@ def register(mi: Any) -> None:
                 c = bsdf_weight * env.eval(toward, ok)
                 if self.skip_dark:
                     ok &= dr.max(c) > 0.0
-                open_sky = ok & ~scene.ray_test(src.spawn_ray(d), ok)
+                open_sky = ok & ~scene.ray_test(start(d).spawn_ray(d), ok)
                 L += dr.select(open_sky, c, 0.0)
                 if not self.hide_emitters:
                     miss = active & ~si.is_valid()
@@ -210,8 +228,16 @@ def shadow_origin(mi: Any, si: Any, ray_d: Any, active: Any) -> Any:
     for k in range(3):
         nk = n[k] * side
         lift -= b[k] * dr.minimum(dr.dot(p - q[k], nk), 0.0) * nk
+    return _interaction(mi, si, dr.select(on & (den > 0.0), p + lift, p))
+
+
+def _interaction(mi: Any, si: Any, p: Any) -> Any:
+    """An ``Interaction3f`` at ``p`` with ``si``'s geometric normal, distance, time and
+    wavelengths (what Mitsuba's ``spawn_ray`` and ``spawn_ray_to`` use)."""
+    import drjit as dr
+
     out = dr.zeros(mi.Interaction3f)
-    out.p = dr.select(on & (den > 0.0), p + lift, p)
+    out.p = p
     out.n = si.n
     out.t = si.t
     out.time = si.time

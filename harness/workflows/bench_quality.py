@@ -75,8 +75,9 @@ SAMPLING_KEYS = (
 REFERENCE_INTEGRATOR = "volpath"
 #: Bumped when the way the reference is made changes (invalidates the cached files).
 #: 2: ``volpath`` (lights that cast no shadow of each other) instead of ``path``;
-#: 3: the integrator from :func:`reference_integrator` (the shadow terminator offset).
-KEY_VERSION = 3
+#: 3: the integrator from :func:`reference_integrator` (the shadow terminator offset);
+#: 4: the offset only for shadow rays that leave below the flat triangle.
+KEY_VERSION = 4
 
 
 def reference_integrator(spec: Any) -> str:
