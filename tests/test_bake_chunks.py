@@ -119,49 +119,46 @@ def test_camera_space_and_bad_sizes_are_refused(anim, tmp_path: Path) -> None:
     assert res.exit_code == 2 and "--chunk-frames" in res.output
 
 
-def test_a_failing_chunk_keeps_the_earlier_bake(anim, tmp_path: Path, monkeypatch) -> None:
-    out = tmp_path / "o"
-    bake(anim, out)
-    before = _files(out)
-    calls = {"n": 0}
-    real = bake_module.stretch_frames
-
-    def failing(*args, **kwargs):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise RuntimeError("disk on fire")
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(bake_module, "stretch_frames", failing)
-    with pytest.raises(RuntimeError, match="disk on fire"):
-        bake(anim, out, chunk_frames=2)
-    assert calls["n"] == 3
-    assert _files(out) == before  # the earlier bake is untouched
+FAILURES = {
+    # a chunk's stretch fails (its third call)
+    "stretch": ("stretch_frames", 3, RuntimeError("disk on fire"), "disk on fire"),
+    # a PLY file cannot be written half-way through (the second chunk's files): the
+    # error names the file
+    "ply": (
+        "write_ply_sequence",
+        2,
+        InputError("frames/frame_0002.ply", "cannot write vertex property 'delta'"),
+        r"frame_0002\.ply: cannot write",
+    ),
+}
 
 
-def test_a_failing_ply_write_fails_the_bake(anim, tmp_path: Path, monkeypatch) -> None:
-    """A PLY file that cannot be written half-way through a chunked bake: its error
-    (naming the file) is the bake's, no later chunk is written, the earlier bake is kept
-    and no writer thread is left running."""
+@pytest.mark.parametrize("what", list(FAILURES))
+def test_a_failing_chunk_keeps_the_earlier_bake(
+    anim, tmp_path: Path, monkeypatch, what: str
+) -> None:
+    """The failure is the bake's, no later chunk is worked on, the earlier bake is kept and
+    no writer thread is left running."""
     import threading
 
+    name, at, error, message = FAILURES[what]
     out = tmp_path / "o"
     bake(anim, out)
     before = _files(out)
     calls = {"n": 0}
-    real = bake_module.write_ply_sequence
+    real = getattr(bake_module, name)
 
     def failing(*args, **kwargs):
         calls["n"] += 1
-        if calls["n"] == 2:
-            raise InputError("frames/frame_0002.ply", "cannot write vertex property 'delta'")
+        if calls["n"] == at:
+            raise error
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(bake_module, "write_ply_sequence", failing)
-    with pytest.raises(InputError, match=r"frame_0002\.ply: cannot write"):
+    monkeypatch.setattr(bake_module, name, failing)
+    with pytest.raises(type(error), match=message):
         bake(anim, out, chunk_frames=2)
-    assert calls["n"] == 2  # no chunk's files written after the failure was seen
-    assert _files(out) == before
+    assert calls["n"] == at
+    assert _files(out) == before  # the earlier bake is untouched
     assert not [t for t in threading.enumerate() if t.name.startswith("bake-")]
 
 
