@@ -60,15 +60,17 @@ it can be blocked by nothing of a convex surface around it and starts from the t
 itself (where the surface is not convex, as on a smeared, self-intersecting frame, that
 keeps the lifted point from reaching into other geometry: on the regression suite's
 noisy Knight frame, lifting every ray turned a lit strip of the shield black). The
-shading point, its normals and the light samples stay. The image
-then differs from ``volpath``'s where a terminator crosses coarse triangles: 1.1% of the
-pixels of the Knight frame of ``smear bench --quality`` (default preset) by more than 2
-8-bit levels, 0.45% by more than 8 (one-off script, 2026-12-24); ``shadow_terminator =
-"none"`` gives the exact integral. The backdrop (flat, and concave towards the camera),
-where the offset moves nothing, is left out of it (:attr:`StudioDirect.unlifted`): with
-it, the offset cost 18-27% of the Knight frame's render time, without it nothing
-measurable (16 spp, min / median of five renders alternated with the exact terminator's,
-twice: 1.22 / 1.36 s against 1.20 / 1.43 s, and 1.47 / 1.58 s against 1.37 / 1.69 s).
+shading point, its normals and the light samples stay. The image then differs from
+``volpath``'s where a terminator crosses coarse triangles: 1.1% of the pixels of the
+Knight frame of ``smear bench --quality`` (default preset) by more than 2 8-bit levels,
+0.45% by more than 8 (one-off script, 2026-12-24); ``shadow_terminator = "none"`` gives
+the exact integral. The backdrop (flat, and concave towards the camera), where the offset
+moves nothing, is left out of it (:attr:`StudioDirect.unlifted`), and the lifted point is
+computed only for the hits where some shadow ray needs it: lifting every hit cost 18-27%
+of the Knight frame's render time, this nothing measurable (16 spp, min / median of five
+renders alternated with the exact terminator's, twice: 1.22 / 1.36 s against 1.20 / 1.43
+s, and 1.47 / 1.58 s against 1.37 / 1.69 s; then 1.24 / 1.36 s against 1.19 / 1.34 s,
+and on the thrown object at 320x320 0.49 / 0.51 s against 0.50 / 0.62 s).
 
 With ``terminator_offset`` off, both estimators are unbiased for the same integral as
 ``volpath`` with ``max_depth = 2`` and hidden emitters, so converged renders agree
@@ -135,36 +137,20 @@ def register(mi: Any) -> None:
             bsdf = si.bsdf(ray)
             ctx = mi.BSDFContext()
             L = mi.Color3f(0.0)
-            # where the shadow rays start (the module notes: the shadow terminator)
-            lifted = None
-            if self.terminator_offset:
-                lift = mi.Bool(valid)  # a copy: &= would change valid itself
-                for shape in self.unlifted:  # a few shapes
-                    lift = lift & (si.shape != mi.ShapePtr(shape))
-                lifted = shadow_origin(mi, si, ray.d, lift)
-                # the geometric normal on the camera's side: a shadow ray that leaves
-                # above the flat triangle is blocked by nothing of a convex surface
-                # around it, and starts from the triangle itself
-                up = si.n * dr.select(dr.dot(si.n, ray.d) > 0.0, -1.0, 1.0)
-
-            def start(d: Any) -> Any:
-                """Where the shadow ray towards ``d`` starts (the module notes)."""
-                if lifted is None:
-                    return si
-                return _interaction(mi, si, dr.select(dr.dot(up, d) < 0.0, lifted.p, si.p))
-
             lights = self.lights
             if lights is None:
                 lights = [em for em in scene.emitters() if not em.is_environment()]
             env = scene.environment()
+            # every sample first, then the shadow rays: (contribution, rays to trace,
+            # direction, the ray from the triangle's point)
+            rays: list[tuple[Any, Any, Any, Any]] = []
             for em in lights:  # traced once per render: a few lights
                 ds, weight = em.sample_direction(si, sampler.next_2d(valid), valid)
                 ok = valid & (ds.pdf > 0.0)
                 c = bsdf.eval(ctx, si, si.to_local(ds.d), ok) * weight  # BSDF x cosine
                 if self.skip_dark:
                     ok &= dr.max(c) > 0.0
-                lit = ok & ~scene.ray_test(start(ds.d).spawn_ray_to(ds.p), ok)
-                L += dr.select(lit, c, 0.0)
+                rays.append((c, ok, ds.d, lambda it, p=ds.p: it.spawn_ray_to(p)))
             if env is not None:
                 bs, bsdf_weight = bsdf.sample(
                     ctx, si, sampler.next_1d(valid), sampler.next_2d(valid), valid
@@ -176,15 +162,34 @@ def register(mi: Any) -> None:
                 c = bsdf_weight * env.eval(toward, ok)
                 if self.skip_dark:
                     ok &= dr.max(c) > 0.0
-                open_sky = ok & ~scene.ray_test(start(d).spawn_ray(d), ok)
-                L += dr.select(open_sky, c, 0.0)
-                if not self.hide_emitters:
-                    miss = active & ~si.is_valid()
-                    seen = dr.zeros(mi.SurfaceInteraction3f)
-                    seen.wi = -ray.d
-                    L += dr.select(miss, env.eval(seen, miss), 0.0)
-                    # the sky is seen: every pixel is covered (as with ``path``)
-                    valid = mi.Bool(active)
+                rays.append((c, ok, d, lambda it, d=d: it.spawn_ray(d)))
+            # where the shadow rays start (the module notes: the shadow terminator): from
+            # the lifted point where a ray leaves below the flat triangle, seen from the
+            # camera's side (above it, nothing of a convex surface around it can block
+            # the ray); the lifted point is computed only where some ray needs it
+            below = [mi.Bool(False)] * len(rays)
+            lifted = None
+            if self.terminator_offset and rays:
+                up = si.n * dr.select(dr.dot(si.n, ray.d) > 0.0, -1.0, 1.0)
+                need = mi.Bool(valid)  # a copy: &= would change valid itself
+                for shape in self.unlifted:  # a few shapes
+                    need = need & (si.shape != mi.ShapePtr(shape))
+                below = [need & ok & (dr.dot(up, d) < 0.0) for _, ok, d, _ in rays]
+                any_below = below[0]
+                for b in below[1:]:
+                    any_below = any_below | b
+                lifted = shadow_origin(mi, si, ray.d, any_below)
+            for (c, ok, _, spawn), lift in zip(rays, below, strict=True):
+                it = si if lifted is None else _interaction(mi, si, dr.select(lift, lifted.p, si.p))
+                lit = ok & ~scene.ray_test(spawn(it), ok)
+                L += dr.select(lit, c, 0.0)
+            if env is not None and not self.hide_emitters:
+                miss = active & ~si.is_valid()
+                seen = dr.zeros(mi.SurfaceInteraction3f)
+                seen.wi = -ray.d
+                L += dr.select(miss, env.eval(seen, miss), 0.0)
+                # the sky is seen: every pixel is covered (as with ``path``)
+                valid = mi.Bool(active)
             return L, valid, []
 
         def to_string(self) -> str:
