@@ -58,7 +58,7 @@ def _origins(mi, scene, points, from_above):
     si = scene.ray_intersect(ray)
     assert np.all(np.array(si.is_valid()))
     out = shadow_origin(mi, si, ray.d, si.is_valid())
-    return np.array(si.p, dtype=np.float64).T, np.array(out.p, dtype=np.float64).T
+    return np.array(si.p, dtype=np.float64).T, np.array(out, dtype=np.float64).T
 
 
 def _expected(p, corners, normals):

@@ -170,7 +170,7 @@ def register(mi: Any) -> None:
             below = [mi.Bool(False)] * len(rays)
             lifted = None
             if self.terminator_offset and rays:
-                up = si.n * dr.select(dr.dot(si.n, ray.d) > 0.0, -1.0, 1.0)
+                up = si.n * camera_side(si, ray.d)
                 need = mi.Bool(valid)  # a copy: &= would change valid itself
                 for shape in self.unlifted:  # a few shapes
                     need = need & (si.shape != mi.ShapePtr(shape))
@@ -178,9 +178,9 @@ def register(mi: Any) -> None:
                 any_below = below[0]
                 for b in below[1:]:
                     any_below = any_below | b
-                lifted = shadow_origin(mi, si, ray.d, any_below)
+                lifted = shadow_origin(mi, si, ray.d, any_below)  # a point
             for (c, ok, _, spawn), lift in zip(rays, below, strict=True):
-                it = si if lifted is None else _interaction(mi, si, dr.select(lift, lifted.p, si.p))
+                it = si if lifted is None else _interaction(mi, si, dr.select(lift, lifted, si.p))
                 lit = ok & ~scene.ray_test(spawn(it), ok)
                 L += dr.select(lit, c, 0.0)
             if env is not None and not self.hide_emitters:
@@ -204,11 +204,19 @@ def register(mi: Any) -> None:
     _REGISTERED.add(variant)
 
 
+def camera_side(si: Any, ray_d: Any) -> Any:
+    """``+1`` where the camera rays ``ray_d`` hit the front of the geometric normal
+    ``si.n``, ``-1`` where they hit its back: the sign that turns normals to the camera's
+    side."""
+    import drjit as dr
+
+    return dr.select(dr.dot(si.n, ray_d) > 0.0, -1.0, 1.0)
+
+
 def shadow_origin(mi: Any, si: Any, ray_d: Any, active: Any) -> Any:
-    """Where the shadow rays of the hits ``si`` start: ``p'`` of the module notes (an
-    ``Interaction3f`` with ``si``'s geometric normal, so that Mitsuba's ray offsets are
-    the usual ones). ``ray_d``: the camera rays' directions. Hits of shapes that are not
-    meshes with vertex normals keep ``p``."""
+    """Where the shadow rays of the hits ``si`` start: the point ``p'`` of the module notes
+    (a ``Point3f``). ``ray_d``: the camera rays' directions. Hits of shapes that are not
+    meshes with vertex normals, and inactive lanes, keep ``p``."""
     import drjit as dr
 
     mesh = mi.MeshPtr(si.shape)
@@ -227,13 +235,12 @@ def shadow_origin(mi: Any, si: Any, ray_d: Any, active: Any) -> Any:
     b1 = (d22 * dp1 - d12 * dp2) * inv
     b2 = (d11 * dp2 - d12 * dp1) * inv
     b = [1.0 - b1 - b2, b1, b2]
-    # the normals turned to the side the camera ray came from
-    side = dr.select(dr.dot(si.n, ray_d) > 0.0, -1.0, 1.0)
+    side = camera_side(si, ray_d)  # the normals turned to the camera's side
     lift = mi.Vector3f(0.0)
     for k in range(3):
         nk = n[k] * side
         lift -= b[k] * dr.minimum(dr.dot(p - q[k], nk), 0.0) * nk
-    return _interaction(mi, si, dr.select(on & (den > 0.0), p + lift, p))
+    return dr.select(on & (den > 0.0), p + lift, p)
 
 
 def _interaction(mi: Any, si: Any, p: Any) -> Any:

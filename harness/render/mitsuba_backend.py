@@ -241,11 +241,7 @@ class MitsubaRenderer:
             )
         if studio:
             register_studio(mi)
-            scene["integrator"] = {
-                "type": STUDIO,
-                "hide_emitters": hide,
-                "terminator_offset": r.shadow_terminator == "offset",
-            }
+            scene["integrator"] = self._studio_props(hide_emitters=hide)
         else:
             scene["integrator"] = {
                 "type": FALLBACK,
@@ -274,8 +270,7 @@ class MitsubaRenderer:
         if studio:
             self._light_scene = mi.load_dict(lights)
             self._light_params = mi.traverse(self._light_scene)
-            self.scene.integrator().lights = list(self._light_scene.emitters())
-            self.scene.integrator().unlifted = self._unlifted()
+            self._wire_studio(self.scene.integrator())
         self.spp = int(self.scene.sensors()[0].sampler().sample_count())
         if self.spp != r.spp:
             log.info("%s sampler: %d spp rounded to %d", r.sampler, r.spp, self.spp)
@@ -572,20 +567,24 @@ class MitsubaRenderer:
         its properties, e.g. ``skip_dark``); for a renderer that uses ``studio_direct``."""
         if self._light_scene is None:
             raise ValueError(f"this renderer does not use {STUDIO}: {self.integrator_note}")
-        base = {
-            "type": STUDIO,
-            "hide_emitters": True,
-            "terminator_offset": self.spec.render.shadow_terminator == "offset",
-        }
-        integrator = self.mi.load_dict(base | props)
-        integrator.lights = list(self._light_scene.emitters())
-        integrator.unlifted = self._unlifted()
+        integrator = self.mi.load_dict(self._studio_props(hide_emitters=True) | props)
+        self._wire_studio(integrator)
         return integrator
 
-    def _unlifted(self) -> list[Any]:
-        """The shapes ``studio_direct``'s shadow terminator offset would not move: the
-        backdrop (a floor and a sweep that curves up towards the camera: concave)."""
-        return [s for s in self.scene.shapes() if s.id() == "backdrop"]
+    def _studio_props(self, *, hide_emitters: bool) -> dict[str, Any]:
+        """The ``studio_direct`` dictionary this scene's settings give."""
+        return {
+            "type": STUDIO,
+            "hide_emitters": hide_emitters,
+            "terminator_offset": self.spec.render.shadow_terminator == "offset",
+        }
+
+    def _wire_studio(self, integrator: Any) -> None:
+        """Give a ``studio_direct`` integrator this renderer's lights (from their own scene)
+        and the shapes its shadow terminator offset would not move: the backdrop (a floor
+        and a sweep that curves up towards the camera: concave)."""
+        integrator.lights = list(self._light_scene.emitters())
+        integrator.unlifted = [s for s in self.scene.shapes() if s.id() == "backdrop"]
 
     def update(self) -> None:
         """Apply the pending position, color and camera changes to the scene (:meth:`render`
