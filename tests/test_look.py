@@ -662,3 +662,32 @@ def test_weight_colorbar_ends_are_exact():
     assert abs(int(ramp[ramp.size // 2]) - 128) <= 2  # 0 in the middle
     for r in rows:  # every bar row is the same gradient
         np.testing.assert_array_equal(g[r, c0 : c1 + 1], ramp)
+
+
+def test_turntable_whose_sweep_changes_layout_has_no_hole():
+    """The sweep's depth follows the subject's extent along each view, so its rows (and
+    vertex and face counts) change from view to view for a spiky, off-center subject: the
+    demo's 12-view turntable of the thrown object (views 1, 5, 7 and 11 have 1,728
+    vertices, the others 1,760). Every sample of every view still hits the backdrop (with
+    the old faces kept on a new layout, a quarter of the floor under the subject was a
+    hole in those four views)."""
+    from harness.workflows.demo import SHOWCASE
+
+    anim = load_animation("builtin:thrown")
+    V = smear_animation(anim).positions[round(SHOWCASE["thrown"] * (anim.n_frames - 1))]
+    spec = SceneSpec().replace(
+        render={"width": 64, "height": 64, "spp": 1, "denoise": False}, camera={"azimuth": 20.0}
+    )
+    r = MitsubaRenderer(
+        spec=spec, parts=[single_part(anim.F, len(V), color=(0.8, 0.8, 0.8))], extent=V
+    )
+    r.set_positions(V)
+    counts, bad = set(), {}
+    for k, pose in enumerate(turntable_cameras(V, spec.camera, 12, aspect=1.0)):
+        r.set_camera(pose)
+        counts.add(len(r._backdrop_mesh()[0]))
+        a = r.render(frame=k)[..., 3]
+        if (a < 1.0).any():
+            bad[k] = int((a < 1.0).sum())
+    assert len(counts) > 1  # the layout does change between views
+    assert not bad, f"pixels with alpha < 1 per view: {bad}"

@@ -486,11 +486,17 @@ class MitsubaRenderer:
                     T().translate([float(x) for x in c]).scale(float(rho))
                 )
         if turned and self._backdrop:
+            # the sweep's depth follows the subject's extent along the new view, so its
+            # rows and columns (hence its vertex and face counts) may change: the faces
+            # are replaced with the vertices (old faces on a new layout left holes in the
+            # floor: a quarter of a 12-view turntable of the thrown object)
             Vb, Fb = self._backdrop_mesh()
             key = "backdrop.vertex_positions"
             self.params[key] = _buffer(self.params[key], Vb.astype(np.float32))
             key = "backdrop.vertex_normals"
             self.params[key] = _buffer(self.params[key], vertex_normals(Vb, Fb).astype(np.float32))
+            key = "backdrop.faces"
+            self.params[key] = _buffer(self.params[key], Fb.astype(np.uint32))
 
     def _make_mesh(self, key: str, part: RenderPart) -> Any:
         mi = self.mi
