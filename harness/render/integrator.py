@@ -72,6 +72,27 @@ renders alternated with the exact terminator's, twice: 1.22 / 1.36 s against 1.2
 s, and 1.47 / 1.58 s against 1.37 / 1.69 s; then 1.24 / 1.36 s against 1.19 / 1.34 s,
 and on the thrown object at 320x320 0.49 / 0.51 s against 0.50 / 0.62 s).
 
+**The backdrop's shadows.** Most of the picture is backdrop, and a shadow ray that starts
+on it, or the sky's ray that crosses the studio to the wall, spends most of its time in the
+backdrop's own triangles. The sweep bounds a convex region (its floor and wall extended
+without end; :func:`harness.render.studio.profile_half_planes`), so for a point inside it:
+
+* a light's shadow ray, when the light's whole sphere is inside too, cannot meet the
+  backdrop (a segment between two points of a convex region stays in it) and is traced in
+  a scene of the subject alone (:attr:`StudioDirect.occluders`, whose meshes the renderer
+  moves with the subject's);
+* the sky's ray is traced there too, and leaves through the backdrop where the sweep's
+  half-planes say so (:class:`SweepOcclusion`: the edge of the smallest exit distance,
+  then the backdrop's width, height and front); the half-planes are the mesh's own
+  profile, so this is the mesh's answer up to float rounding.
+
+Points outside the sweep (within a tolerance: the backdrop's own points are inside) and
+lights not wholly inside it keep the whole scene. On the Knight frame of ``smear bench
+--quality`` the image differs from tracing every ray in the whole scene in 75 of
+262,144 pixels by more than 1e-6 and in one by more than 1e-3 (linear), and renders in
+1.02 s against 1.37 s (16 spp, min of five alternated renders, one-off script,
+2026-12-24); ``render.split_shadows = false`` traces every ray in the whole scene.
+
 With ``terminator_offset`` off, both estimators are unbiased for the same integral as
 ``volpath`` with ``max_depth = 2`` and hidden emitters, so converged renders agree
 (tested; 52 dB between 512-spp ``studio_direct`` and 4096-spp ``volpath`` on a 128x128
@@ -126,6 +147,11 @@ def register(mi: Any) -> None:
             #: The area lights to sample (emitters of another scene, whose shapes the
             #: traced scene does not hold); ``None``: the traced scene's own.
             self.lights: list[Any] | None = None
+            #: A scene of the subject alone and the sweep it stands in
+            #: (:class:`SweepOcclusion`), where shadow rays from inside the sweep are
+            #: traced (set by the renderer; ``None``: every ray in the traced scene).
+            self.occluders: Any = None
+            self.backdrop: SweepOcclusion | None = None
 
         def sample(
             self, scene: Any, sampler: Any, ray: Any, medium: Any = None, active: Any = True
@@ -179,10 +205,26 @@ def register(mi: Any) -> None:
                 for b in below[1:]:
                     any_below = any_below | b
                 lifted = shadow_origin(mi, si, ray.d, any_below)  # a point
-            for (c, ok, _, spawn), lift in zip(rays, below, strict=True):
+            # which scene a shadow ray is traced in (the module notes: the backdrop's
+            # shadows): the subject's alone, with the backdrop's part analytic, for the
+            # hits inside the sweep; the whole scene elsewhere
+            split = self.backdrop if self.occluders is not None else None
+            inside = split.inside(si.p, valid) if split is not None else None
+            sweep_sides = [split is not None and split.light_inside[k] for k in range(len(lights))]
+            sweep_sides += [split is not None] * (len(rays) - len(lights))
+            for k, ((c, ok, _, spawn), lift) in enumerate(zip(rays, below, strict=True)):
                 it = si if lifted is None else _interaction(mi, si, dr.select(lift, lifted, si.p))
-                lit = ok & ~scene.ray_test(spawn(it), ok)
-                L += dr.select(lit, c, 0.0)
+                shadow = spawn(it)
+                if sweep_sides[k] and split is not None and inside is not None:
+                    near = ok & inside
+                    far = ok & ~inside
+                    blocked = self.occluders.ray_test(shadow, near)
+                    if k >= len(lights):  # the sky's ray can leave through the backdrop
+                        blocked |= split.blocks(shadow, near)
+                    blocked = dr.select(near, blocked, scene.ray_test(shadow, far))
+                else:
+                    blocked = scene.ray_test(shadow, ok)
+                L += dr.select(ok & ~blocked, c, 0.0)
             if env is not None and not self.hide_emitters:
                 miss = active & ~si.is_valid()
                 seen = dr.zeros(mi.SurfaceInteraction3f)
@@ -202,6 +244,86 @@ def register(mi: Any) -> None:
 
     mi.register_integrator(NAME, lambda props: StudioDirect(props))
     _REGISTERED.add(variant)
+
+
+class SweepOcclusion:
+    """The sweep as the studio integrator's shadow rays see it: half-planes of its profile
+    in the rig frame (:func:`harness.render.studio.profile_half_planes`), its extent, and
+    which lights lie inside it.
+
+    The values are Dr.Jit *opaque* variables, parameters of the compiled kernel rather than
+    constants in it: a turntable turns the rig at every view, and the kernel compiled for
+    the first view serves them all. The renderer calls :meth:`set` whenever the rig turns;
+    every integrator it wired holds this same object.
+    """
+
+    def __init__(self, mi: Any) -> None:
+        self.mi = mi
+        self.light_inside: list[bool] = []
+        self._edges: list[tuple[Any, Any, Any]] = []
+
+    def set(
+        self,
+        *,
+        origin: Any,
+        axes: tuple[Any, Any, Any],
+        half_planes: Any,
+        half_width: float,
+        height: float,
+        front: float,
+        tol: float,
+        light_inside: list[bool],
+    ) -> None:
+        """Rig ``origin`` and ``axes`` ``(h, side, up)`` (world), ``half_planes`` ``(m, 3)``
+        rows ``(n_s, n_y, c)``, the sweep's lateral half width, height and front depth,
+        the distance ``tol`` within which a point counts as inside, and for each light
+        whether its sphere lies wholly inside the sweep."""
+        import drjit as dr
+
+        mi = self.mi
+
+        def scalar(v: float) -> Any:
+            return dr.opaque(mi.Float, float(v))
+
+        def vector(v: Any) -> Any:
+            return mi.Vector3f(*(scalar(x) for x in v))
+
+        self.origin = vector(origin)
+        self.h, self.side, self.up = (vector(a) for a in axes)
+        self._edges = [(scalar(a), scalar(b), scalar(c)) for a, b, c in half_planes]
+        self.half_width, self.height, self.front = scalar(half_width), scalar(height), scalar(front)
+        self.tol = scalar(tol)
+        self.light_inside = [bool(x) for x in light_inside]
+
+    def _rig(self, v: Any) -> tuple[Any, Any, Any]:
+        import drjit as dr
+
+        return dr.dot(v, self.h), dr.dot(v, self.side), dr.dot(v, self.up)
+
+    def inside(self, p: Any, active: Any) -> Any:
+        """Where the points ``p`` are inside the sweep (within ``tol``): a ``Bool``."""
+        qs, _, qy = self._rig(p - self.origin)
+        out = active
+        for ns, ny, c in self._edges:  # a few dozen half-planes
+            out = out & (ns * qs + ny * qy <= c + self.tol)  # not &=: active is not copied
+        return out
+
+    def blocks(self, ray: Any, active: Any) -> Any:
+        """Where the rays, from points inside, leave the sweep through the backdrop before
+        their ``maxt``: the edge of the smallest exit distance, if the exit point lies
+        within the backdrop's width, height and front."""
+        import drjit as dr
+
+        qs, ql, qy = self._rig(ray.o - self.origin)
+        ds, dl, dy = self._rig(ray.d)
+        t = self.mi.Float(dr.inf)
+        for ns, ny, c in self._edges:
+            den = ns * ds + ny * dy
+            t = dr.select(den > 0.0, dr.minimum(t, (c - ns * qs - ny * qy) / den), t)
+        hit = active & (t < ray.maxt)
+        hit &= dr.abs(ql + t * dl) <= self.half_width
+        hit &= (qy + t * dy <= self.height) & (qs + t * ds <= self.front)
+        return hit
 
 
 def camera_side(si: Any, ray_d: Any) -> Any:

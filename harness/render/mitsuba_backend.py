@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from harness.render.denoise import denoise, denoiser_status
-from harness.render.integrator import FALLBACK, studio_integrator_reason
+from harness.render.integrator import FALLBACK, SweepOcclusion, studio_integrator_reason
 from harness.render.integrator import NAME as STUDIO
 from harness.render.integrator import register as register_studio
 from harness.render.scene import (
@@ -28,7 +28,15 @@ from harness.render.scene import (
     up_vector,
     view_direction,
 )
-from harness.render.studio import Rig, light_position, rig_frame, sky_image, sweep_mesh
+from harness.render.studio import (
+    Rig,
+    light_position,
+    profile_half_planes,
+    rig_frame,
+    sky_image,
+    sweep_mesh,
+    sweep_profile,
+)
 from harness.render.variant import init_mitsuba
 from smear import vertex_normals
 
@@ -267,9 +275,22 @@ class MitsubaRenderer:
         self.params = mi.traverse(self.scene)
         self._light_scene: Any = None
         self._light_params = self.params
+        # studio_direct traces the shadow rays from inside the sweep in a scene of the
+        # subject alone (the backdrop's part is analytic: see the integrator's notes)
+        self._occluders: Any = None
+        self._occluder_params: Any = None
+        self._sweep: SweepOcclusion | None = None
         if studio:
             self._light_scene = mi.load_dict(lights)
             self._light_params = mi.traverse(self._light_scene)
+            if backdrop and r.split_shadows:
+                occ: dict[str, Any] = {"type": "scene"}
+                for key, part in zip(self._keys, self.parts, strict=True):
+                    occ[key] = self._make_mesh(key, part)
+                self._occluders = mi.load_dict(occ)
+                self._occluder_params = mi.traverse(self._occluders)
+                self._sweep = SweepOcclusion(mi)
+                self._set_sweep_occlusion()
             self._wire_studio(self.scene.integrator())
         self.spp = int(self.scene.sensors()[0].sampler().sample_count())
         if self.spp != r.spp:
@@ -421,17 +442,47 @@ class MitsubaRenderer:
         c = self.spec.camera
         return view_direction(c.azimuth, c.elevation, c.up)
 
-    def _backdrop_mesh(self) -> tuple[FloatArray, IntArray]:
-        """The sweep (or a plain floor) for the current rig, sized from the extent."""
-        rig, R = self._rig, self.radius
-        rel = self._pts - rig.origin
-        s = rel @ rig.h
+    def _backdrop_size(self) -> dict[str, float]:
+        """The sweep's (or the plain floor's) dimensions for the current rig, from the
+        extent: the keywords of :func:`sweep_mesh`."""
+        R = self.radius
         big = 12.0 * R
         if self.spec.ground.backdrop == "plane":
-            return sweep_mesh(rig, back=big, curve=0.0, front=big, half_width=big, height=big)
+            return {"back": big, "curve": 0.0, "front": big, "half_width": big, "height": big}
+        s = (self._pts - self._rig.origin) @ self._rig.h
         gap = 2.0 * R
         back = max(float(-s.min()), 0.0) + gap
-        return sweep_mesh(rig, back=back, curve=gap, front=big, half_width=big, height=big)
+        return {"back": back, "curve": gap, "front": big, "half_width": big, "height": big}
+
+    def _backdrop_mesh(self) -> tuple[FloatArray, IntArray]:
+        """The sweep (or a plain floor) for the current rig, sized from the extent."""
+        return sweep_mesh(self._rig, **self._backdrop_size())
+
+    def _set_sweep_occlusion(self) -> None:
+        """Give the studio integrators the current rig's sweep and which lights lie inside
+        it (:class:`harness.render.integrator.SweepOcclusion`)."""
+        if self._sweep is None:
+            return
+        rig, size = self._rig, self._backdrop_size()
+        planes = profile_half_planes(
+            *sweep_profile(**{k: v for k, v in size.items() if k != "half_width"})
+        )
+        inside = []
+        for i, (_name, _az, _el, _dist, rho) in enumerate(self._lights):
+            c = self._light_centers[i] - rig.origin
+            q = np.array([c @ rig.h, c @ rig.up])
+            # the whole sphere, with a margin: its samples are on its surface
+            inside.append(bool(np.all(planes[:, :2] @ q + 1.001 * rho <= planes[:, 2])))
+        self._sweep.set(
+            origin=rig.origin,
+            axes=(rig.h, rig.side, rig.up),
+            half_planes=planes,
+            half_width=size["half_width"],
+            height=size["height"],
+            front=size["front"],
+            tol=1e-4 * self.radius,
+            light_inside=inside,
+        )
 
     def _light_center(
         self,
@@ -478,9 +529,11 @@ class MitsubaRenderer:
         turned = not np.allclose(rig.h, self._rig.h, atol=1e-9)
         self._rig = rig
         T = self.mi.ScalarTransform4f
+        moved = False
         for i, (name, az, el, dist, rho) in enumerate(self._lights):
             c = self._light_center(rig, az, el, dist, rho, pose)
             if self._light_centers.get(i) is None or not np.allclose(self._light_centers[i], c):
+                moved = True
                 self._light_centers[i] = c
                 self._light_params[f"{name}_light.to_world"] = (
                     T().translate([float(x) for x in c]).scale(float(rho))
@@ -497,6 +550,8 @@ class MitsubaRenderer:
             self.params[key] = _buffer(self.params[key], vertex_normals(Vb, Fb).astype(np.float32))
             key = "backdrop.faces"
             self.params[key] = _buffer(self.params[key], Fb.astype(np.uint32))
+        if turned or moved:
+            self._set_sweep_occlusion()
 
     def _make_mesh(self, key: str, part: RenderPart) -> Any:
         mi = self.mi
@@ -568,6 +623,11 @@ class MitsubaRenderer:
     def _param_sets(self) -> list[Any]:
         return [self.params] + ([self._flat_params] if self._flat_scene is not None else [])
 
+    def _geometry_param_sets(self) -> list[Any]:
+        """The parameters of every scene holding the subject's meshes."""
+        extra = [self._occluder_params] if self._occluder_params is not None else []
+        return self._param_sets() + extra
+
     def studio_integrator(self, **props: Any) -> Any:
         """A new ``studio_direct`` integrator that samples this renderer's lights (``props``:
         its properties, e.g. ``skip_dark``); for a renderer that uses ``studio_direct``."""
@@ -589,14 +649,19 @@ class MitsubaRenderer:
         """Give a ``studio_direct`` integrator this renderer's lights (from their own scene)
         and the shapes its shadow terminator offset would not move: the backdrop (a floor
         and a sweep that curves up towards the camera: concave)."""
-        integrator.lights = list(self._light_scene.emitters())
+        order = {f"{name}_light": i for i, (name, *_rest) in enumerate(self._lights)}
+        integrator.lights = sorted(
+            self._light_scene.emitters(), key=lambda em: order[em.get_shape().id()]
+        )
         integrator.unlifted = [s for s in self.scene.shapes() if s.id() == "backdrop"]
+        integrator.occluders = self._occluders
+        integrator.backdrop = self._sweep
 
     def update(self) -> None:
         """Apply the pending position, color and camera changes to the scene (:meth:`render`
         does it first; call it to use the scene otherwise, e.g. for an effects pass over an
         image rendered by another renderer with the same subject)."""
-        for params in self._param_sets():
+        for params in self._geometry_param_sets():
             params.update()
         if self._light_scene is not None:
             self._light_params.update()
@@ -610,7 +675,7 @@ class MitsubaRenderer:
             # varies from run to run and would change the image in the last bits).
             N = vertex_normals(Vp, part.faces)
             N[~N.any(axis=1)] = (0.0, 0.0, 1.0)  # isolated vertices: any unit vector
-            for params in self._param_sets():
+            for params in self._geometry_param_sets():
                 name = f"{key}.vertex_positions"
                 if name not in params:
                     continue

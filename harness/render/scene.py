@@ -74,6 +74,9 @@ Example (every key optional; these are the studio defaults)::
     shadow_terminator = "offset"  # shadow rays from the smooth surface the vertex normals
                             # describe (no jagged triangles at terminators); "none": from
                             # the flat triangles, the exact integral (studio_direct only)
+    split_shadows = true    # shadow rays from inside the sweep traced against the subject
+                            # alone, the sweep's part analytic (the same image, faster;
+                            # studio_direct only)
 
 Unknown sections or keys are errors naming the key and the file.
 """
@@ -179,6 +182,7 @@ class RenderSettings:
     exposure: float = 1.0
     tone: Literal["filmic", "standard"] = "filmic"
     shadow_terminator: Literal["offset", "none"] = "offset"
+    split_shadows: bool = True
 
 
 @dataclass(frozen=True)

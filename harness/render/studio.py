@@ -91,16 +91,8 @@ def sweep_mesh(
     # Quads no more than ~6:1 (long slivers are missed by ray-triangle tests along their
     # shared diagonal, leaving holes in the backdrop): the flat floor and wall are cut in
     # steps of about 6 arc segments, and the width in columns of that step.
-    step = max(curve * math.pi / 2.0 / segments * 6.0, (front + back + height) / 100.0)
-    phi = np.linspace(0.0, math.pi / 2.0, segments + 1)
-    s_arc = -back + curve - curve * np.sin(phi)
-    y_arc = curve - curve * np.cos(phi)
-    n_floor = max(1, math.ceil((front - s_arc[0]) / step))
-    n_wall = max(1, math.ceil((height - y_arc[-1]) / step))
-    s_floor = np.linspace(front, s_arc[0], n_floor + 1)[:-1]
-    y_wall = np.linspace(y_arc[-1], height, n_wall + 1)[1:]
-    s = np.concatenate([s_floor, s_arc, np.full(n_wall, -back)])
-    y = np.concatenate([np.zeros(n_floor), y_arc, y_wall])
+    step = _sweep_step(back=back, curve=curve, front=front, height=height, segments=segments)
+    s, y = sweep_profile(back=back, curve=curve, front=front, height=height, segments=segments)
     k = s.size
     columns = int(min(max(math.ceil(2.0 * half_width / step), 1), 200))
     lat = np.linspace(-half_width, half_width, columns + 1)
@@ -116,6 +108,54 @@ def sweep_mesh(
     if np.dot(n, rig.up) < 0:
         F = F[:, [0, 2, 1]]
     return V, F
+
+
+def _sweep_step(*, back: float, curve: float, front: float, height: float, segments: int) -> float:
+    return max(curve * math.pi / 2.0 / segments * 6.0, (front + back + height) / 100.0)
+
+
+def sweep_profile(
+    *, back: float, curve: float, front: float, height: float, segments: int = 24
+) -> tuple[FloatArray, FloatArray]:
+    """The profile ``(s, y)`` of :func:`sweep_mesh` (same keywords): rig depth and height
+    of its rows from the floor's front edge back along the floor, up the quarter circle
+    and the wall."""
+    step = _sweep_step(back=back, curve=curve, front=front, height=height, segments=segments)
+    phi = np.linspace(0.0, math.pi / 2.0, segments + 1)
+    s_arc = -back + curve - curve * np.sin(phi)
+    y_arc = curve - curve * np.cos(phi)
+    n_floor = max(1, math.ceil((front - s_arc[0]) / step))
+    n_wall = max(1, math.ceil((height - y_arc[-1]) / step))
+    s_floor = np.linspace(front, s_arc[0], n_floor + 1)[:-1]
+    y_wall = np.linspace(y_arc[-1], height, n_wall + 1)[1:]
+    s = np.concatenate([s_floor, s_arc, np.full(n_wall, -back)])
+    y = np.concatenate([np.zeros(n_floor), y_arc, y_wall])
+    return s, y
+
+
+def profile_half_planes(s: FloatArray, y: FloatArray) -> FloatArray:
+    """The lines of a convex profile's edges as half-planes ``(m, 3)`` rows ``(n_s, n_y,
+    c)``: the side of the subject is ``n . (s, y) <= c``, ``n`` the unit normal pointing
+    away from it (behind the floor and the wall). Collinear edges give one row and
+    zero-length ones none, so a sweep has a row for its floor, one per arc segment and one
+    for its wall, whatever its size.
+
+    With the floor and the wall extended without end, the profile bounds a convex region
+    (the sweep's inside), the intersection of these half-planes: a segment between two of
+    its points never crosses the sweep, and a ray from one of them leaves it through the
+    edge of the smallest exit distance.
+    """
+    es, ey = np.diff(s), np.diff(y)
+    length = np.hypot(es, ey)
+    keep = length > 1e-9 * max(float(np.max(np.abs(s))), float(np.max(np.abs(y))), 1.0)
+    n = np.stack([-ey[keep], es[keep]], axis=1) / length[keep, None]
+    c = n[:, 0] * s[:-1][keep] + n[:, 1] * y[:-1][keep]
+    rows = np.concatenate([n, c[:, None]], axis=1)
+    out = [rows[0]]
+    for row in rows[1:]:  # a few dozen edges, once per rig
+        if not np.allclose(row, out[-1], rtol=0.0, atol=1e-9 * (1.0 + abs(row[2]))):
+            out.append(row)
+    return np.asarray(out)
 
 
 def light_position(

@@ -57,8 +57,11 @@ REFERENCE_SPP_QUICK = 256
 REFERENCE_PASS_SPP = 64
 #: First seed of the reference passes (the presets and the flicker frames use 0..N).
 REFERENCE_SEED = 1_000_000
-#: Render keys that the reference does not share with the presets (not in its cache key).
+#: Render keys that the reference does not share with the presets (not in its cache key),
+#: and those that change how the same integral is traced, not the integral
+#: (``split_shadows``).
 SAMPLING_KEYS = (
+    "split_shadows",
     "spp",
     "aux_spp",
     "denoise",
