@@ -136,7 +136,7 @@ def test_split_shadows_change_no_light(anim):
     out = _split_and_whole(P[20], a.F, spec, extent=P)
     r = out[True][0]
     assert r._sweep is not None and r._sweep.light_inside == [True, True, True]
-    assert out[False][0]._sweep is None
+    assert out[False][0]._occluders is None
     _assert_same_light(out[True][1], out[False][1])
     # the subject moves: the scene of the subject alone follows it
     for split in (True, False):
@@ -177,3 +177,36 @@ def test_a_turned_rig_turns_the_analytic_sweep(anim):
     fresh.set_positions(V)
     fresh.set_camera(turned)
     np.testing.assert_array_equal(fresh.render(frame=0), images[True])
+
+
+def test_camera_rays_through_cracks_of_the_backdrop_are_traced_again():
+    """Embree's ray-triangle test is not watertight: in the demo's 12-view turntable of the
+    thrown object at 320x320, 16 spp, four camera samples (views 6, 9 and 11) slip between
+    two triangles of the sweep and see nothing (alpha 15/16 in their pixel). Traced again
+    from a hair's breadth aside, every sample hits."""
+    from harness.render.scene import turntable_cameras
+    from harness.workflows.demo import SHOWCASE
+
+    a = load_animation("builtin:thrown")
+    V = smear_animation(a).positions[round(SHOWCASE["thrown"] * (a.n_frames - 1))]
+    spec = SceneSpec().replace(
+        render={"width": 320, "height": 320, "spp": 16, "denoise": False},
+        camera={"azimuth": 20.0},
+    )
+    r = MitsubaRenderer(
+        spec=spec, parts=[single_part(a.F, len(V), color=(0.8, 0.8, 0.8))], extent=V
+    )
+    r.set_positions(V)
+    poses = turntable_cameras(V, spec.camera, 12, aspect=1.0)
+    missed = {}
+    for k in (6, 9, 11):
+        r.set_camera(poses[k])
+        alpha = r.render(frame=0)[..., 3]
+        assert (alpha == 1.0).all(), (k, int((alpha < 1.0).sum()))
+        without = r.studio_integrator(fill_cracks=False)
+        raw = np.array(r.mi.render(r.scene, integrator=without, seed=0, spp=16))
+        missed[k] = int((raw[..., 3] < 1.0).sum())
+        # elsewhere the same samples: only those pixels change
+        d = np.abs(raw - r.last.raw).max(axis=-1)
+        assert (d > 0).sum() == missed[k]
+    assert sum(missed.values()) >= 3, missed

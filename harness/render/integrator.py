@@ -93,6 +93,18 @@ lights not wholly inside it keep the whole scene. On the Knight frame of ``smear
 1.02 s against 1.37 s (16 spp, min of five alternated renders, one-off script,
 2026-12-24); ``render.split_shadows = false`` traces every ray in the whole scene.
 
+**Cracks.** Embree's ray-triangle test is not watertight: now and then a camera ray
+passes exactly through the edge shared by two of the backdrop's triangles and meets
+nothing (in the demo's 12-view turntable of the thrown object at 320x320, 16 spp, four
+samples in three views; one in the Knight frame of ``smear bench --quality``), which left
+a pixel at 15/16 coverage, a speck of the background in the floor. With a backdrop, a
+camera ray that meets nothing is traced again from a hair's breadth aside (``1e-4`` of
+the subject's radius along the rig's side and up axes); a ray that really leaves the
+studio leaves again. Only the hits are computed twice (Embree's preliminary
+intersection; the surface interaction once), so the cost is not measurable (16 spp,
+min / median of seven renders alternated with ``fill_cracks = false``: 1.03 / 1.18 s
+against 1.03 / 1.24 s, one-off script, 2026-12-24).
+
 With ``terminator_offset`` off, both estimators are unbiased for the same integral as
 ``volpath`` with ``max_depth = 2`` and hidden emitters, so converged renders agree
 (tested; 52 dB between 512-spp ``studio_direct`` and 4096-spp ``volpath`` on a 128x128
@@ -140,6 +152,7 @@ def register(mi: Any) -> None:
             self.hide_emitters = bool(props.get("hide_emitters", True))
             self.skip_dark = bool(props.get("skip_dark", True))
             self.terminator_offset = bool(props.get("terminator_offset", True))
+            self.fill_cracks = bool(props.get("fill_cracks", True))
             #: Shapes whose shadow rays the offset would not move, skipped (its cost is
             #: per hit): the backdrop, flat or concave towards the camera (set by the
             #: renderer; tested to change no pixel).
@@ -147,18 +160,33 @@ def register(mi: Any) -> None:
             #: The area lights to sample (emitters of another scene, whose shapes the
             #: traced scene does not hold); ``None``: the traced scene's own.
             self.lights: list[Any] | None = None
-            #: A scene of the subject alone and the sweep it stands in
-            #: (:class:`SweepOcclusion`), where shadow rays from inside the sweep are
-            #: traced (set by the renderer; ``None``: every ray in the traced scene).
-            self.occluders: Any = None
+            #: The sweep the subject stands in (:class:`SweepOcclusion`; set by the
+            #: renderer, ``None`` without one), and a scene of the subject alone, where
+            #: shadow rays from inside the sweep are traced (``None``: every ray in the
+            #: traced scene).
             self.backdrop: SweepOcclusion | None = None
+            self.occluders: Any = None
 
         def sample(
             self, scene: Any, sampler: Any, ray: Any, medium: Any = None, active: Any = True
         ) -> tuple[Any, Any, list[Any]]:
-            si = scene.ray_intersect(
-                ray, ray_flags=mi.RayFlags.All, coherent=mi.Bool(True), active=active
-            )
+            pi = scene.ray_intersect_preliminary(ray, coherent=mi.Bool(True), active=active)
+            hit_ray = ray
+            sweep = self.backdrop
+            if sweep is not None and self.fill_cracks:
+                # a camera ray that slipped between two of the backdrop's triangles (the
+                # module notes: cracks) is traced again from a hair's breadth aside
+                crack = active & ~pi.is_valid()
+                aside = mi.Ray3f(ray)
+                aside.o = ray.o + sweep.nudge
+                again = scene.ray_intersect_preliminary(
+                    aside, coherent=mi.Bool(False), active=crack
+                )
+                fill = crack & again.is_valid()
+                pi = dr.select(fill, again, pi)
+                hit_ray = mi.Ray3f(ray)
+                hit_ray.o = dr.select(fill, aside.o, ray.o)
+            si = pi.compute_surface_interaction(hit_ray, mi.RayFlags.All, active)
             valid = active & si.is_valid()
             bsdf = si.bsdf(ray)
             ctx = mi.BSDFContext()
@@ -208,7 +236,7 @@ def register(mi: Any) -> None:
             # which scene a shadow ray is traced in (the module notes: the backdrop's
             # shadows): the subject's alone, with the backdrop's part analytic, for the
             # hits inside the sweep; the whole scene elsewhere
-            split = self.backdrop if self.occluders is not None else None
+            split = sweep if self.occluders is not None else None
             inside = split.inside(si.p, valid) if split is not None else None
             sweep_sides = [split is not None and split.light_inside[k] for k in range(len(lights))]
             sweep_sides += [split is not None] * (len(rays) - len(lights))
@@ -239,6 +267,7 @@ def register(mi: Any) -> None:
             return (
                 f"StudioDirect[hide_emitters={self.hide_emitters}, "
                 f"skip_dark={self.skip_dark}, terminator_offset={self.terminator_offset}, "
+                f"fill_cracks={self.fill_cracks}, "
                 f"lights={n}]"
             )
 
@@ -279,6 +308,7 @@ class SweepOcclusion:
         the distance ``tol`` within which a point counts as inside, and for each light
         whether its sphere lies wholly inside the sweep."""
         import drjit as dr
+        import numpy as np
 
         mi = self.mi
 
@@ -293,6 +323,9 @@ class SweepOcclusion:
         self._edges = [(scalar(a), scalar(b), scalar(c)) for a, b, c in half_planes]
         self.half_width, self.height, self.front = scalar(half_width), scalar(height), scalar(front)
         self.tol = scalar(tol)
+        # where a camera ray that slipped through a crack starts again (tol along the
+        # rig's side and up: off the edge it crossed, at the same point of the picture)
+        self.nudge = vector(tol * (np.asarray(axes[1]) + np.asarray(axes[2])))
         self.light_inside = [bool(x) for x in light_inside]
 
     def _rig(self, v: Any) -> tuple[Any, Any, Any]:

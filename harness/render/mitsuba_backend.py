@@ -283,14 +283,15 @@ class MitsubaRenderer:
         if studio:
             self._light_scene = mi.load_dict(lights)
             self._light_params = mi.traverse(self._light_scene)
+            if backdrop:
+                self._sweep = SweepOcclusion(mi)
+                self._set_sweep_occlusion()
             if backdrop and r.split_shadows:
                 occ: dict[str, Any] = {"type": "scene"}
                 for key, part in zip(self._keys, self.parts, strict=True):
                     occ[key] = self._make_mesh(key, part)
                 self._occluders = mi.load_dict(occ)
                 self._occluder_params = mi.traverse(self._occluders)
-                self._sweep = SweepOcclusion(mi)
-                self._set_sweep_occlusion()
             self._wire_studio(self.scene.integrator())
         self.spp = int(self.scene.sensors()[0].sampler().sample_count())
         if self.spp != r.spp:
