@@ -130,9 +130,10 @@ def test_the_exit_test_agrees_with_the_mesh():
     assert not np.array(sweep.blocks(ray, on)).any()
 
 
-def test_split_shadows_change_no_light(anim):
+@pytest.mark.parametrize("backdrop", ["sweep", "plane"])
+def test_split_shadows_change_no_light(anim, backdrop):
     a, P = anim
-    spec = SceneSpec().replace(render=RAW)
+    spec = SceneSpec().replace(render=RAW, ground={"backdrop": backdrop})
     out = _split_and_whole(P[20], a.F, spec, extent=P)
     r = out[True][0]
     assert r._sweep is not None and r._sweep.light_inside == [True, True, True]

@@ -289,7 +289,7 @@ class MitsubaRenderer:
             if backdrop and r.split_shadows:
                 occ: dict[str, Any] = {"type": "scene"}
                 for key, part in zip(self._keys, self.parts, strict=True):
-                    occ[key] = self._make_mesh(key, part)
+                    occ[key] = self._occluder_mesh(key, part)
                 self._occluders = mi.load_dict(occ)
                 self._occluder_params = mi.traverse(self._occluders)
             self._wire_studio(self.scene.integrator())
@@ -554,6 +554,20 @@ class MitsubaRenderer:
         if turned or moved:
             self._set_sweep_occlusion()
 
+    def _occluder_mesh(self, key: str, part: RenderPart) -> Any:
+        """A part as the shadow rays' scene holds it: positions (set with the others' by
+        :meth:`set_positions`) and faces, no normals, texture or material of its own."""
+        mesh = self.mi.Mesh(
+            key,
+            vertex_count=part.vertices.size,
+            face_count=part.faces.shape[0],
+            has_vertex_normals=False,
+        )
+        p = self.mi.traverse(mesh)
+        p["faces"] = _buffer(p["faces"], part.faces.astype(np.uint32))
+        p.update()
+        return mesh
+
     def _make_mesh(self, key: str, part: RenderPart) -> Any:
         mi = self.mi
         k = part.vertices.size
@@ -682,7 +696,8 @@ class MitsubaRenderer:
                     continue
                 params[name] = _buffer(params[name], Vp.astype(np.float32))
                 name = f"{key}.vertex_normals"
-                params[name] = _buffer(params[name], N.astype(np.float32))
+                if name in params:  # not in the shadow rays' scene
+                    params[name] = _buffer(params[name], N.astype(np.float32))
 
     def set_colors(self, C: FloatArray) -> None:
         """Per-vertex linear reflectance ``C`` ``(n,3)`` (needs ``vertex_colors=True``)."""
