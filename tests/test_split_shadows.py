@@ -38,7 +38,9 @@ def _renderer(V, F, spec, extent=None):
 def _split_and_whole(V, F, spec, extent=None):
     out = {}
     for split in (True, False):
-        r = _renderer(V, F, spec.replace(render={"split_shadows": split}), extent)
+        # the default (split) is the spec as given
+        s = spec if split else spec.replace(render={"split_shadows": False})
+        r = _renderer(V, F, s, extent)
         out[split] = (r, r.render(frame=0))
     return out
 
@@ -137,6 +139,9 @@ def test_split_shadows_change_no_light(anim, backdrop):
     out = _split_and_whole(P[20], a.F, spec, extent=P)
     r = out[True][0]
     assert r._sweep is not None and r._sweep.light_inside == [True, True, True]
+    # the default renders split: its integrator traces in the subject's scene
+    assert r._occluders is not None and r.scene.integrator().occluders is r._occluders
+    assert r.scene.integrator().backdrop is r._sweep
     assert out[False][0]._occluders is None
     _assert_same_light(out[True][1], out[False][1])
     # the subject moves: the scene of the subject alone follows it
