@@ -142,7 +142,9 @@ def test_split_shadows_change_no_light(anim, backdrop):
     # the default renders split: its integrator traces in the subject's scene
     assert r._occluders is not None and r.scene.integrator().occluders is r._occluders
     assert r.scene.integrator().backdrop is r._sweep
+    assert "split shadow rays" in r.integrator_note  # what the manifests record
     assert out[False][0]._occluders is None
+    assert "split" not in out[False][0].integrator_note
     _assert_same_light(out[True][1], out[False][1])
     # the subject moves: the scene of the subject alone follows it
     for split in (True, False):

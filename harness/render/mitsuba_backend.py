@@ -292,6 +292,7 @@ class MitsubaRenderer:
                     occ[key] = self._occluder_mesh(key, part)
                 self._occluders = mi.load_dict(occ)
                 self._occluder_params = mi.traverse(self._occluders)
+                self.integrator_note += "; split shadow rays (render.split_shadows)"
             self._wire_studio(self.scene.integrator())
         self.spp = int(self.scene.sensors()[0].sampler().sample_count())
         if self.spp != r.spp:
