@@ -106,7 +106,6 @@ def test_the_exit_test_agrees_with_the_mesh():
         height=12.0,
         front=12.0,
         tol=1e-4,
-        light_inside=[],
     )
     rng = np.random.default_rng(3)
     n = 200_000

@@ -238,18 +238,15 @@ def register(mi: Any) -> None:
             # hits inside the sweep; the whole scene elsewhere
             split = sweep if self.occluders is not None else None
             inside = split.inside(si.p, valid) if split is not None else None
-            sweep_sides = [split is not None and split.light_inside[k] for k in range(len(lights))]
-            sweep_sides += [split is not None] * (len(rays) - len(lights))
             for k, ((c, ok, _, spawn), lift) in enumerate(zip(rays, below, strict=True)):
                 it = si if lifted is None else _interaction(mi, si, dr.select(lift, lifted, si.p))
                 shadow = spawn(it)
-                if sweep_sides[k] and split is not None and inside is not None:
-                    near = ok & inside
-                    far = ok & ~inside
-                    blocked = self.occluders.ray_test(shadow, near)
-                    if k >= len(lights):  # the sky's ray can leave through the backdrop
+                sky = k >= len(lights)
+                if inside is not None and (sky or split.light_inside[k]):
+                    near, far = ok & inside, ok & ~inside
+                    blocked = self.occluders.ray_test(shadow, near) | scene.ray_test(shadow, far)
+                    if sky:  # the sky's ray can leave through the backdrop
                         blocked |= split.blocks(shadow, near)
-                    blocked = dr.select(near, blocked, scene.ray_test(shadow, far))
                 else:
                     blocked = scene.ray_test(shadow, ok)
                 L += dr.select(ok & ~blocked, c, 0.0)
@@ -301,12 +298,12 @@ class SweepOcclusion:
         height: float,
         front: float,
         tol: float,
-        light_inside: list[bool],
     ) -> None:
         """Rig ``origin`` and ``axes`` ``(h, side, up)`` (world), ``half_planes`` ``(m, 3)``
         rows ``(n_s, n_y, c)``, the sweep's lateral half width, height and front depth,
-        the distance ``tol`` within which a point counts as inside, and for each light
-        whether its sphere lies wholly inside the sweep."""
+        and the distance ``tol`` within which a point counts as inside. (Which lights lie
+        wholly inside, :attr:`light_inside`, the renderer sets on its own: they move
+        without the sweep.)"""
         import drjit as dr
         import numpy as np
 
@@ -326,7 +323,6 @@ class SweepOcclusion:
         # where a camera ray that slipped through a crack starts again (tol along the
         # rig's side and up: off the edge it crossed, at the same point of the picture)
         self.nudge = vector(tol * (np.asarray(axes[1]) + np.asarray(axes[2])))
-        self.light_inside = [bool(x) for x in light_inside]
 
     def _rig(self, v: Any) -> tuple[Any, Any, Any]:
         import drjit as dr

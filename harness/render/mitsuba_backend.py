@@ -461,30 +461,37 @@ class MitsubaRenderer:
         return sweep_mesh(self._rig, **self._backdrop_size())
 
     def _set_sweep_occlusion(self) -> None:
-        """Give the studio integrators the current rig's sweep and which lights lie inside
-        it (:class:`harness.render.integrator.SweepOcclusion`)."""
+        """Give the studio integrators the current rig's sweep
+        (:class:`harness.render.integrator.SweepOcclusion`), then which lights lie in it."""
         if self._sweep is None:
             return
         rig, size = self._rig, self._backdrop_size()
-        planes = profile_half_planes(
+        self._sweep_planes = profile_half_planes(
             *sweep_profile(**{k: v for k, v in size.items() if k != "half_width"})
         )
+        self._sweep.set(
+            origin=rig.origin,
+            axes=(rig.h, rig.side, rig.up),
+            half_planes=self._sweep_planes,
+            half_width=size["half_width"],
+            height=size["height"],
+            front=size["front"],
+            tol=1e-4 * self.radius,
+        )
+        self._set_lights_inside()
+
+    def _set_lights_inside(self) -> None:
+        """Which lights' spheres lie wholly inside the sweep (after a light moved)."""
+        if self._sweep is None:
+            return
+        rig, planes = self._rig, self._sweep_planes
         inside = []
         for i, (_name, _az, _el, _dist, rho) in enumerate(self._lights):
             c = self._light_centers[i] - rig.origin
             q = np.array([c @ rig.h, c @ rig.up])
             # the whole sphere, with a margin: its samples are on its surface
             inside.append(bool(np.all(planes[:, :2] @ q + 1.001 * rho <= planes[:, 2])))
-        self._sweep.set(
-            origin=rig.origin,
-            axes=(rig.h, rig.side, rig.up),
-            half_planes=planes,
-            half_width=size["half_width"],
-            height=size["height"],
-            front=size["front"],
-            tol=1e-4 * self.radius,
-            light_inside=inside,
-        )
+        self._sweep.light_inside = inside
 
     def _light_center(
         self,
@@ -552,8 +559,10 @@ class MitsubaRenderer:
             self.params[key] = _buffer(self.params[key], vertex_normals(Vb, Fb).astype(np.float32))
             key = "backdrop.faces"
             self.params[key] = _buffer(self.params[key], Fb.astype(np.uint32))
-        if turned or moved:
+        if turned:
             self._set_sweep_occlusion()
+        elif moved:
+            self._set_lights_inside()
 
     def _occluder_mesh(self, key: str, part: RenderPart) -> Any:
         """A part as the shadow rays' scene holds it: positions (set with the others' by
