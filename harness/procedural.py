@@ -204,6 +204,14 @@ def _two_bone_weights(rest: FloatArray) -> SkinWeights:
     return SkinWeights(indices=indices, weights=weights)
 
 
+def _as_run(rows: IntArray) -> slice | IntArray:
+    """Sorted vertex indices as a slice when they are one run (no gather, no scattered
+    write), else as they are."""
+    if rows[-1] - rows[0] + 1 == rows.size:
+        return slice(int(rows[0]), int(rows[-1]) + 1)
+    return rows
+
+
 def _linear_blend_skinning(
     rest: FloatArray,
     skinning: FloatArray,
@@ -227,25 +235,34 @@ def _linear_blend_skinning(
     # mesh is built with little more memory than its positions; within a block the bones
     # in order, so each position is the same sum whatever the block size
     step = max(1, (1 << 22) // max(1, 3 * n))
-    sels = []
+    # A vertex bone b alone moves (weight exactly 1, the others 0) is posed straight into
+    # X: ``rest @ R^T + t``, the bits that ``0 + (rest @ R^T + t) * 1`` gives. The others
+    # sum their bones' weighted poses, the bones in order.
+    alone = (W == 1.0) & (np.count_nonzero(W, axis=1) == 1)[:, None]
+    sels, blends = [], []
     for b in range(B):
-        rows = np.flatnonzero(W[:, b])  # only the vertices bone b influences
-        if rows.size == 0:
-            continue
-        # one run of vertices (the usual case) is a slice: no gather, no scattered add
-        sels.append(
-            (
-                b,
-                slice(int(rows[0]), int(rows[-1]) + 1)
-                if rows[-1] - rows[0] + 1 == rows.size
-                else rows,
-            )
-        )
+        for rows, into in (
+            (np.flatnonzero(alone[:, b]), sels),
+            (np.flatnonzero(W[:, b] * ~alone[:, b]), blends),
+        ):
+            if rows.size:
+                into.append((b, _as_run(rows)))
+    mixed = np.flatnonzero((W != 0).any(axis=1) & ~alone.any(axis=1))
+    unmoved = np.flatnonzero(~(W != 0).any(axis=1))  # in no bone's group: at the origin
     for t0 in range(0, T, step):
         t = slice(t0, min(T, t0 + step))
-        if out is not None:
-            X[t] = 0.0  # a block at a time: a mapped out is never touched whole
         for b, sel in sels:
+            if isinstance(sel, slice):
+                np.matmul(rest[sel], skinning[t, b, :3, :3].transpose(0, 2, 1), out=X[t, sel])
+                X[t, sel] += skinning[t, b, None, :3, 3]
+            else:
+                posed = np.matmul(rest[sel], skinning[t, b, :3, :3].transpose(0, 2, 1))
+                posed += skinning[t, b, None, :3, 3]
+                X[t, sel] = posed
+        if out is not None:
+            X[t, mixed] = 0.0
+            X[t, unmoved] = 0.0  # a block at a time: a mapped out is never touched whole
+        for b, sel in blends:
             posed = np.matmul(rest[sel], skinning[t, b, :3, :3].transpose(0, 2, 1))
             posed += skinning[t, b, None, :3, 3]
             posed *= W[sel, b][None, :, None]

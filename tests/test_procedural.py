@@ -324,3 +324,38 @@ def test_large_mesh_is_built_a_block_of_frames_at_a_time() -> None:
         posed = np.einsum("nkij,nj->nki", M[..., :3, :], rest_h)
         X = (skin.weights[..., None] * posed).sum(axis=1)
         np.testing.assert_allclose(anim.X[f], X, rtol=0, atol=1e-12)
+
+
+def test_skinning_of_scattered_groups_into_a_given_array() -> None:
+    """The skinning's two paths (a vertex one bone moves alone, posed straight into the
+    output; the others blended) on groups that are not runs of indices, with vertices in
+    no group, into a new array and into a given one full of garbage: the same bits, and
+    the linear blend skinning of each vertex."""
+    from harness.procedural import _linear_blend_skinning
+    from smear.animation import SkinWeights
+
+    rng = np.random.default_rng(7)
+    n, T, B = 500, 7, 3
+    rest = rng.normal(size=(n, 3))
+    idx = rng.integers(0, B, size=(n, 2))
+    w = rng.random((n, 2))
+    w /= w.sum(axis=1, keepdims=True)
+    alone = rng.random(n) < 0.5  # one bone, weight 1 (the second slot 0)
+    w[alone] = [1.0, 0.0]
+    w[rng.random(n) < 0.05] = 0.0  # in no group
+    skinning = np.tile(np.eye(4), (T, B, 1, 1))
+    skinning[..., :3, :] += 0.3 * rng.normal(size=(T, B, 3, 4))
+    skin = SkinWeights(indices=idx, weights=w)
+    X = _linear_blend_skinning(rest, skinning, skin)
+    given = np.full((T, n, 3), np.nan)
+    blocks = []
+    Y = _linear_blend_skinning(
+        rest, skinning, skin, out=given, on_block=lambda a, b: blocks.append((a, b))
+    )
+    assert Y is given and blocks == [(0, T)]
+    np.testing.assert_array_equal(X, Y)
+    rest_h = np.concatenate([rest, np.ones((n, 1))], axis=1)
+    for f in range(T):
+        posed = np.einsum("nkij,nj->nki", skinning[f][idx][..., :3, :], rest_h)
+        np.testing.assert_allclose(X[f], (w[..., None] * posed).sum(axis=1), rtol=0, atol=1e-12)
+    assert (X[:, (w == 0).all(axis=1)] == 0).all()
