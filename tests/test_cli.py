@@ -16,6 +16,7 @@ from harness.io.load import load_animation, parse_frame_range, select_frames
 from harness.io.npzcache import save_npz
 from harness.io.ply import read_ply
 from harness.procedural import capsule_translate
+from harness.render.images import linear_to_srgb, weight_colorbar
 from smear import WeightOptions, compute_weights
 
 REPO = Path(__file__).resolve().parents[1]
@@ -177,8 +178,13 @@ def test_demo_quick(tmp_path):
         assert np.abs(ours - anims[name].X).max() > 1e-3, name
         assert np.abs(ours - positions[(name, other)]).max() > 1e-3, (name, other)
         # original | ours | other over their weights: six 64-pixel panels in three columns
+        # and under them the weight views' colorbar (-1 black, +1 white)
         img = read_image(tmp_path / name / "comparison.png")
-        cells = grid_cells(img, 6, (64, 64), columns=3)
+        bar = weight_colorbar(img.shape[1], colormap="gray")
+        assert img.shape[0] > bar.shape[0]
+        shown = np.round(linear_to_srgb(img[-bar.shape[0] :, :, :3]) * 255)
+        np.testing.assert_allclose(shown, np.round(linear_to_srgb(bar) * 255), atol=1)
+        cells = grid_cells(img[: -bar.shape[0]], 6, (64, 64), columns=3)
         for i, cell in enumerate(cells):
             assert_shows_subject(cell, f"{name} comparison panel {i}")
         assert not np.array_equal(cells[0], cells[1])  # the smear shows

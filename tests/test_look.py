@@ -648,14 +648,23 @@ def test_weight_colorbar_ends_are_exact():
     bar = weight_colorbar(400)
     assert bar.ndim == 3 and bar.shape[1] == 400 and bar.shape[2] == 3
     g = to_srgb8(bar)[..., 0].astype(int)
-    # the bar's rows: long runs of non-white pixels (text rows have far fewer)
-    rows = np.flatnonzero((g < 255).sum(axis=1) > 400 // 4)
-    assert rows.size >= 8 and (np.diff(rows) == 1).all()
+    edge = int(to_srgb8(np.full((1, 1, 3), 0.25, np.float32))[0, 0, 0])
+    # the bar's rows and its frame's: long runs of non-white pixels (text rows have far
+    # fewer); the first and last are the frame, one gray line each
+    framed = np.flatnonzero((g < 255).sum(axis=1) > 400 // 4)
+    assert framed.size >= 10 and (np.diff(framed) == 1).all()
+    rows = framed[1:-1]
     row = g[rows[rows.size // 2]]
-    c0 = int(np.flatnonzero(row < 255)[0])  # leftmost bar pixel
-    assert row[c0] == 0 and row[c0 - 1] == 255  # black, after the white margin
-    c1 = c0 + int(np.flatnonzero(row[c0:] == 255)[0])  # rightmost: the first white
+    left = int(np.flatnonzero(row < 255)[0])  # the frame's left side, after the margin
+    assert row[left] == edge and row[left - 1] == 255
+    c0 = left + 1  # leftmost bar pixel: black
+    assert row[c0] == 0
+    right = int(np.flatnonzero(row < 255)[-1])  # the frame's right side
+    assert row[right] == edge and row[right + 1] == 255
+    c1 = right - 1  # rightmost bar pixel: white
     assert row[c1] == 255
+    for r in (framed[0], framed[-1]):  # the frame's top and bottom lines span it
+        np.testing.assert_array_equal(g[r, left : right + 1], edge)
     ramp = row[c0 : c1 + 1]
     assert (np.diff(ramp) > 0).all()  # strictly increasing from -1 to +1
     assert 0.4 * 400 <= ramp.size <= 0.6 * 400

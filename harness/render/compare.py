@@ -22,7 +22,7 @@ from harness.io.atomic import (
 )
 from harness.render.colors import weight_colors
 from harness.render.effects import EffectsFrame, attach_effects, effect_points
-from harness.render.images import grid
+from harness.render.images import grid, stack_below, weight_colorbar
 from harness.render.mitsuba_backend import MitsubaRenderer
 from harness.render.pipeline import build_parts
 from harness.render.scene import SceneSpec, camera_path
@@ -85,12 +85,20 @@ def comparison_grid(
     spec: SceneSpec,
     columns: int | None = None,
     variant: str | None = None,
+    colorbar: bool = True,
 ) -> NDArray[np.float32]:
-    """Render ``panels`` and lay them out in a labelled grid (one row by default)."""
+    """Render ``panels`` and lay them out in a labelled grid (one row by default); when a
+    panel shows weights (and the grid is at least 64 pixels wide), the weight views'
+    colorbar (:func:`~harness.render.images.weight_colorbar`, the scene's colormap) under
+    it, as the figures have, unless ``colorbar`` is false."""
     images = render_panels(panels, spec=spec, variant=variant)
-    return np.asarray(
+    image = np.asarray(
         grid(images, labels=[p.label for p in panels], columns=columns), dtype=np.float32
     )
+    if colorbar and any(p.weights is not None for p in panels) and image.shape[1] >= 64:
+        bar = weight_colorbar(image.shape[1], colormap=spec.material.colormap)
+        image = stack_below(image, bar)
+    return image
 
 
 #: Image formats a comparison grid can be written as.

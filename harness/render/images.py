@@ -693,6 +693,10 @@ def grid(
     return out.astype(np.float32)
 
 
+#: Linear color of the frame around a colorbar (sRGB about 137 of 255: mid gray).
+BAR_EDGE = (0.25, 0.25, 0.25)
+
+
 def weight_colorbar(
     width: int,
     *,
@@ -722,6 +726,11 @@ def weight_colorbar(
     w = np.linspace(-1.0, 1.0, bar_w)
     colors = srgb_to_linear(weights_to_display(w, colormap=colormap)).astype(np.float64)
     out[text_h : text_h + bar_h, x0 : x0 + bar_w] = colors[None]
+    # a one-pixel frame just outside the bar (BAR_EDGE), so that an end whose color is the
+    # background's (+1 of the gray map on white) still shows where the bar stops
+    edge = _as_rgb(BAR_EDGE, "BAR_EDGE")
+    out[[text_h - 1, text_h + bar_h], x0 - 1 : x0 + bar_w + 1] = edge
+    out[text_h - 1 : text_h + bar_h + 1, [x0 - 1, x0 + bar_w]] = edge
     fs = max(6, round(0.7 * text_h))
     ref = oiio.ImageBufAlgo.text_size("Hg", fs, LABEL_FONT)
     baseline = round((text_h - (ref.yend - ref.ybegin)) / 2 - ref.ybegin)
