@@ -238,17 +238,18 @@ def _linear_blend_skinning(
     # A vertex bone b alone moves (weight exactly 1, the others 0) is posed straight into
     # X: ``rest @ R^T + t``, the bits that ``0 + (rest @ R^T + t) * 1`` gives. The others
     # sum their bones' weighted poses, the bones in order.
-    alone = (W == 1.0) & (np.count_nonzero(W, axis=1) == 1)[:, None]
+    used = W != 0
+    alone = (W == 1.0) & (np.count_nonzero(used, axis=1) == 1)[:, None]
     sels, blends = [], []
     for b in range(B):
         for rows, into in (
             (np.flatnonzero(alone[:, b]), sels),
-            (np.flatnonzero(W[:, b] * ~alone[:, b]), blends),
+            (np.flatnonzero(used[:, b] & ~alone[:, b]), blends),
         ):
             if rows.size:
                 into.append((b, _as_run(rows)))
-    mixed = np.flatnonzero((W != 0).any(axis=1) & ~alone.any(axis=1))
-    unmoved = np.flatnonzero(~(W != 0).any(axis=1))  # in no bone's group: at the origin
+    mixed = np.flatnonzero(used.any(axis=1) & ~alone.any(axis=1))
+    unmoved = np.flatnonzero(~used.any(axis=1))  # in no bone's group: at the origin
     for t0 in range(0, T, step):
         t = slice(t0, min(T, t0 + step))
         for b, sel in sels:

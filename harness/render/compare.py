@@ -22,7 +22,7 @@ from harness.io.atomic import (
 )
 from harness.render.colors import weight_colors
 from harness.render.effects import EffectsFrame, attach_effects, effect_points
-from harness.render.images import grid, stack_below, weight_colorbar
+from harness.render.images import grid, with_weight_colorbar
 from harness.render.mitsuba_backend import MitsubaRenderer
 from harness.render.pipeline import build_parts
 from harness.render.scene import SceneSpec, camera_path
@@ -95,9 +95,8 @@ def comparison_grid(
     image = np.asarray(
         grid(images, labels=[p.label for p in panels], columns=columns), dtype=np.float32
     )
-    if colorbar and any(p.weights is not None for p in panels) and image.shape[1] >= 64:
-        bar = weight_colorbar(image.shape[1], colormap=spec.material.colormap)
-        image = stack_below(image, bar)
+    if colorbar and any(p.weights is not None for p in panels):
+        image = with_weight_colorbar(image, colormap=spec.material.colormap)
     return image
 
 

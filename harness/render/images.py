@@ -747,6 +747,15 @@ def weight_colorbar(
     return out.astype(np.float32)
 
 
+def with_weight_colorbar(image: ArrayLike, *, colormap: str = "gray") -> FloatImage:
+    """``image`` (a grid of panels, linear) with :func:`weight_colorbar` stacked under it,
+    when it is wide enough for one (at least 64 pixels; else as it is)."""
+    img = np.asarray(image, dtype=np.float32)
+    if img.shape[1] < 64:
+        return img
+    return stack_below(img, weight_colorbar(img.shape[1], colormap=colormap))
+
+
 def stack_below(top: ArrayLike, bottom: ArrayLike) -> FloatImage:
     """``bottom`` centred under ``top`` (both linear; RGB or RGBA), on ``top``'s width."""
     a = _as_image(top, what="stack_below: top")

@@ -456,16 +456,18 @@ class MitsubaRenderer:
         back = max(float(-s.min()), 0.0) + gap
         return {"back": back, "curve": gap, "front": big, "half_width": big, "height": big}
 
-    def _backdrop_mesh(self) -> tuple[FloatArray, IntArray]:
-        """The sweep (or a plain floor) for the current rig, sized from the extent."""
-        return sweep_mesh(self._rig, **self._backdrop_size())
+    def _backdrop_mesh(self, size: dict[str, float] | None = None) -> tuple[FloatArray, IntArray]:
+        """The sweep (or a plain floor) for the current rig, sized from the extent (or as
+        ``size`` gives, :meth:`_backdrop_size`)."""
+        return sweep_mesh(self._rig, **(size or self._backdrop_size()))
 
-    def _set_sweep_occlusion(self) -> None:
+    def _set_sweep_occlusion(self, size: dict[str, float] | None = None) -> None:
         """Give the studio integrators the current rig's sweep
-        (:class:`harness.render.integrator.SweepOcclusion`), then which lights lie in it."""
+        (:class:`harness.render.integrator.SweepOcclusion`; ``size`` as for
+        :meth:`_backdrop_mesh`), then which lights lie in it."""
         if self._sweep is None:
             return
-        rig, size = self._rig, self._backdrop_size()
+        rig, size = self._rig, size or self._backdrop_size()
         self._sweep_planes = profile_half_planes(
             *sweep_profile(**{k: v for k, v in size.items() if k != "half_width"})
         )
@@ -552,15 +554,15 @@ class MitsubaRenderer:
             # rows and columns (hence its vertex and face counts) may change: the faces
             # are replaced with the vertices (old faces on a new layout left holes in the
             # floor: a quarter of a 12-view turntable of the thrown object)
-            Vb, Fb = self._backdrop_mesh()
+            size = self._backdrop_size()  # a pass over the extent: once per turn
+            Vb, Fb = self._backdrop_mesh(size)
             key = "backdrop.vertex_positions"
             self.params[key] = _buffer(self.params[key], Vb.astype(np.float32))
             key = "backdrop.vertex_normals"
             self.params[key] = _buffer(self.params[key], vertex_normals(Vb, Fb).astype(np.float32))
             key = "backdrop.faces"
             self.params[key] = _buffer(self.params[key], Fb.astype(np.uint32))
-        if turned:
-            self._set_sweep_occlusion()
+            self._set_sweep_occlusion(size)
         elif moved:
             self._set_lights_inside()
 

@@ -620,7 +620,7 @@ def _make_figure_into(
 ) -> FigureResult:
     """The work of :func:`make_figure`, written into the (staging) folder ``out``."""
     from harness.render.denoise import denoiser_status
-    from harness.render.images import grid, stack_below, weight_colorbar, write_png
+    from harness.render.images import grid, with_weight_colorbar, write_png
     from harness.render.video import write_mp4
 
     t0 = time.perf_counter()
@@ -629,9 +629,8 @@ def _make_figure_into(
     still = fig.render([fig.f])[0]
     image = np.asarray(grid(still, labels=labels, columns=spec.columns), dtype=np.float32)
     painted = any(p.show in ("weights", "smear_weights", "painted") for p in spec.panels)
-    if painted and image.shape[1] >= 64:
-        bar = weight_colorbar(image.shape[1], colormap=fig.scene.material.colormap)
-        image = stack_below(image, bar)
+    if painted:
+        image = with_weight_colorbar(image, colormap=fig.scene.material.colormap)
     png = out / f"{spec.name}.png"
     write_png(png, image)
     video = None
