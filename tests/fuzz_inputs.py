@@ -3252,6 +3252,9 @@ RUN_FIXED: list[tuple[str, Callable[[dict[str, Any]], None], str]] = [
         lambda d: d["styles"][2].__setitem__("file", "../outside/style.toml"),
         ANY,
     ),
+    ("swept iso = -1", _set_swept("iso", -1.0), REJECT),
+    ("swept iso = nan", _set_swept("iso", float("nan")), REJECT),
+    ("swept iso = 'big'", _set_swept("iso", "big"), REJECT),
 ]
 
 

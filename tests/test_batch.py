@@ -96,6 +96,26 @@ def test_swept_method_is_validated_and_changes_the_job_id(tmp_path):
         load_run_config(p)
 
 
+def test_swept_iso_is_validated_and_kept_out_of_jobs_without_it(tmp_path):
+    from harness.baselines.swept import MAX_ISO
+    from harness.workflows.runconfig import SWEPT_MAX_ISO
+
+    assert SWEPT_MAX_ISO == MAX_ISO
+    base = SMALL + "[baselines]\nswept = { frames = [3], grid_res = 24%s }\n"
+    ids = {}
+    for iso in ("", ", iso = 0.5"):
+        cfg = load_run_config(_config(tmp_path, base % iso, f"i{len(ids)}.toml"))
+        swept = [j for j in cfg.jobs if j.kind == "swept"]
+        ids[iso] = [j.job_id for j in swept]
+        # absent, it stays out of the job (whose id is the same as before the key existed)
+        assert {j.swept.get("iso") for j in swept} == {0.5 if iso else None}
+    assert not set(ids[""]) & set(ids[", iso = 0.5"])
+    p = _config(tmp_path, base % ", iso = 2.5", "bad.toml")
+    message = r"swept\.iso must be a finite number in \[0, 2\], got 2\.5"
+    with pytest.raises(InputError, match=message):
+        load_run_config(p)
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [

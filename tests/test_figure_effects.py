@@ -46,7 +46,31 @@ def test_effects_configs():
         assert spec.panels[LINES].style["elongate"] is False
         assert spec.panels[MULTIPLES].style["elongate"] is False
         assert not spec.panels[SWEPT].video and spec.video_scale < 1
+        # the Knight's sword, thinner than a cell, is swept edge-on: contoured a cell out
+        assert spec.swept_iso == (1.0 if name == "effects" else 0.0)
     assert load_figure(FIGURE_DIR / "effects.toml").input == str(knight_path())
+
+
+def test_swept_panels_are_contoured_at_the_figures_iso(tmp_path, monkeypatch):
+    import harness.baselines.swept as swept
+
+    p = tmp_path / "iso.toml"
+    p.write_text(
+        'name = "x"\ntitle = "t"\npaper = "p"\ninput = "builtin:thrown"\nframe = 6\n'
+        'swept_iso = 0.75\n[[panels]]\nshow = "swept"\n'
+    )
+    spec = load_figure(p)
+    seen = []
+    real = swept.swept_baseline
+
+    def spy(*args, **kw):
+        seen.append(kw.get("iso"))
+        return real(*args, **kw)
+
+    monkeypatch.setattr(swept, "swept_baseline", spy)
+    fig = _Figure(spec, quick=True)
+    geo = fig.panel_geometry(spec.panels[0], fig.f)
+    assert seen == [0.75] and geo["F"].shape[1] == 3
 
 
 @pytest.mark.slow
@@ -126,6 +150,8 @@ def test_missing_asset_skips(tmp_path, monkeypatch):
         ("video = { fps = 12 }\n", "unknown key 'fps' in video"),
         ('swept_path = "fast"\n', "swept_path must be"),
         ("group = 3\n", "group must be a string"),
+        ("swept_iso = 3.0\n", r"swept_iso: iso must be a finite number of grid cells in \[0, 2\]"),
+        ('swept_iso = "1"\n', "swept_iso: iso must be a finite number"),
     ],
 )
 def test_figure_config_new_keys_checked(tmp_path, extra, message):

@@ -149,6 +149,7 @@ def test_effects_design_orders_are_balanced_and_never_repeat():
         (("grid_res = 16", "grid_res = 16\nops = []"), "unknown key 'ops'"),
         (("grid_res = 16", "grid_res = 16\nintensity = 'beta'"), "scales 'window'"),
         (("grid_res = 16", "grid_res = 4"), "grid_res"),
+        (("grid_res = 16", "grid_res = 16\niso = -0.5"), "iso must be a finite number in [0, 2]"),
         (("levels = [2.0]", "levels = [1.5]"), "a swept window must be a whole number"),
     ],
 )

@@ -461,7 +461,70 @@ def test_knight_frame_at_128_is_a_closed_surface_around_the_frame():
     assert np.mean(S <= h) > 0.99  # thin blade edges, spike tips and the cape are lost
 
 
+@pytest.mark.parametrize("iso", [0.5, 1.0, 2.0])
+@pytest.mark.parametrize("method", ["sdf", "igl"])
+def test_iso_contours_the_surface_that_many_cells_out(cube, method, iso):
+    lo, hi = np.array([-0.5 - D, -0.5, -0.5]), np.array([0.5 + D, 0.5, 0.5])
+    res = swept_baseline(cube, FRAME, grid_res=32, method=method, iso=iso)
+    assert res.iso == iso and _is_closed(res.F)
+    h = grid_cell(cube.X, FRAME, grid_res=32)
+    # every vertex at distance iso cells from the swept box: exactly on the flat faces
+    # (the field is linear along the grid's edges there), a little inside around the
+    # rounded edges and corners, where marching cubes interpolates a curved field
+    # linearly (libigl's swept_volume, whose field is its own, up to an eighth of a cell)
+    err = _box_sdf(res.V, lo, hi) / h - iso
+    assert err.max() <= 1e-3
+    assert err.min() >= (-0.05 if method == "sdf" else -0.2)
+    np.testing.assert_allclose(res.V.min(axis=0), lo - iso * h, atol=0.05 * h)
+    np.testing.assert_allclose(res.V.max(axis=0), hi + iso * h, atol=0.05 * h)
+
+
+@pytest.mark.parametrize("iso", [0.5, 1.0])
+def test_iso_keeps_a_plate_thinner_than_a_cell_whole(iso):
+    """A plate a third of a cell thick, swept along its own plane (a blade swept edge-on),
+    between two planes of the grid: at iso 0 no grid point is inside it and the surface
+    is empty; half a cell out it is one closed surface around the swept plate."""
+    g = 40
+    V, F = _box(np.array([-0.5, -0.25, 0.0]), np.array([0.5, 0.25, 0.0]))
+    X0 = np.stack([V + np.array([(k - FRAME) * 0.2, 0.0, 0.0]) for k in range(5)])
+    h = grid_cell(X0, FRAME, grid_res=g)
+    z0, z1 = 0.2 * h, 0.53 * h
+    V, F = _box(np.array([-0.5, -0.25, z0]), np.array([0.5, 0.25, z1]))
+    X = np.stack([V + np.array([(k - FRAME) * 0.2, 0.0, 0.0]) for k in range(5)])
+    plate = _anim(X, F)
+    assert grid_cell(X, FRAME, grid_res=g) == h
+    assert swept_baseline(plate, FRAME, grid_res=g).F.size == 0  # iso 0: nothing
+    res = swept_baseline(plate, FRAME, grid_res=g, iso=iso)
+    assert _is_closed(res.F)
+    n = res.V.shape[0]
+    E = res.F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    adj = swept_module.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
+    assert swept_module.connected_components(adj, directed=False)[0] == 1
+    lo, hi = np.array([-0.5 - 0.2, -0.25, z0]), np.array([0.5 + 0.2, 0.25, z1])
+    err = _box_sdf(res.V, lo, hi) / h - iso
+    # on the flat faces exactly; around the rim, whose radius is iso cells, marching cubes
+    # interpolates a curved field linearly along grid edges about as long, and puts vertices
+    # inside (0.39 cells at 0.5, measured), never in the plate itself
+    assert np.median(err) >= -1e-3 and err.max() <= 1e-3
+    assert (_box_sdf(res.V, lo, hi) > 0.05 * h).all()
+    # the swept plate is inside it, but for its corners, which the chords cut at 0.5 cells:
+    # points over its mid-plane up to a cell from its rim
+    px, py = np.meshgrid(
+        np.linspace(lo[0] + h, hi[0] - h, 30), np.linspace(lo[1] + h, hi[1] - h, 9)
+    )
+    P = np.stack([px.ravel(), py.ravel(), np.full(px.size, (z0 + z1) / 2)], axis=1)
+    assert (igl.winding_number(res.V, res.F, P) > 0.5).all()
+
+
 def test_bad_inputs_are_rejected(cube):
+    message = r"iso must be a finite number of grid cells in \[0, 2\]"
+    for iso in (-0.1, 2.5, float("nan"), True, "1"):
+        with pytest.raises(ValueError, match=message):
+            swept_baseline(cube, FRAME, grid_res=16, iso=iso)
+    with pytest.raises(ValueError, match="iso must be"):
+        swept_volume_deforming(cube.X, cube.F, FRAME, grid_res=16, iso=-1.0)
+    with pytest.raises(ValueError, match="iso must be"):
+        swept_volume_rigid(cube.X, cube.F, FRAME, grid_res=16, iso=3.0)
     with pytest.raises(ValueError, match="frame 5 outside"):
         swept_baseline(cube, 5, grid_res=16)
     with pytest.raises(ValueError, match="method must be one of"):

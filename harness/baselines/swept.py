@@ -53,7 +53,9 @@ Limitations
 * The swept solid is the union of the parts' solids (per-part winding numbers): overlapping
   closed pieces (armour over a body) add up as expected; nothing is ever carved away.
 * A marching-cubes surface: features thinner than about a cell (blade edges, sword and
-  spike tips) are rounded off or lost, sharp edges are chamfered; no texture coordinates
+  spike tips) are rounded off or lost (a blade swept edge-on leaves a ragged or holed
+  sheet; ``iso`` of about a cell contours the surface that far out, whole and smooth,
+  thickening everything by as much), sharp edges are chamfered; no texture coordinates
   and not the input's topology (the point the paper makes against swept volumes). Enclosed
   cavities (thin gaps between stacked pieces, or ``igl.swept_volume``'s bubbles between
   poses spaced wider than its band) are filled by default.
@@ -109,6 +111,8 @@ DEFAULT_METHOD = "sdf"
 DEFAULT_BAND = 1.5
 #: Default tolerance, in grid cells, for sweeping a part through affine maps of one grid.
 DEFAULT_AFFINE_TOL = 0.25
+#: Largest ``iso`` offset, in grid cells (the surface at that distance from the swept solid).
+MAX_ISO = 2.0
 
 _UNSIGNED = igl.SignedDistanceType.SIGNED_DISTANCE_TYPE_UNSIGNED
 _PSEUDONORMAL = igl.SignedDistanceType.SIGNED_DISTANCE_TYPE_PSEUDONORMAL
@@ -133,6 +137,8 @@ class SweptResult(NamedTuple):
         Grid cells along the longest side of the keyframes' bounding box.
     seconds : float
         Wall-clock time of the computation.
+    iso : float
+        The surface's offset from the swept solid, in grid cells (0: the solid itself).
     """
 
     V: FloatArray
@@ -141,6 +147,17 @@ class SweptResult(NamedTuple):
     steps: int
     grid_res: int
     seconds: float
+    iso: float = 0.0
+
+
+def check_iso(iso: object) -> float:
+    """``iso`` (grid cells) as a float in ``[0, MAX_ISO]``; a ``ValueError`` otherwise."""
+    number = not isinstance(iso, bool) and isinstance(iso, int | float)
+    if not number or not 0.0 <= float(iso) <= MAX_ISO:  # NaN fails the range too
+        raise ValueError(
+            f"iso must be a finite number of grid cells in [0, {MAX_ISO:g}], got {iso!r}"
+        )
+    return float(iso)
 
 
 # --------------------------------------------------------------------------- rigid fits
@@ -528,6 +545,7 @@ def _swept_rigid(
     steps: int | None,
     fill: bool,
     window: int = 1,
+    iso: float = 0.0,
 ) -> tuple[FloatArray, IntArray, int]:
     cell = grid_cell(X, frame, grid_res=grid_res, window=window)
     steps = default_steps(X, frame, cell=cell, window=window) if steps is None else int(steps)
@@ -540,7 +558,7 @@ def _swept_rigid(
             transforms,
             sign_type=_FWN,
             grid_res=int(grid_res),
-            isolevel=0.0,
+            isolevel=iso * cell,
         )
     SV, SF = np.asarray(SV, dtype=np.float64), np.asarray(SF, dtype=np.int64)
     if fill:
@@ -557,6 +575,7 @@ def swept_volume_rigid(
     steps: int | None = None,
     fill_cavities: bool = True,
     window: int = 1,
+    iso: float = 0.0,
 ) -> tuple[FloatArray, IntArray]:
     """Swept volume of a rigidly moving mesh over ``[frame-w, frame+w]`` (libigl;
     ``w = window``, default 1).
@@ -574,16 +593,19 @@ def swept_volume_rigid(
         motion per pose: ``igl.swept_volume`` only unions the poses it is given).
     fill_cavities : bool
         Remove enclosed cavities (see :func:`_fill_cavities`).
+    iso : float
+        Contour ``iso`` grid cells outside the swept solid (``igl.swept_volume``'s
+        ``isolevel``; see :func:`swept_volume_deforming`).
 
     Returns
     -------
     SV : (k,3) float64 array
     SF : (l,3) int64 array
         ``igl.swept_volume`` of ``X[frame]`` under :func:`subframe_rigid_transforms`
-        (fast-winding-number sign, isolevel 0).
+        (fast-winding-number sign, isolevel ``iso`` cells).
     """
     X, F = _check_mesh(X, F)
-    SV, SF, _ = _swept_rigid(X, F, frame, grid_res, steps, fill_cavities, window)
+    SV, SF, _ = _swept_rigid(X, F, frame, grid_res, steps, fill_cavities, window, check_iso(iso))
     return SV, SF
 
 
@@ -1615,6 +1637,7 @@ def _swept_deforming(
     affine_tol: float,
     fill: bool,
     window: int = 1,
+    iso: float = 0.0,
 ) -> tuple[FloatArray, IntArray, int]:
     t0 = time.perf_counter()
     cell = grid_cell(X, frame, grid_res=grid_res, window=window)
@@ -1629,7 +1652,8 @@ def _swept_deforming(
         pieces.append((vp, np.ascontiguousarray(local.reshape(-1, 3), np.int64), s, times, P))
     # band: more than a cell (exact crossings) and than a step (interior of other poses)
     step_max = max(_max_step(P) for *_, P in pieces)
-    bound = max((DEFAULT_BAND if band is None else float(band)) * cell, 1.25 * cell)
+    # the contour iso cells out needs exact values up to a cell beyond it
+    bound = max((DEFAULT_BAND if band is None else float(band)) * cell, (iso + 1.25) * cell)
     if bound < 1.25 * step_max:
         log.info(
             "band widened to %.3g cells (poses up to %.3g cells apart)",
@@ -1670,7 +1694,7 @@ def _swept_deforming(
     GV = GV.reshape(-1, 3)
     S = grid.dense(field.B, x_fastest=True).astype(np.float64).reshape(-1)
     with captured_native_output("libigl marching_cubes"):
-        SV, SF, _ = igl.marching_cubes(S, GV, nx, ny, nz, 0.0)
+        SV, SF, _ = igl.marching_cubes(S, GV, nx, ny, nz, iso * cell)
     SV, SF = np.asarray(SV, dtype=np.float64), np.asarray(SF, dtype=np.int64)
     if fill:
         SV, SF = _fill_cavities(SV, SF)
@@ -1704,6 +1728,7 @@ def swept_volume_deforming(
     affine_tol: float = DEFAULT_AFFINE_TOL,
     fill_cavities: bool = True,
     window: int = 1,
+    iso: float = 0.0,
 ) -> tuple[FloatArray, IntArray]:
     """Swept volume of a mesh moving in any way over ``[frame-w, frame+w]`` (marching
     cubes; ``w = window``, default 1): the ``"sdf"`` method of :func:`swept_baseline`.
@@ -1731,13 +1756,20 @@ def swept_volume_deforming(
         swept through those maps (see Notes); 0 evaluates every pose.
     fill_cavities : bool
         Remove enclosed cavities (see :func:`_fill_cavities`).
+    iso : float
+        Contour the field at ``iso`` grid cells (0 to :data:`MAX_ISO`) instead of 0: the
+        surface that far outside the swept solid. A part thinner than a cell (a blade's
+        edge, swept edge-on into a sheet) falls between the grid's points, and its 0-level
+        surface is ragged or holed; at about half a cell it is whole and smooth, the
+        price being every surface that much outside (the band widens to stay exact).
 
     Returns
     -------
     SV : (k,3) float64 array
     SF : (l,3) int64 array
-        The 0-isosurface of ``U = min_parts min_poses S_pose`` on a grid covering every pose
-        plus ``band + 2`` cells: closed (the grid's border is outside), oriented outwards.
+        The ``iso``-isosurface (default 0) of ``U = min_parts min_poses S_pose`` on a grid
+        covering every pose plus ``band + 2`` cells: closed (the grid's border is outside),
+        oriented outwards.
 
     Notes
     -----
@@ -1773,7 +1805,7 @@ def swept_volume_deforming(
         if parts.shape != (X.shape[1],):
             raise ValueError(f"parts must have shape ({X.shape[1]},), got {parts.shape}")
     SV, SF, _ = _swept_deforming(
-        X, F, frame, grid_res, steps, band, parts, affine_tol, fill_cavities, window
+        X, F, frame, grid_res, steps, band, parts, affine_tol, fill_cavities, window, check_iso(iso)
     )
     return SV, SF
 
@@ -1805,6 +1837,7 @@ def swept_baseline(
     rigid: bool | None = None,
     fill_cavities: bool = True,
     window: int = 1,
+    iso: float = 0.0,
 ) -> SweptResult:
     """Swept volume of ``frame`` with its neighbours: the baseline of the paper's Fig. 6c.
 
@@ -1830,6 +1863,9 @@ def swept_baseline(
     window : int
         Frames swept each side of ``frame``: ``[frame-w, frame+w]`` clamped (default 1,
         the paper's).
+    iso : float
+        The surface's offset outside the swept solid, in grid cells (default 0; see
+        :func:`swept_volume_deforming`): about 0.5 keeps parts thinner than a cell whole.
 
     Returns
     -------
@@ -1838,6 +1874,7 @@ def swept_baseline(
     """
     t0 = time.perf_counter()
     which = resolve_method(method, rigid)
+    iso = check_iso(iso)
     X, F = _check_mesh(anim.X, anim.F)
     lo, hi = sweep_window(X.shape[0], frame, window=window)
     if which == "igl":
@@ -1848,22 +1885,34 @@ def swept_baseline(
                 f"deform (rigidity residual {residual:.2g} >= {RIGID_RESIDUAL:g}); "
                 "use method='sdf'"
             )
-        SV, SF, s = _swept_rigid(X, F, frame, grid_res, steps, fill_cavities, window)
+        SV, SF, s = _swept_rigid(X, F, frame, grid_res, steps, fill_cavities, window, iso)
     else:
         parts = None if anim.part_ids is None else np.asarray(anim.part_ids, dtype=np.int64)
         SV, SF, s = _swept_deforming(
-            X, F, frame, grid_res, steps, None, parts, DEFAULT_AFFINE_TOL, fill_cavities, window
+            X,
+            F,
+            frame,
+            grid_res,
+            steps,
+            None,
+            parts,
+            DEFAULT_AFFINE_TOL,
+            fill_cavities,
+            window,
+            iso,
         )
     seconds = time.perf_counter() - t0
     log.info(
-        "swept volume of %s frame %d +-%d (%s, grid %d, %d steps/frame): %d triangles in %.2fs",
+        "swept volume of %s frame %d +-%d (%s, grid %d, iso %g cells, %d steps/frame): "
+        "%d triangles in %.2fs",
         anim.source,
         frame,
         window,
         which,
         grid_res,
+        iso,
         s,
         SF.shape[0],
         seconds,
     )
-    return SweptResult(SV, SF, which, int(s), int(grid_res), seconds)
+    return SweptResult(SV, SF, which, int(s), int(grid_res), seconds, iso)

@@ -318,6 +318,7 @@ def _run_job(job: Job, folder: Path) -> None:
                 grid_res=int(job.swept.get("grid_res", 128)),
                 steps=job.swept.get("steps"),
                 method=job.swept.get("method", "sdf"),
+                iso=float(job.swept.get("iso", 0.0)),
             )
             write_ply(folder / f"swept_{f:04d}.ply", sv.V, sv.F)
             outputs.append(f"swept_{f:04d}.ply")

@@ -79,6 +79,7 @@ _TOP = {
     "paint",
     "quick",
     "swept_grid",
+    "swept_iso",
     "group",
     "swept_path",
 }
@@ -121,6 +122,8 @@ class FigureSpec:
     video_scale: float = 1.0
     #: Grid of the video's swept volumes (``video = { swept_grid = ... }``; default: the still's).
     video_swept_grid: int | None = None
+    #: The swept volumes' surface offset, in grid cells (``swept_iso``; 0: the solid itself).
+    swept_iso: float = 0.0
     #: The input as written in the config (``assets:...`` kept).
     input_ref: str = ""
 
@@ -201,6 +204,14 @@ def load_figure(path: str | Path) -> FigureSpec:
     group = data.get("group")
     if group is not None and not isinstance(group, str):
         raise InputError(p, f"group must be a string, got {group!r}")
+    swept_iso = 0.0
+    if "swept_iso" in data:
+        from harness.baselines.swept import check_iso  # libigl: only when asked for
+
+        try:
+            swept_iso = check_iso(data["swept_iso"])
+        except ValueError as exc:
+            raise InputError(p, f"swept_iso: {exc}") from None
     return FigureSpec(
         name=str(data["name"]),
         title=str(data["title"]),
@@ -219,6 +230,7 @@ def load_figure(path: str | Path) -> FigureSpec:
         source=str(p),
         group=group,
         swept_path=swept_path,
+        swept_iso=swept_iso,
         quick_frames=quick_frames,
         **video_opts,
         input_ref=ref,
@@ -369,7 +381,7 @@ class _Figure:
             grid = 48 if self.quick else (swept_grid or self.spec.swept_grid)
             if (f, grid) not in self._swept:  # the still's frame may also be a video frame
                 rigid = {"auto": None, "rigid": True, "deforming": False}[self.spec.swept_path]
-                sv = swept_baseline(anim, f, grid_res=grid, rigid=rigid)
+                sv = swept_baseline(anim, f, grid_res=grid, rigid=rigid, iso=self.spec.swept_iso)
                 self._swept[(f, grid)] = {"V": sv.V, "F": sv.F}
             return self._swept[(f, grid)]
         res = self.smear(p.style)

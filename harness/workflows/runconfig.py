@@ -26,7 +26,8 @@ Example (``experiments/batch_demo.toml``)::
     naive = true                        # delta = n.v ([JK05]) as a style
     ablations = true                    # no bone-axis constraint, no collinearity weighting
     swept = { frames = [12], grid_res = 64 }   # swept-volume baseline at these frames
-    # (method = "sdf", the default, or "igl": libigl's swept_volume, rigid inputs only)
+    # (method = "sdf", the default, or "igl": libigl's swept_volume, rigid inputs only;
+    #  iso = 0.5: the surface half a grid cell out, 0-2, default 0, for sub-cell parts)
 
     [metrics]
     intersections = true                # self-intersection counts (the slowest metric)
@@ -90,13 +91,15 @@ _TOP = {"name", "seed", "inputs", "styles", "baselines", "metrics", "render"}
 _INPUT = {"source", "frames", "clip", "fps", "name"}
 _STYLE = {"name", "file", "weights", "ops", "elongate"}
 _BASELINES = {"naive", "ablations", "swept"}
-_SWEPT = {"frames", "grid_res", "steps", "method"}
+_SWEPT = {"frames", "grid_res", "steps", "method", "iso"}
 _METRICS = {"intersections", "every", "enabled", "effect_coverage", "effect_coverage_size"}
 _RENDER = {"frames", "width", "height", "spp", "enabled", "weights"}
 
 #: ``[baselines] swept.method`` values (:data:`harness.baselines.swept.METHODS`, not imported
 #: here so that reading a config stays light).
 SWEPT_METHODS = ("sdf", "igl")
+#: Largest ``[baselines] swept.iso``, in grid cells (:data:`harness.baselines.swept.MAX_ISO`).
+SWEPT_MAX_ISO = 2.0
 
 #: Most styles one ``[[styles]]`` table may expand into (the product of its sweep lists).
 MAX_SWEEP_VARIANTS = 10_000
@@ -324,6 +327,8 @@ def parse_run_config(
         if "steps" in swept:
             swept["steps"] = sv.get_int(swept, "steps", ge=1, le=10000)
         swept["method"] = sv.get_choice(swept, "method", SWEPT_METHODS, "sdf")
+        if "iso" in swept:  # kept out of the table when not given (jobs keep their names)
+            swept["iso"] = sv.get_float(swept, "iso", ge=0.0, le=SWEPT_MAX_ISO)
     jobs: list[Job] = []
     for inp in resolved_inputs:
         for style, label in zip(styles, _unique(names), strict=True):

@@ -97,7 +97,9 @@ frame as in ``smear render`` (:mod:`harness.render.effects`), colored by the sce
     bounding box, default 48: affordable, a fraction of a second per frame for the
     built-ins), ``steps`` (sub-steps per frame, default the fewest that move by at most a
     cell), ``rigid`` (default false: the marching-cubes path for every input, seconds per
-    frame where libigl's rigid ``swept_volume`` takes tens). No ``ops``/``weights``. The
+    frame where libigl's rigid ``swept_volume`` takes tens), ``iso`` (the surface that many
+    grid cells outside the swept solid, 0 to 2, default 0: about 0.5-1 keeps a part
+    thinner than a cell, a blade swept edge-on, whole). No ``ops``/``weights``. The
     surface is a new mesh, so it is drawn in the clay color (``[scene.material] color``)
     even when the material is ``gltf``; the camera, lights and ground are those of the
     unsmeared frames, as for every condition. Its intensity scales ``window`` (which must
@@ -297,10 +299,13 @@ _SCENE_RENDER_FROM_VIDEO = {"width", "height", "spp", "seed"}
 _DESIGN_STYLE_KEYS = {"intensity"}
 #: Baselines a style table may show instead of a smear (``baseline = "swept"``).
 BASELINES = ("swept",)
-_SWEPT_KEYS = {"name", "baseline", "window", "grid_res", "steps", "rigid", "intensity"}
+_SWEPT_KEYS = {"name", "baseline", "window", "grid_res", "steps", "rigid", "iso", "intensity"}
 #: Defaults of a swept-volume condition (see the module notes).
 SWEPT_DEFAULTS: dict[str, Any] = {"window": 1, "grid_res": 48, "rigid": False}
 MAX_SWEPT_WINDOW = 64
+#: Largest ``iso`` of a swept-volume condition, in grid cells
+#: (:data:`harness.baselines.swept.MAX_ISO`, not imported here: reading a design stays light).
+MAX_SWEPT_ISO = 2.0
 
 
 # ----------------------------------------------------------------------------- the design
@@ -673,6 +678,8 @@ def _parse_swept_style(where: str, what: str, sname: str, t: Mapping[str, Any]) 
     }
     if "steps" in t:
         style["steps"] = w.get_int(t, "steps", ge=1, le=10_000)
+    if "iso" in t:  # kept out of the table when not given (its hash names the stimuli)
+        style["iso"] = w.get_float(t, "iso", ge=0.0, le=MAX_SWEPT_ISO)
     return style
 
 
@@ -1432,6 +1439,7 @@ def _render_swept(
     grid = int(table["grid_res"])
     rigid = bool(table.get("rigid", False))
     steps = table.get("steps")
+    iso = float(table.get("iso", 0.0))
     sweeps: dict[int, Any] = {}
     t = time.perf_counter()
     with _quiet("harness.baselines.swept"):  # its log lines would name the condition
@@ -1443,6 +1451,7 @@ def _render_swept(
                 steps=None if steps is None else int(steps),
                 rigid=rigid,
                 window=window,
+                iso=iso,
             )
     timings["swept"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -1462,6 +1471,7 @@ def _render_swept(
         "swept": {
             "window": window,
             "grid_res": grid,
+            "iso": iso,
             "method": sorted({sv.method for sv in sweeps.values()}),
             "steps": {str(f): sv.steps for f, sv in sweeps.items()},
             "faces": {str(f): int(sv.F.shape[0]) for f, sv in sweeps.items()},
