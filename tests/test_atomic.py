@@ -202,6 +202,28 @@ with output_lock(sys.argv[1], command="test holder"):
 """
 
 
+def test_log_lines_name_published_paths(tmp_path, caplog):
+    """A path inside the staging folder is logged as the path it is published as."""
+    import logging
+
+    out = tmp_path / "out"
+    log = logging.getLogger("harness.test_atomic")
+    with caplog.at_level(logging.INFO), staged_output(out) as stage:
+        log.info("wrote mp4 %s: 12 frames", stage / "thrown" / "turntable.mp4")
+        log.info("no path here: %d", 3)
+        (stage / "manifest.json").write_text("{}")
+    assert out.is_dir()
+    assert caplog.messages == [
+        f"wrote mp4 {out / 'thrown' / 'turntable.mp4'}: 12 frames",
+        "no path here: 3",
+    ]
+    assert ".smear-stage" not in caplog.text and ".tmp-" not in caplog.text
+    # the filter is gone once the folder is published
+    handlers = logging.getLogger().handlers + logging.getLogger("harness").handlers
+    assert caplog.handler in handlers
+    assert not [f for h in handlers for f in h.filters if type(f).__name__ == "_PublicPaths"]
+
+
 def test_lock_refuses_a_second_run(tmp_path, anim):
     out = tmp_path / "bake"
     holder = subprocess.Popen(

@@ -620,7 +620,8 @@ def staged_output(
         _ACTIVE.add(str(stage))
         try:
             try:
-                yield stage
+                with _public_log_paths(stage, p):
+                    yield stage
             except BaseException as err:
                 _unstage_error(err, stage, p)
                 translated = (
@@ -674,6 +675,41 @@ def unstage_text(text: str, stage: PathLike, final: PathLike) -> str:
 
         out = pattern.sub(repl, out)
     return out
+
+
+class _PublicPaths(logging.Filter):
+    """Rewrites the log records that name paths in a staging folder to name the paths
+    they are published as (:func:`unstage_text`)."""
+
+    def __init__(self, stage: Path, final: Path) -> None:
+        super().__init__()
+        self.stage, self.final = stage, final
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        try:
+            text = record.getMessage()
+        except (TypeError, ValueError):  # a record that does not format: left to logging
+            return True
+        if self.stage.name in text:
+            record.msg, record.args = unstage_text(text, self.stage, self.final), None
+        return True
+
+
+@contextlib.contextmanager
+def _public_log_paths(stage: Path, final: Path) -> Iterator[None]:
+    """While writing into ``stage``, log lines name the published paths (a video's
+    ``wrote mp4 OUT/thrown/turntable.mp4``, not the hidden staging folder, gone once
+    published): a filter on the handlers of the root and ``harness`` loggers (the
+    console's and a batch's ``run.log``)."""
+    f = _PublicPaths(stage, final)
+    handlers = {h for name in ("", "harness") for h in logging.getLogger(name).handlers}
+    for h in handlers:
+        h.addFilter(f)
+    try:
+        yield
+    finally:
+        for h in handlers:
+            h.removeFilter(f)
 
 
 def _unstage_error(err: BaseException, stage: Path, final: Path) -> None:
