@@ -31,7 +31,9 @@ Panels that draw the same subject (the original, and multiples or lines on the i
 share one render of it. ``swept`` panels use the narrow-band ``"sdf"`` method
 (``swept_path = "auto"``, the default, or ``"deforming"``); ``swept_path = "rigid"`` uses
 libigl's ``igl.swept_volume``, the reference, for rigid inputs only (minutes instead of
-seconds; see :mod:`harness.baselines.swept`).
+seconds; see :mod:`harness.baselines.swept`), on ``swept_grid`` cells (default 96) along
+the longest side, contoured ``swept_iso`` cells outside the swept solid (default 0; about a
+cell keeps parts thinner than a cell, such as a blade swept edge-on, whole).
 ``[quick] frames = N`` keeps N frames around the shown one with ``--quick`` (default 12).
 
 ``input`` is ``builtin:NAME``, a path relative to the config, or ``assets:REL/PATH`` in the
