@@ -1760,8 +1760,9 @@ def swept_volume_deforming(
         Contour the field at ``iso`` grid cells (0 to :data:`MAX_ISO`) instead of 0: the
         surface that far outside the swept solid. A part thinner than a cell (a blade's
         edge, swept edge-on into a sheet) falls between the grid's points, and its 0-level
-        surface is ragged or holed; at about half a cell it is whole and smooth, the
-        price being every surface that much outside (the band widens to stay exact).
+        surface is ragged or holed; half a cell out it is whole (on the Knight's sword,
+        with a saw-toothed edge along the sweep), a cell out whole and smooth, the price
+        being every surface that much outside (the band widens to stay exact).
 
     Returns
     -------

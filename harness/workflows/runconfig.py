@@ -98,7 +98,8 @@ _RENDER = {"frames", "width", "height", "spp", "enabled", "weights"}
 #: ``[baselines] swept.method`` values (:data:`harness.baselines.swept.METHODS`, not imported
 #: here so that reading a config stays light).
 SWEPT_METHODS = ("sdf", "igl")
-#: Largest ``[baselines] swept.iso``, in grid cells (:data:`harness.baselines.swept.MAX_ISO`).
+#: Largest ``iso`` of a swept volume, in grid cells (``[baselines] swept.iso``, the stimuli's;
+#: :data:`harness.baselines.swept.MAX_ISO`, not imported here: reading a config stays light).
 SWEPT_MAX_ISO = 2.0
 
 #: Most styles one ``[[styles]]`` table may expand into (the product of its sweep lists).

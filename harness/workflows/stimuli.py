@@ -250,6 +250,7 @@ from harness.workflows.pairs import (
     trials_document,
     used_catch_items,
 )
+from harness.workflows.runconfig import SWEPT_MAX_ISO
 
 log = logging.getLogger(__name__)
 
@@ -303,9 +304,6 @@ _SWEPT_KEYS = {"name", "baseline", "window", "grid_res", "steps", "rigid", "iso"
 #: Defaults of a swept-volume condition (see the module notes).
 SWEPT_DEFAULTS: dict[str, Any] = {"window": 1, "grid_res": 48, "rigid": False}
 MAX_SWEPT_WINDOW = 64
-#: Largest ``iso`` of a swept-volume condition, in grid cells
-#: (:data:`harness.baselines.swept.MAX_ISO`, not imported here: reading a design stays light).
-MAX_SWEPT_ISO = 2.0
 
 
 # ----------------------------------------------------------------------------- the design
@@ -679,7 +677,7 @@ def _parse_swept_style(where: str, what: str, sname: str, t: Mapping[str, Any]) 
     if "steps" in t:
         style["steps"] = w.get_int(t, "steps", ge=1, le=10_000)
     if "iso" in t:  # kept out of the table when not given (its hash names the stimuli)
-        style["iso"] = w.get_float(t, "iso", ge=0.0, le=MAX_SWEPT_ISO)
+        style["iso"] = w.get_float(t, "iso", ge=0.0, le=SWEPT_MAX_ISO)
     return style
 
 
