@@ -17,6 +17,7 @@ from harness.render.images import (
     image_digest,
     linear_to_srgb,
     read_image,
+    rows_sheet,
     srgb_to_linear,
     to_srgb8,
     write_exr,
@@ -370,3 +371,65 @@ def test_grid_errors() -> None:
         grid([img], columns=0)
     with pytest.raises(ValueError, match="padding"):
         grid([img], padding=-1)
+
+
+def _solid(h: int, w: int, k: int) -> np.ndarray:
+    """An (h, w) image of a color of its own (k-th), for finding it in a sheet."""
+    img = np.zeros((h, w, 3), np.float32)
+    img[..., k % 3] = 0.2 + 0.1 * (k // 3)
+    return img
+
+
+def _box_of(sheet: np.ndarray, img: np.ndarray) -> tuple[int, int, int, int]:
+    """(top, left, height, width) of the pixels of the sheet that have img's color."""
+    ys, xs = np.nonzero(np.abs(sheet[..., :3] - img[0, 0]).max(axis=2) < 0.02)
+    return ys.min(), xs.min(), ys.max() - ys.min() + 1, xs.max() - xs.min() + 1
+
+
+def test_rows_sheet_fills_each_row_with_images_of_one_height():
+    # rows [strip], [square, square, tall] (a thin strip would leave them too low), [thin
+    # strip], [small]
+    sizes = [(100, 500), (200, 200), (200, 200), (300, 150), (50, 600), (90, 200)]
+    imgs = [_solid(h, w, k) for k, (h, w) in enumerate(sizes)]
+    sheet = rows_sheet(imgs, width=516, row_height=120, padding=8)
+    assert sheet.shape[1] == 516 and sheet.shape[2] == 3
+    boxes = [_box_of(sheet, im) for im in imgs]
+    # the first strip alone fills the width at its own height (no scaling)
+    assert boxes[0] == (8, 8, 100, 500)
+    # squares and the tall one share a row: one height, widths in their aspect, to the edges
+    (t1, l1, h1, w1), (t2, l2, h2, w2), (t3, l3, h3, w3) = boxes[1:4]
+    assert t1 == t2 == t3 and h1 == h2 == h3
+    assert l1 == 8 and l3 + w3 == 516 - 8 and l2 == l1 + w1 + 8 and l3 == l2 + w2 + 8
+    for (_, _, h, w), (h0, w0) in zip(boxes[1:4], sizes[1:4], strict=True):
+        assert abs(w - h * w0 / h0) <= 1
+    assert h1 == 193  # (516 - 4 * 8) / 2.5, above the target: better than 33 px with the strip
+    # the thin strip alone, scaled down to the width
+    assert boxes[4] == (8 + 100 + 8 + 193 + 8, 8, 41, 500)
+    # the last row, which does not fill the width: at the target height, centred
+    _, left, h, w = boxes[5]
+    assert (h, w) == (120, 267) and abs(left - (516 - 267) // 2) <= 1
+    assert image_digest(rows_sheet(imgs, width=516, row_height=120)) == image_digest(sheet)
+
+
+def test_rows_sheet_enlarges_at_most_max_scale_and_labels():
+    small = _solid(20, 40, 0)
+    sheet = rows_sheet([small], width=216, row_height=100, max_scale=1.5, padding=8)
+    assert _box_of(sheet, small)[2:] == (30, 60)  # 1.5x, centred: not the 100 px asked
+    labelled = rows_sheet([small, _solid(20, 40, 1)], labels=["a", ""], label_height=20)
+    t, left, _, w = _box_of(labelled, small)
+    band = labelled[t - 20 : t, left : left + w]
+    assert band.min() < 0.5  # dark glyphs of "a" over the white band
+    t2, l2, _, w2 = _box_of(labelled, _solid(20, 40, 1))
+    assert labelled[t2 - 20 : t2, l2 : l2 + w2].min() == 1.0  # "" draws nothing
+
+
+def test_rows_sheet_rejects_bad_input():
+    img = np.zeros((4, 4, 3), np.float32)
+    with pytest.raises(ValueError, match="no images"):
+        rows_sheet([])
+    with pytest.raises(ValueError, match="1 labels for 2 images"):
+        rows_sheet([img, img], labels=["a"])
+    with pytest.raises(ValueError, match="max_scale must be >= 1"):
+        rows_sheet([img], max_scale=0.5)
+    with pytest.raises(ValueError, match="leave no room"):
+        rows_sheet([img], width=10, padding=8)

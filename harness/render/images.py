@@ -693,6 +693,165 @@ def grid(
     return out.astype(np.float32)
 
 
+def rows_sheet(
+    images: Sequence[ArrayLike],
+    *,
+    labels: Sequence[str] | None = None,
+    width: int | None = None,
+    row_height: int | None = None,
+    max_scale: float = 1.5,
+    padding: int = 8,
+    background: Sequence[float] = (1.0, 1.0, 1.0),
+    label_height: int | None = None,
+    label_color: Sequence[float] = (0.0, 0.0, 0.0),
+) -> FloatImage:
+    """Lay images out in rows as wide as the sheet (a justified contact sheet).
+
+    Images of very different shapes (a wide strip of five panels next to a square figure)
+    waste most of a :func:`grid`, whose cells are all as large as the largest image. Here
+    each row holds consecutive images scaled to one height, the row's, so that they fill
+    the sheet's width with ``padding`` between them. A row takes images while that keeps
+    its height nearer ``row_height`` (:func:`_justified_rows`); an image is enlarged at
+    most ``max_scale`` times, and a row that would need more (and the last row, which is
+    not stretched past ``row_height``) is centred instead. Scaled in linear light
+    (Lanczos-3, clipped at 0); labels above each image as in :func:`grid`, in one band
+    height and font size for the whole sheet.
+
+    Parameters
+    ----------
+    images : sequence of (H_i,W_i) or (H_i,W_i,C_i) float arrays, C_i in {1,3,4}
+    labels : sequence of str, optional
+        One per image (``""`` draws nothing).
+    width : int, optional
+        The sheet's width in pixels (default: the widest image's, with padding).
+    row_height : int, optional
+        The height rows aim for (default: the images' median height).
+    max_scale : float
+        Largest enlargement of an image (>= 1).
+    padding, background, label_color
+        As for :func:`grid`.
+    label_height : int, optional
+        Rows of each label band; default ``max(16, round(0.02 * width))``.
+
+    Returns
+    -------
+    (H,W,3) or (H,W,4) float32 array
+        ``W = width``; four channels when any input has alpha.
+
+    Raises
+    ------
+    ValueError
+        No images, a bad image shape, a label count that differs from the image count, or a
+        bad option.
+    """
+    if len(images) == 0:
+        raise ValueError("rows_sheet: no images given")
+    imgs = [_as_image(im, what=f"rows_sheet: image {i}") for i, im in enumerate(images)]
+    if labels is not None and len(labels) != len(imgs):
+        raise ValueError(f"rows_sheet: {len(labels)} labels for {len(imgs)} images")
+    if padding < 0:
+        raise ValueError(f"rows_sheet: padding must be >= 0, got {padding}")
+    if not max_scale >= 1.0:
+        raise ValueError(f"rows_sheet: max_scale must be >= 1, got {max_scale}")
+    heights = [im.shape[0] for im in imgs]
+    W = max(im.shape[1] for im in imgs) + 2 * padding if width is None else int(width)
+    target = int(np.median(heights)) if row_height is None else int(row_height)
+    if W < 2 * padding + 1 or target < 1:
+        raise ValueError(f"rows_sheet: width {W} and row height {target} leave no room")
+    bg = _as_rgb(background, "background")
+    ink = _as_rgb(label_color, "label_color")
+    nch = 4 if any(im.shape[2] == 4 for im in imgs) else 3
+    text = list(labels) if labels is not None else [""] * len(imgs)
+    lh = (max(16, round(0.02 * W)) if any(text) else 0) if label_height is None else label_height
+    if lh < 0:
+        raise ValueError(f"rows_sheet: label_height must be >= 0, got {label_height}")
+    aspect = [im.shape[1] / im.shape[0] for im in imgs]
+    rows = _justified_rows(aspect, heights, W, padding, target, max_scale)
+
+    H = padding + sum(lh + h + padding for _, h, _ in rows)
+    out = np.empty((H, W, nch), np.float64)
+    out[..., :3] = bg
+    if nch == 4:
+        out[..., 3] = 1.0
+    layout = []
+    for r, h, full in rows:
+        room = W - (len(r) + 1) * padding
+        a = np.array([aspect[j] for j in r])
+        if full:  # the row's widths add up to the room exactly (each within a pixel)
+            widths = np.diff(np.rint(np.cumsum(a) / a.sum() * room).astype(int), prepend=0)
+        else:
+            widths = np.maximum(1, np.rint(a * h)).astype(int)
+        layout.append((r, h, [int(w) for w in widths]))
+    fs = baseline = 0
+    if any(text) and lh > 0:
+        narrowest = min(w for _, _, ws in layout for w in ws)
+        fs, baseline = _label_font([t for t in text if t], max(narrowest, 8), lh, None)
+    top = padding
+    for r, h, widths in layout:
+        used = sum(widths) + padding * (len(r) - 1)
+        left = padding + max(0, (W - 2 * padding - used) // 2)
+        for j, w in zip(r, widths, strict=True):
+            im = imgs[j]
+            if im.shape[:2] != (h, w):
+                src = oiio.ImageBuf(np.ascontiguousarray(im, dtype=np.float32))
+                roi = oiio.ROI(0, w, 0, h, 0, 1, 0, im.shape[2])
+                dst = oiio.ImageBufAlgo.resize(src, filtername="lanczos3", roi=roi)
+                pixels = np.asarray(dst.get_pixels(oiio.FLOAT), np.float64)
+                im = np.maximum(pixels.reshape(h, w, -1), 0.0)
+            if text[j] and lh > 0:
+                m = _text_mask(text[j], w, lh, font_size=fs, baseline=baseline)[..., None]
+                band = out[top : top + lh, left : left + w, :3]
+                band[...] = band * (1.0 - m) + ink * m
+            pix = np.repeat(im, 3, axis=2) if im.shape[2] == 1 else im
+            out[top + lh : top + lh + h, left : left + w, : pix.shape[2]] = pix
+            left += w + padding
+        top += lh + h + padding
+    return out.astype(np.float32)
+
+
+def _justified_rows(
+    aspect: Sequence[float],
+    heights: Sequence[int],
+    width: int,
+    padding: int,
+    target: int,
+    max_scale: float,
+) -> list[tuple[list[int], int, bool]]:
+    """Rows ``(image indices, height, fills the width)`` of :func:`rows_sheet`.
+
+    Images join the current row in order while it is narrower than the sheet at
+    ``target``; the image that makes it wider stays in it when that puts the row's height
+    (the one that fills the width) nearer ``target`` than without it, as a ratio, else it
+    starts the next row. A row's height is at most ``max_scale`` times its smallest image's."""
+
+    def fit(row: list[int]) -> float:
+        return (width - (len(row) + 1) * padding) / sum(aspect[j] for j in row)
+
+    def close(row: list[int], h: float) -> tuple[list[int], int, bool]:
+        """The row at height ``h`` (at most the cap), and whether it fills the width."""
+        cap = max_scale * min(heights[j] for j in row)
+        return row, max(1, math.floor(min(h, cap))), h <= cap and h == fit(row)
+
+    rows: list[tuple[list[int], int, bool]] = []
+    row: list[int] = []
+    for i in range(len(aspect)):
+        grown = [*row, i]
+        if row and fit(grown) < target:  # i makes the row wider than the sheet
+            if math.log(target / fit(grown)) <= math.log(fit(row) / target):
+                rows.append(close(grown, fit(grown)))
+                row = []
+                continue
+            rows.append(close(row, fit(row)))
+            row = []
+        row.append(i)
+        if fit(row) < target:  # one image wider than the sheet at the target height
+            rows.append(close(row, fit(row)))
+            row = []
+    if row:
+        rows.append(close(row, min(float(target), fit(row))))
+    return rows
+
+
 #: Linear color of the frame around a colorbar (sRGB about 137 of 255: mid gray).
 BAR_EDGE = (0.25, 0.25, 0.25)
 

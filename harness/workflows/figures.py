@@ -708,7 +708,7 @@ def make_figures(
     from tqdm import tqdm
 
     from harness.io.atomic import atomic_path, check_output_dir, cleanup_leftovers, output_lock
-    from harness.render.images import grid, read_image, write_png
+    from harness.render.images import read_image, rows_sheet, write_png
 
     specs = [load_figure(p) for p in figure_configs(folder)]
     if only:
@@ -727,7 +727,7 @@ def make_figures(
         made = [r for r in results if r.image is not None]
         if made:
             images = [read_image(r.image) for r in made if r.image is not None]
-            sheet = grid(images, labels=[f"{r.name}" for r in made], columns=min(3, len(images)))
+            sheet = rows_sheet(images, labels=[f"{r.name}" for r in made])
             with atomic_path(out / "contact_sheet.png") as tmp:
                 write_png(tmp, sheet)
     return results
