@@ -641,11 +641,7 @@ def grid(
     >>> sheet = grid([render_a, render_b], labels=["before", "after"])  # doctest: +SKIP
     >>> write_png("sheet.png", sheet)  # doctest: +SKIP
     """
-    if len(images) == 0:
-        raise ValueError("grid: no images given")
-    imgs = [_as_image(im, what=f"grid: image {i}") for i, im in enumerate(images)]
-    if labels is not None and len(labels) != len(imgs):
-        raise ValueError(f"grid: {len(labels)} labels for {len(imgs)} images")
+    imgs = _sheet_images("grid", images, labels)
     n = len(imgs)
     ncols = n if columns is None else columns
     if ncols < 1:
@@ -671,10 +667,7 @@ def grid(
         raise ValueError(f"grid: font_size must be >= 1, got {font_size}")
 
     step_y, step_x = lh + cell_h + padding, cell_w + padding
-    out = np.empty((nrows * step_y + padding, ncols * step_x + padding, nch), np.float64)
-    out[..., :3] = bg
-    if nch == 4:
-        out[..., 3] = 1.0
+    out = _blank_sheet(nrows * step_y + padding, ncols * step_x + padding, nch, bg)
 
     text = list(labels) if labels is not None and draw_labels and lh > 0 else [""] * n
     if any(text):
@@ -683,14 +676,57 @@ def grid(
     for i, im in enumerate(imgs):
         top, left = padding + (i // ncols) * step_y, padding + (i % ncols) * step_x
         if text[i]:
-            m = _text_mask(text[i], cell_w, lh, font_size=fs, baseline=baseline)[..., None]
-            band = out[top : top + lh, left : left + cell_w, :3]
-            band[...] = band * (1.0 - m) + ink * m
-        h, w, c = im.shape
-        y0, x0 = top + lh + (cell_h - h) // 2, left + (cell_w - w) // 2
-        pix = np.repeat(im, 3, axis=2) if c == 1 else im
-        out[y0 : y0 + h, x0 : x0 + w, : pix.shape[2]] = pix
+            _put_label(out, text[i], top, left, cell_w, lh, fs, baseline, ink)
+        h, w, _ = im.shape
+        _put_image(out, im, top + lh + (cell_h - h) // 2, left + (cell_w - w) // 2)
     return out.astype(np.float32)
+
+
+def _sheet_images(
+    who: str, images: Sequence[ArrayLike], labels: Sequence[str] | None
+) -> list[NDArray[np.float64]]:
+    """The images of a sheet (:func:`grid`, :func:`rows_sheet`) as ``(H,W,C)`` arrays,
+    checked, with ``labels`` one per image when given."""
+    if len(images) == 0:
+        raise ValueError(f"{who}: no images given")
+    imgs = [_as_image(im, what=f"{who}: image {i}") for i, im in enumerate(images)]
+    if labels is not None and len(labels) != len(imgs):
+        raise ValueError(f"{who}: {len(labels)} labels for {len(imgs)} images")
+    return imgs
+
+
+def _blank_sheet(h: int, w: int, nch: int, bg: NDArray[np.float64]) -> NDArray[np.float64]:
+    """An ``(h,w,nch)`` sheet of the background color (opaque)."""
+    out = np.empty((h, w, nch), np.float64)
+    out[..., :3] = bg
+    if nch == 4:
+        out[..., 3] = 1.0
+    return out
+
+
+def _put_label(
+    out: NDArray[np.float64],
+    text: str,
+    top: int,
+    left: int,
+    width: int,
+    height: int,
+    font_size: int,
+    baseline: int,
+    ink: NDArray[np.float64],
+) -> None:
+    """Draw ``text`` centred in the band ``out[top:top+height, left:left+width]``, blended
+    with what is there by glyph coverage (linear)."""
+    m = _text_mask(text, width, height, font_size=font_size, baseline=baseline)[..., None]
+    band = out[top : top + height, left : left + width, :3]
+    band[...] = band * (1.0 - m) + ink * m
+
+
+def _put_image(out: NDArray[np.float64], im: NDArray[np.float64], y0: int, x0: int) -> None:
+    """Copy ``im`` into ``out`` at ``(y0, x0)`` (grey repeated to RGB)."""
+    h, w, c = im.shape
+    pix = np.repeat(im, 3, axis=2) if c == 1 else im
+    out[y0 : y0 + h, x0 : x0 + w, : pix.shape[2]] = pix
 
 
 def rows_sheet(
@@ -744,11 +780,7 @@ def rows_sheet(
         No images, a bad image shape, a label count that differs from the image count, or a
         bad option.
     """
-    if len(images) == 0:
-        raise ValueError("rows_sheet: no images given")
-    imgs = [_as_image(im, what=f"rows_sheet: image {i}") for i, im in enumerate(images)]
-    if labels is not None and len(labels) != len(imgs):
-        raise ValueError(f"rows_sheet: {len(labels)} labels for {len(imgs)} images")
+    imgs = _sheet_images("rows_sheet", images, labels)
     if padding < 0:
         raise ValueError(f"rows_sheet: padding must be >= 0, got {padding}")
     if not max_scale >= 1.0:
@@ -768,11 +800,7 @@ def rows_sheet(
     aspect = [im.shape[1] / im.shape[0] for im in imgs]
     rows = _justified_rows(aspect, heights, W, padding, target, max_scale)
 
-    H = padding + sum(lh + h + padding for _, h, _ in rows)
-    out = np.empty((H, W, nch), np.float64)
-    out[..., :3] = bg
-    if nch == 4:
-        out[..., 3] = 1.0
+    out = _blank_sheet(padding + sum(lh + h + padding for _, h, _ in rows), W, nch, bg)
     layout = []
     for r, h, full in rows:
         room = W - (len(r) + 1) * padding
@@ -799,11 +827,8 @@ def rows_sheet(
                 pixels = np.asarray(dst.get_pixels(oiio.FLOAT), np.float64)
                 im = np.maximum(pixels.reshape(h, w, -1), 0.0)
             if text[j] and lh > 0:
-                m = _text_mask(text[j], w, lh, font_size=fs, baseline=baseline)[..., None]
-                band = out[top : top + lh, left : left + w, :3]
-                band[...] = band * (1.0 - m) + ink * m
-            pix = np.repeat(im, 3, axis=2) if im.shape[2] == 1 else im
-            out[top + lh : top + lh + h, left : left + w, : pix.shape[2]] = pix
+                _put_label(out, text[j], top, left, w, lh, fs, baseline, ink)
+            _put_image(out, im, top + lh, left)
             left += w + padding
         top += lh + h + padding
     return out.astype(np.float32)
@@ -836,9 +861,10 @@ def _justified_rows(
     row: list[int] = []
     for i in range(len(aspect)):
         grown = [*row, i]
-        if row and fit(grown) < target:  # i makes the row wider than the sheet
-            if math.log(target / fit(grown)) <= math.log(fit(row) / target):
-                rows.append(close(grown, fit(grown)))
+        h = fit(grown)
+        if row and h < target:  # i makes the row wider than the sheet
+            if math.log(target / h) <= math.log(fit(row) / target):
+                rows.append(close(grown, h))
                 row = []
                 continue
             rows.append(close(row, fit(row)))
