@@ -542,6 +542,15 @@ def _effects_flag(command: Any) -> Any:
     )(command)
 
 
+def _samples_text(manifest: dict[str, Any]) -> str:
+    """``4 spp + 16 in the noisiest 20% of pixels`` (or ``16 spp``) from a manifest."""
+    text = f"{manifest['spp_used']} spp"
+    extra, share = manifest.get("adaptive_spp_used", 0), manifest.get("adaptive_fraction", 0.0)
+    if extra and share:
+        text += f" + {extra} in the noisiest {share:.0%} of pixels"
+    return text
+
+
 def _look_options(command: Any) -> Any:
     """``--quality`` and ``--no-denoise``, shared by every command that renders."""
     command = click.option(
@@ -577,7 +586,11 @@ def _apply_look(
     "--frame", "turntable_frame", type=int, help="Frame of the turntable (default: middle)."
 )
 @_look_options
-@click.option("--spp", type=click.IntRange(min=1), help="Samples per pixel (default 16).")
+@click.option(
+    "--spp",
+    type=click.IntRange(min=1),
+    help="Samples of every pixel (default 4; the noisiest 20% get 16 more).",
+)
 @click.option("--res", "resolution", help="N or WxH pixels (default 512).")
 @click.option("--seed", type=click.IntRange(min=0), help="Sampler seed (default 0).")
 @click.option("--weights", is_flag=True, help="Paint delta_bar: white +1, black -1.")
@@ -664,7 +677,7 @@ def render(
     n = len(t["frames"])
     later = t["frames"][1:]
     click.echo(
-        f"rendered {n} image(s) with {manifest['variant']}, {manifest['spp_used']} spp, "
+        f"rendered {n} image(s) with {manifest['variant']}, {_samples_text(manifest)}, "
         f"{'denoised' if manifest['denoised'] else 'not denoised'}, into {out_dir}: "
         f"set-up {t['setup']:.2f} s, first {t['frames'][0]:.2f} s"
         + (f", then {sum(later) / len(later):.2f} s per image" if later else "")
@@ -686,7 +699,9 @@ def render(
 @click.option("--columns", type=click.IntRange(min=1), help="Grid columns (default: one row).")
 @click.option("--scene", "scene_file", type=click.Path(dir_okay=False), help="Scene TOML file.")
 @_look_options
-@click.option("--spp", type=click.IntRange(min=1), help="Samples per pixel.")
+@click.option(
+    "--spp", type=click.IntRange(min=1), help="Samples of every pixel (adaptive ones added)."
+)
 @click.option("--res", "resolution", help="N or WxH pixels per panel.")
 @click.option("--clip", help="glTF clip for sources that are input files.")
 @_effects_flag

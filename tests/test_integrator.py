@@ -20,7 +20,16 @@ from harness.workflows.bench_quality import psnr
 from smear import smear_animation
 
 SIZE = 48
-RAW = {"denoise": False, "width": SIZE, "height": SIZE, "seed": 0, "shadow_terminator": "none"}
+# one uniform pass (adaptive sampling, tested in test_adaptive.py, would choose its second
+# pass's pixels from each image, so two integrators' images would differ beyond their own)
+RAW = {
+    "denoise": False,
+    "width": SIZE,
+    "height": SIZE,
+    "seed": 0,
+    "shadow_terminator": "none",
+    "adaptive_spp": 0,
+}
 
 
 @pytest.fixture(scope="module")

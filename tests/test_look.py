@@ -221,7 +221,10 @@ def test_denoiser_fallback_warns_once_and_records_why(capsule, monkeypatch, capl
 
 @pytest.mark.parametrize(
     ("flags", "denoise", "spp"),
-    [(["--quality", "draft"], True, PRESETS["draft"].spp), (["--no-denoise"], False, 16)],
+    [
+        (["--quality", "draft"], True, PRESETS["draft"].spp),
+        (["--no-denoise"], False, SceneSpec().render.spp),
+    ],
 )
 def test_cli_quality_and_no_denoise(tmp_path, flags, denoise, spp):
     out = tmp_path / "out"
@@ -231,6 +234,10 @@ def test_cli_quality_and_no_denoise(tmp_path, flags, denoise, spp):
     m = json.loads((out / "manifest.json").read_text())
     assert m["scene"]["render"]["denoise"] is denoise
     assert m["scene"]["render"]["spp"] == spp and m["spp_used"] == spp
+    # the draft preset samples uniformly; the scene's default adds the adaptive pass
+    extra = 0 if flags[0] == "--quality" else SceneSpec().render.adaptive_spp
+    assert m["adaptive_spp_used"] == extra
+    assert m["adaptive_fraction"] == (SceneSpec().render.adaptive_fraction if extra else 0.0)
     assert (m["scene"]["render"]["width"], m["scene"]["render"]["height"]) == (32, 32)
     assert m["denoised"] is (denoise and denoiser_status()[0])
     if flags == ["--quality", "draft"]:
@@ -513,7 +520,10 @@ def test_quality_presets():
     base = SceneSpec().replace(render={"width": 320, "height": 320})
     final = apply_quality(base, "final", figure=True)
     assert final.render.width >= 1024 and final.render.height >= 1024
-    assert final.render.spp == 64 and final.render.aux_prefilter is False
+    assert final.render.spp == 16 and final.render.aux_prefilter is False
+    assert (final.render.adaptive_spp, final.render.adaptive_fraction) == (64, 0.2)
+    default = apply_quality(base, "default").render
+    assert (default.spp, default.adaptive_spp, default.adaptive_fraction) == (4, 16, 0.2)
     wide = apply_quality(
         SceneSpec().replace(render={"width": 320, "height": 240}), "final", figure=True
     )
@@ -521,6 +531,7 @@ def test_quality_presets():
     assert wide.render.width / wide.render.height == pytest.approx(320 / 240, abs=2e-3)
     draft = apply_quality(base, "draft")
     assert draft.render.spp == 4 and draft.render.aux_spp == 1 and draft.render.denoise
+    assert draft.render.adaptive_spp == 0  # one uniform pass
     assert draft.render.denoise_quality == "fast"  # OIDN's preview quality
     assert final.render.denoise_quality == "high"
     assert apply_quality(base, "default").render.denoise_quality == "high"

@@ -14,7 +14,8 @@ from harness.render.studio import profile_half_planes, rig_frame, sweep_mesh, sw
 from smear import smear_animation
 
 SIZE = 48
-RAW = {"denoise": False, "width": SIZE, "height": SIZE, "seed": 0, "spp": 16}
+# one uniform pass: the images of two tracings compare pixel by pixel
+RAW = {"denoise": False, "width": SIZE, "height": SIZE, "seed": 0, "spp": 16, "adaptive_spp": 0}
 SWEEP = {"back": 3.0, "curve": 2.0, "front": 12.0, "height": 12.0}
 
 
@@ -197,7 +198,7 @@ def test_camera_rays_through_cracks_of_the_backdrop_are_traced_again():
     a = load_animation("builtin:thrown")
     V = smear_animation(a).positions[round(SHOWCASE["thrown"] * (a.n_frames - 1))]
     spec = SceneSpec().replace(
-        render={"width": 320, "height": 320, "spp": 16, "denoise": False},
+        render={"width": 320, "height": 320, "spp": 16, "adaptive_spp": 0, "denoise": False},
         camera={"azimuth": 20.0},
     )
     r = MitsubaRenderer(

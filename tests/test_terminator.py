@@ -163,6 +163,7 @@ def _sphere_render(terminator: str):
             "width": 96,
             "height": 96,
             "spp": 64,
+            "adaptive_spp": 0,  # one uniform pass: the images compare pixel by pixel
             "denoise": False,
             "background": "transparent",
             "shadow_terminator": terminator,
@@ -244,7 +245,9 @@ def test_the_backdrop_is_not_lifted_and_need_not_be():
     points too gives the same image, bit for bit (its floor is flat and its sweep concave
     towards the camera)."""
     V, F = _uv_sphere()
-    spec = SceneSpec().replace(render={"width": 64, "height": 64, "spp": 16, "denoise": False})
+    spec = SceneSpec().replace(
+        render={"width": 64, "height": 64, "spp": 16, "adaptive_spp": 0, "denoise": False}
+    )
     r = MitsubaRenderer(spec=spec, parts=[single_part(F, len(V), color=(0.8, 0.8, 0.8))], extent=V)
     r.set_positions(V)
     r.set_camera(camera_path(V[None], spec.camera, aspect=1.0)[0])

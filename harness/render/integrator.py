@@ -166,6 +166,10 @@ def register(mi: Any) -> None:
             #: traced scene).
             self.backdrop: SweepOcclusion | None = None
             self.occluders: Any = None
+            #: Return the first hit's albedo and shading normal as six AOVs (the
+            #: denoiser's guides, for :func:`harness.render.adaptive.sample_pass`; never
+            #: with :func:`mitsuba.render`, whose film has no channels for them).
+            self.guides = False
 
         def sample(
             self, scene: Any, sampler: Any, ray: Any, medium: Any = None, active: Any = True
@@ -257,7 +261,13 @@ def register(mi: Any) -> None:
                 L += dr.select(miss, env.eval(seen, miss), 0.0)
                 # the sky is seen: every pixel is covered (as with ``path``)
                 valid = mi.Bool(active)
-            return L, valid, []
+            aovs: list[Any] = []
+            if self.guides:  # what Mitsuba's ``aov`` integrator gives as albedo, sh_normal
+                hit = active & si.is_valid()
+                albedo = dr.select(hit, bsdf.eval_diffuse_reflectance(si, hit), 0.0)
+                normal = dr.select(hit, si.sh_frame.n, 0.0)
+                aovs = [albedo[0], albedo[1], albedo[2], normal[0], normal[1], normal[2]]
+            return L, valid, aovs
 
         def to_string(self) -> str:
             n = "scene" if self.lights is None else len(self.lights)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from harness.render.adaptive import render_adaptive, uniform_equivalent
 from harness.render.denoise import denoise, denoiser_status
 from harness.render.integrator import FALLBACK, SweepOcclusion, studio_integrator_reason
 from harness.render.integrator import NAME as STUDIO
@@ -121,6 +122,7 @@ class FrameTiming:
     readback: float = 0.0
     aux: float = 0.0
     denoise: float = 0.0
+    adaptive: float = 0.0  # of ``render``: adaptive sampling's second pass
     flat: float = 0.0
     effects: float = 0.0
 
@@ -257,7 +259,20 @@ class MitsubaRenderer:
                 "hide_emitters": hide,
             }
         filt = {"box": "box", "gaussian": "gaussian", "tent": "tent"}[r.filter]
-        scene["sensor"] = self._sensor_dict(filt)
+        # adaptive sampling (harness.render.adaptive) builds its own wavefronts: JIT only
+        wants_adaptive = int(r.adaptive_spp) > 0 and float(r.adaptive_fraction) > 0.0
+        self.adaptive = wants_adaptive and not str(mi.variant()).startswith("scalar")
+        base_spp = int(r.spp)
+        if wants_adaptive and not self.adaptive:
+            base_spp = uniform_equivalent(r.spp, r.adaptive_spp, r.adaptive_fraction)
+            why = (
+                f"adaptive sampling needs a JIT variant (llvm_ad_rgb, cuda_ad_rgb): "
+                f"{mi.variant()} takes {base_spp} spp in every pixel instead"
+            )
+            if why not in _warned:
+                _warned.add(why)
+                log.warning("%s", why)
+        scene["sensor"] = self._sensor_dict(filt, base_spp)
         self._add_environment(scene)
         self._rig = rig_frame(center, self._floor, self._rig_direction(), up)
         # studio_direct samples the lights from a scene of their own, which it never traces
@@ -295,8 +310,29 @@ class MitsubaRenderer:
                 self.integrator_note += "; split shadow rays (render.split_shadows)"
             self._wire_studio(self.scene.integrator())
         self.spp = int(self.scene.sensors()[0].sampler().sample_count())
-        if self.spp != r.spp:
-            log.info("%s sampler: %d spp rounded to %d", r.sampler, r.spp, self.spp)
+        if self.spp != base_spp:
+            log.info("%s sampler: %d spp rounded to %d", r.sampler, base_spp, self.spp)
+        #: Samples the second pass gives each of its pixels (0 without adaptive
+        #: sampling; the sampler's rounding of ``render.adaptive_spp``), and how many
+        #: pixels it sampled in the last frame.
+        self.extra_spp = 0
+        self.extra_pixels = 0
+        #: Samples of the painted (unlit) parts' pass: twice the mean samples of the beauty
+        #: (its edges are the subject's silhouette, which the beauty's pixels only share).
+        self.flat_spp = self.spp
+        if wants_adaptive:
+            self.flat_spp = 2 * uniform_equivalent(r.spp, r.adaptive_spp, r.adaptive_fraction)
+        if self.adaptive:
+            probe = self.scene.sensors()[0].sampler().clone()
+            probe.set_sample_count(int(r.adaptive_spp))
+            self.extra_spp = int(probe.sample_count())
+            if self.extra_spp != r.adaptive_spp:
+                log.info(
+                    "%s sampler: %d adaptive spp rounded to %d",
+                    r.sampler,
+                    r.adaptive_spp,
+                    self.extra_spp,
+                )
         if self.spp & (self.spp - 1) and self.spp not in _warned_spp:
             # measured: 49 spp differ by 1-2 ulps from one render to the next, 64 do not
             _warned_spp.add(self.spp)
@@ -316,7 +352,10 @@ class MitsubaRenderer:
             if not ok and why not in _warned:
                 _warned.add(why)
                 log.warning("rendering without denoising: %s", why)
-        if self.denoised:
+        # with adaptive sampling, studio_direct gives the denoiser's guides from the first
+        # pass's own samples; otherwise a pass of Mitsuba's aov integrator does
+        self._fused_guides = self.denoised and self.adaptive and studio
+        if self.denoised and not self._fused_guides:
             self._aux_integrator = mi.load_dict(
                 {"type": "aov", "aovs": "albedo:albedo,normal:sh_normal"}
             )
@@ -418,7 +457,7 @@ class MitsubaRenderer:
         )
         return scene
 
-    def _sensor_dict(self, filt: str) -> dict[str, Any]:
+    def _sensor_dict(self, filt: str, spp: int | None = None) -> dict[str, Any]:
         mi, spec, r = self.mi, self.spec, self.spec.render
         c, up = self.center, up_vector(spec.camera.up)
         return {
@@ -437,7 +476,7 @@ class MitsubaRenderer:
                 "rfilter": {"type": filt},
                 "pixel_format": "rgba",
             },
-            "sampler": {"type": r.sampler, "sample_count": int(r.spp)},
+            "sampler": {"type": r.sampler, "sample_count": int(r.spp if spp is None else spp)},
         }
 
     def _rig_direction(self) -> FloatArray:
@@ -723,6 +762,18 @@ class MitsubaRenderer:
                 name = f"{key}.vertex_color"
                 params[name] = _buffer(params[name], C32[part.vertices])
 
+    def sampling_info(self) -> dict[str, Any]:
+        """What a manifest records about the samples: ``spp_used`` (every pixel's), and
+        ``adaptive_spp_used`` and ``adaptive_fraction``: the second pass's samples per chosen
+        pixel and the share of the pixels it chooses (0 and 0 without adaptive sampling)."""
+        return {
+            "spp_used": self.spp,
+            "adaptive_spp_used": self.extra_spp,
+            "adaptive_fraction": (
+                float(self.spec.render.adaptive_fraction) if self.adaptive else 0.0
+            ),
+        }
+
     def set_camera(self, pose: CameraPose) -> None:
         """Aim the camera; the light rig and the backdrop turn with its azimuth."""
         mi = self.mi
@@ -751,22 +802,47 @@ class MitsubaRenderer:
         self.update()
         t1 = time.perf_counter()
         seed = int(r.seed) + (int(frame) if r.seed_policy == "frame" else 0)
-        # spp every time: mi.render(spp=N) changes the sampler's count for later calls
-        raw = np.array(mi.render(self.scene, seed=seed, spp=self.spp), dtype=np.float32)
+        guides = None
+        if self.adaptive:
+            integrator = self.scene.integrator()
+            if self._fused_guides:  # studio_direct's own attribute
+                integrator.guides = True
+            try:
+                frame_buf = render_adaptive(
+                    mi,
+                    self.scene,
+                    spp=self.spp,
+                    extra_spp=self.extra_spp,
+                    fraction=float(r.adaptive_fraction),
+                    seed=seed,
+                    aovs=6 if self._fused_guides else 0,
+                )
+            finally:
+                if self._fused_guides:
+                    integrator.guides = False
+            raw, guides = frame_buf.rgba, frame_buf.aovs
+            self.extra_pixels = int(frame_buf.pixels.size)
+            timing.adaptive = frame_buf.second_seconds
+        else:
+            # spp every time: mi.render(spp=N) changes the sampler's count for later calls
+            raw = np.array(mi.render(self.scene, seed=seed, spp=self.spp), dtype=np.float32)
         t2 = time.perf_counter()
         timing.update, timing.render = t1 - t0, t2 - t1
         shown = raw.copy()
         albedo = normal = None
         rgb = raw[..., :3]
         if self.denoised:
-            aux = np.array(
-                mi.render(
-                    self.scene, integrator=self._aux_integrator, spp=int(r.aux_spp), seed=seed
-                ),
-                dtype=np.float32,
-            )
-            # mi.render(spp=N) leaves the sampler at N: give it back its own count
-            self.scene.sensors()[0].sampler().set_sample_count(self.spp)
+            if guides is None:
+                aux = np.array(
+                    mi.render(
+                        self.scene, integrator=self._aux_integrator, spp=int(r.aux_spp), seed=seed
+                    ),
+                    dtype=np.float32,
+                )
+                # mi.render(spp=N) leaves the sampler at N: give it back its own count
+                self.scene.sensors()[0].sampler().set_sample_count(self.spp)
+            else:
+                aux = guides
             t3 = time.perf_counter()
             albedo, normal = aux[..., 0:3], aux[..., 3:6]
             rgb = denoise(
@@ -782,7 +858,7 @@ class MitsubaRenderer:
             t4 = time.perf_counter()
             flat = np.array(
                 mi.render(
-                    self._flat_scene, integrator=self._flat_integrator, seed=seed, spp=self.spp
+                    self._flat_scene, integrator=self._flat_integrator, seed=seed, spp=self.flat_spp
                 ),
                 dtype=np.float32,
             )

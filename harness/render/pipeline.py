@@ -116,6 +116,8 @@ class RenderResult:
     denoise_note: str = ""
     integrator: str = ""
     spp: int = 0
+    adaptive_spp: int = 0
+    adaptive_fraction: float = 0.0
 
     def render_info(self) -> dict[str, Any]:
         """What a manifest records about how the images were made."""
@@ -123,6 +125,8 @@ class RenderResult:
             "variant": self.variant,
             "variant_reason": self.variant_reason,
             "spp_used": self.spp,
+            "adaptive_spp_used": self.adaptive_spp,
+            "adaptive_fraction": self.adaptive_fraction,
             "denoised": self.denoised,
             "denoiser": self.denoise_note,
             "integrator": self.integrator,
@@ -214,6 +218,8 @@ def render_frames(
         denoise_note=r.denoise_note,
         integrator=r.integrator_note,
         spp=r.spp,
+        adaptive_spp=r.extra_spp,
+        adaptive_fraction=r.sampling_info()["adaptive_fraction"],
     )
     per_frame = []
     last = None

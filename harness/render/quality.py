@@ -4,17 +4,23 @@ A preset sets the sampling and denoising keys of ``[render]`` and a resolution d
 everything else of the scene stays as configured. Measured PSNR and seconds of each preset
 (``smear bench --quality``) are in the README.
 
-=========  =====  =======  ===============  =========  ==========  ============
-preset     spp    aux_spp  denoise          prefilter  resolution  figure scale
-=========  =====  =======  ===============  =========  ==========  ============
-draft      4      1        yes, ``fast``    no         256         0.5
-default    16     4        yes, ``high``    no         512         1
-final      64     16       yes, ``high``    no         1024        2 (>= 1024)
-=========  =====  =======  ===============  =========  ==========  ============
+=======  ===========================  =======  =============  ==========  ============
+preset   spp (+ adaptive)             aux_spp  denoise        resolution  figure scale
+=======  ===========================  =======  =============  ==========  ============
+draft    4                            1        yes, ``fast``  256         0.5
+default  4 + 16 on the noisiest 20%   (fused)  yes, ``high``  512         1
+final    16 + 64 on the noisiest 20%  (fused)  yes, ``high``  1024        2 (>= 1024)
+=======  ===========================  =======  =============  ==========  ============
+
+``+ N on the noisiest P%``: adaptive sampling (:mod:`harness.render.adaptive`), a second
+pass for the pixels whose estimated relative noise after the first pass is largest.
+``(fused)``: with ``studio_direct`` the denoiser's albedo and normals come from the first
+pass's own samples, not from a pass of their own (``aux_spp`` is then not used; it is
+where Mitsuba's ``volpath`` renders). No preset prefilters the guides.
 
 ``fast`` is OIDN's quality for previews: on the Knight frame of ``smear bench --quality``
-at 4 spp it denoises in about half the time of ``high`` for 0.2 dB less (and 0.3 dB less
-at 16 spp, so the other presets keep ``high``).
+at 4 spp it denoises in about half the time of ``high`` for 0.2 dB less (and 0.3-0.4 dB
+less with the other presets' sampling, so they keep ``high``).
 """
 
 from __future__ import annotations
@@ -54,11 +60,15 @@ class Quality:
     figure_scale: float
     min_panel: int = 0
     denoise_quality: str = "high"
+    adaptive_spp: int = 0
+    adaptive_fraction: float = 0.0
 
     def render_keys(self) -> dict[str, object]:
         """The ``[render]`` keys the preset sets (sampling and denoising)."""
         return {
             "spp": self.spp,
+            "adaptive_spp": self.adaptive_spp,
+            "adaptive_fraction": self.adaptive_fraction,
             "aux_spp": self.aux_spp,
             "denoise": self.denoise,
             "aux_prefilter": self.aux_prefilter,
@@ -68,8 +78,21 @@ class Quality:
 
 PRESETS: dict[str, Quality] = {
     "draft": Quality("draft", 4, 1, True, False, 256, 0.5, denoise_quality="fast"),
-    "default": Quality("default", 16, 4, True, False, 512, 1.0),
-    "final": Quality("final", 64, 16, True, False, 1024, 2.0, min_panel=1024),
+    "default": Quality(
+        "default", 4, 4, True, False, 512, 1.0, adaptive_spp=16, adaptive_fraction=0.2
+    ),
+    "final": Quality(
+        "final",
+        16,
+        16,
+        True,
+        False,
+        1024,
+        2.0,
+        min_panel=1024,
+        adaptive_spp=64,
+        adaptive_fraction=0.2,
+    ),
 }
 
 QUALITY_NAMES = tuple(PRESETS)

@@ -55,7 +55,10 @@ Example (every key optional; these are the studio defaults)::
     [render]
     width = 512
     height = 512
-    spp = 16                # samples per pixel (rounded as the sampler needs; logged)
+    spp = 4                 # samples of every pixel (rounded as the sampler needs; logged)
+    adaptive_spp = 16       # more samples for the noisiest pixels (0: every pixel gets spp)
+    adaptive_fraction = 0.2 # the share of the pixels that get them (by estimated
+                            # relative noise after the first pass; harness.render.adaptive)
     sampler = "multijitter" # or "stratified", "ldsampler", "orthogonal", "independent"
     seed = 0
     seed_policy = "fixed"   # "fixed": the same seed every frame (no flicker on still
@@ -65,7 +68,9 @@ Example (every key optional; these are the studio defaults)::
                             # 1.6x the time per sample: measured on the Knight)
     background = "environment"   # or "transparent"
     denoise = true          # Intel Open Image Denoise on the beauty (raw kept in the EXR)
-    aux_spp = 4             # samples of the albedo + normal pass the denoiser reads
+    aux_spp = 4             # samples of the albedo + normal pass the denoiser reads (with
+                            # adaptive sampling and studio_direct the guides come from the
+                            # first pass's samples instead, and this is not used)
     aux_prefilter = false   # denoise albedo and normal first (+0.9 dB, 2.4 s per 512x512 frame)
     denoise_quality = "high"  # OIDN's filter quality: "high", "balanced" or "fast" (the
                             # draft preset's: half the time, -0.2 dB on the Knight)
@@ -166,7 +171,9 @@ class EffectsLook:
 class RenderSettings:
     width: int = 512
     height: int = 512
-    spp: int = 16
+    spp: int = 4
+    adaptive_spp: int = 16
+    adaptive_fraction: float = 0.2
     seed: int = 0
     seed_policy: Literal["fixed", "frame"] = "fixed"
     filter: Literal["box", "gaussian", "tent"] = "box"
@@ -251,6 +258,8 @@ VALUE_RANGES: dict[tuple[str, str], dict[str, Any]] = {
     ("render", "height"): {"ge": 1, "le": 16384},
     ("render", "spp"): {"ge": 1, "le": 1 << 20},
     ("render", "aux_spp"): {"ge": 1, "le": 1 << 16},
+    ("render", "adaptive_spp"): {"ge": 0, "le": 1 << 16},
+    ("render", "adaptive_fraction"): {"ge": 0.0, "le": 1.0},
     ("render", "max_depth"): {"ge": 1, "le": 64},
     ("render", "seed"): {"ge": 0, "le": (1 << 32) - 1},
     ("render", "exposure"): {"ge": -20.0, "le": 20.0},

@@ -63,6 +63,8 @@ REFERENCE_SEED = 1_000_000
 SAMPLING_KEYS = (
     "split_shadows",
     "spp",
+    "adaptive_spp",
+    "adaptive_fraction",
     "aux_spp",
     "denoise",
     "aux_prefilter",
@@ -293,6 +295,7 @@ def _reference(
     spec = base.replace(
         render={
             "spp": REFERENCE_PASS_SPP,
+            "adaptive_spp": 0,
             "denoise": False,
             "seed": REFERENCE_SEED,
             "seed_policy": "frame",

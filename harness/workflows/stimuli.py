@@ -1328,7 +1328,7 @@ def _renderer_info(renderer: Any) -> dict[str, Any]:
     return {
         "variant": renderer.choice.variant,
         "variant_reason": renderer.choice.reason,
-        "spp_used": renderer.spp,
+        **renderer.sampling_info(),
         "denoised": renderer.denoised,
         "denoiser": renderer.denoise_note,
         "integrator": renderer.integrator_note,

@@ -1,0 +1,236 @@
+"""Adaptive sampling (``harness.render.adaptive``): a first pass at ``spp`` everywhere,
+``adaptive_spp`` more in the noisiest ``adaptive_fraction`` of the pixels.
+
+The first pass must be the render Mitsuba would make (the same samples), the choice of
+pixels must follow the estimated relative noise, the two passes must combine by sample
+count, the result must be bit-stable and converge to the same image as a uniform render,
+and the denoiser's guides taken from the first pass must be those of Mitsuba's ``aov``
+integrator. Images are 48x48 so the tests stay fast.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness.io.load import load_animation
+from harness.render import adaptive
+from harness.render.mitsuba_backend import MitsubaRenderer, single_part
+from harness.render.quality import PRESETS
+from harness.render.scene import SceneSpec, camera_path
+from smear import smear_animation
+
+SIZE = 48
+RAW = {"denoise": False, "width": SIZE, "height": SIZE, "seed": 0}
+
+
+@pytest.fixture(scope="module")
+def pose():
+    anim = load_animation("builtin:capsule_bend")
+    V = smear_animation(anim).positions[20]
+    return V, anim.F
+
+
+def _renderer(pose, spec, **kw):
+    V, F = pose
+    r = MitsubaRenderer(
+        spec=spec, parts=[single_part(F, V.shape[0], color=spec.material.color)], extent=V, **kw
+    )
+    r.set_positions(V)
+    r.set_camera(camera_path(V[None], spec.camera, aspect=1.0)[0])
+    return r
+
+
+def test_defaults_are_the_default_preset():
+    r = SceneSpec().render
+    q = PRESETS["default"]
+    assert (r.spp, r.adaptive_spp, r.adaptive_fraction) == (
+        q.spp,
+        q.adaptive_spp,
+        q.adaptive_fraction,
+    )
+    assert q.adaptive_spp > 0 and 0 < q.adaptive_fraction < 1
+    assert PRESETS["final"].adaptive_spp > 0
+
+
+def test_first_pass_is_mitsubas_render(pose):
+    """Over every pixel, the pass takes the samples mi.render takes (same sampler, seed,
+    positions, ray differentials): the images agree to float rounding."""
+    spec = SceneSpec().replace(render=RAW | {"spp": 8, "adaptive_spp": 0})
+    r = _renderer(pose, spec)
+    r.render()  # pushes the pose and camera into the scene
+    ref = np.array(r.mi.render(r.scene, seed=3, spp=8), dtype=np.float32)
+    got = adaptive.sample_pass(r.mi, r.scene, spp=8, seed=3)
+    assert got.spp == 8 and got.means.shape == (SIZE * SIZE, 5)
+    img = got.means[:, :4].reshape(SIZE, SIZE, 4)
+    assert np.abs(img - ref).max() < 1e-5
+    # the fifth channel is the mean of the squared luminance: at least the squared mean
+    lum = got.means[:, :3] @ np.asarray(adaptive.LUMINANCE, dtype=np.float32)
+    assert np.all(got.means[:, 4] >= lum * lum * (1 - 1e-4) - 1e-9)
+    # somewhere the samples of a pixel differ (noise), so the moment exceeds the square
+    assert np.any(got.means[:, 4] > lum * lum * 1.01 + 1e-6)
+
+
+def test_subset_pass_samples_only_its_pixels(pose):
+    spec = SceneSpec().replace(render=RAW | {"spp": 8, "adaptive_spp": 0})
+    r = _renderer(pose, spec)
+    r.render()
+    px = np.array([0, 5, SIZE * SIZE // 2 + SIZE // 2, SIZE * SIZE - 1], dtype=np.int64)
+    a = adaptive.sample_pass(r.mi, r.scene, spp=16, seed=9, pixels=px)
+    b = adaptive.sample_pass(r.mi, r.scene, spp=16, seed=9, pixels=px)
+    assert a.means.shape == (4, 5)
+    assert np.array_equal(a.means, b.means)  # bit-stable
+    full = adaptive.sample_pass(r.mi, r.scene, spp=256, seed=1).means
+    # each pixel's mean estimates that pixel (its own sequences, not the full frame's)
+    assert np.abs(a.means[:, :3] - full[px, :3]).max() < 0.05
+    assert adaptive.sample_pass(r.mi, r.scene, spp=4, seed=0, pixels=px[:0]).means.shape == (0, 5)
+
+
+def _means(values, second):
+    """A first pass's means for ``values`` (N,) with per-pixel second moments ``second``."""
+    m = np.zeros((values.size, 5), dtype=np.float32)
+    m[:, :3] = values[:, None]
+    m[:, 3] = 1.0
+    m[:, 4] = second
+    return m
+
+
+def test_noisy_pixels_follow_relative_noise():
+    H, W = 20, 30
+    v = np.full(H * W, 0.5)
+    second = v * v  # no noise
+    img = second.reshape(H, W).copy()
+    img[5:10, 10:20] = 0.5 * 0.5 * 1.5  # a noisy block of 50 pixels
+    px = adaptive.noisy_pixels(_means(v, img.ravel()), 4, (H, W), 50 / (H * W))
+    assert px.size == 50 and np.all(np.diff(px) > 0)
+    rows, cols = np.divmod(px, W)
+    # the 5x5 window spreads the estimate by two pixels at most
+    assert rows.min() >= 3 and rows.max() <= 11 and cols.min() >= 8 and cols.max() <= 21
+    # most of the chosen pixels are the block's own
+    inside = (rows >= 5) & (rows < 10) & (cols >= 10) & (cols < 20)
+    assert inside.sum() >= 30
+    # relative: the same absolute variance on a dark pixel weighs more than on a bright one
+    v2 = np.full(H * W, 1.0)
+    v2[:W] = 0.1  # a dark first row
+    s2 = v2 * v2 + 0.01  # equal absolute variance everywhere
+    px2 = adaptive.noisy_pixels(_means(v2, s2), 4, (H, W), W / (H * W))
+    assert np.all(px2 < 3 * W) and np.count_nonzero(px2 < W) >= W // 2
+    assert adaptive.noisy_pixels(_means(v, second), 4, (H, W), 0.0).size == 0
+    assert np.array_equal(
+        adaptive.noisy_pixels(_means(v, second), 4, (H, W), 1.0), np.arange(H * W)
+    )
+
+
+def test_uniform_equivalent():
+    assert adaptive.uniform_equivalent(4, 16, 0.2) == 8  # 7.2 -> 8
+    assert adaptive.uniform_equivalent(16, 64, 0.2) == 32  # 28.8 -> 32
+    assert adaptive.uniform_equivalent(8, 0, 0.0) == 8
+    assert adaptive.uniform_equivalent(1, 0, 0.0) == 1
+
+
+def test_adaptive_render_combines_the_passes(pose):
+    spec = SceneSpec().replace(render=RAW | {"spp": 4, "adaptive_spp": 16})
+    r = _renderer(pose, spec)
+    img = r.render(frame=0)
+    assert r.adaptive and r.extra_spp == 16
+    assert r.extra_pixels == round(0.2 * SIZE * SIZE)
+    first = adaptive.sample_pass(r.mi, r.scene, spp=4, seed=0)
+    chosen = adaptive.noisy_pixels(first.means, 4, (SIZE, SIZE), 0.2)
+    second = adaptive.sample_pass(r.mi, r.scene, spp=16, seed=adaptive.EXTRA_SEED, pixels=chosen)
+    want = first.means[:, :4].copy()
+    want[chosen] = (4 * want[chosen] + 16 * second.means[:, :4]) / 20
+    raw = r.last.raw.reshape(-1, 4)
+    assert np.array_equal(raw, want)
+    others = np.setdiff1d(np.arange(SIZE * SIZE), chosen)
+    assert np.array_equal(raw[others], first.means[others, :4])
+    # bit-stable: the same frame again, and a new renderer
+    again = r.render(frame=0)
+    assert np.array_equal(img, again)
+    assert np.array_equal(_renderer(pose, spec).render(frame=0), img)
+
+
+def test_adaptive_converges_to_the_uniform_image(pose):
+    """Unbiased: averaged over seeds, the adaptive image is as close to the converged one
+    as uniform renders are; and the second pass goes where the first pass alone is noisy
+    (its noisiest fifth of the pixels gets at least twice less error)."""
+    spec = SceneSpec().replace(render=RAW | {"spp": 1024, "adaptive_spp": 0})
+    ref = _renderer(pose, spec).render(frame=0)[..., :3].astype(np.float64)
+
+    def seeds(extra):
+        r = _renderer(pose, SceneSpec().replace(render=RAW | extra | {"seed_policy": "frame"}))
+        return np.array([r.render(frame=k)[..., :3] for k in range(12)], dtype=np.float64)
+
+    ad = seeds({"spp": 4, "adaptive_spp": 16, "adaptive_fraction": 0.2})
+    u4 = seeds({"spp": 4, "adaptive_spp": 0})
+    u8 = seeds({"spp": 8, "adaptive_spp": 0})
+    # the means over seeds agree with the converged image alike (no bias)
+    err_ad = np.abs(ad.mean(axis=0) - ref).mean()
+    assert err_ad < 2.0 * np.abs(u8.mean(axis=0) - ref).mean() + 1e-3
+    mse_ad = ((ad - ref) ** 2).mean(axis=(0, 3))
+    mse_u4 = ((u4 - ref) ** 2).mean(axis=(0, 3))
+    worst = mse_u4 >= np.quantile(mse_u4, 0.8)
+    assert mse_ad[worst].mean() < 0.5 * mse_u4[worst].mean()
+    assert mse_ad.mean() < 0.6 * mse_u4.mean()
+
+
+def test_guides_come_from_the_first_pass(pose):
+    """With studio_direct, the denoiser's albedo and normals are the first pass's: those
+    of Mitsuba's aov integrator (the separate pass otherwise), to sampling noise."""
+    base = SceneSpec().replace(
+        render={"width": SIZE, "height": SIZE, "seed": 0, "spp": 16, "aux_spp": 16}
+    )
+    fused = _renderer(pose, base)
+    fused.render()
+    sep = _renderer(pose, base.replace(render={"adaptive_spp": 0}))
+    sep.render()
+    if not (fused.denoised and sep.denoised):
+        pytest.skip(f"OIDN unavailable: {fused.denoise_note}")
+    assert fused._fused_guides and not sep._fused_guides
+    for name in ("albedo", "normal"):
+        a, b = getattr(fused.last, name), getattr(sep.last, name)
+        assert a.shape == b.shape == (SIZE, SIZE, 3)
+        assert np.abs(a - b).mean() < 0.02, name
+        assert np.abs(a - b).max() <= 2.0 + 1e-6
+    # the clay subject's albedo is its color where the pixel is covered by it alone
+    assert np.isclose(np.median(fused.last.albedo[SIZE // 2, SIZE // 2 - 2 : SIZE // 2 + 2]), 0.8)
+
+
+def test_adaptive_off(pose):
+    spec = SceneSpec().replace(render=RAW | {"spp": 4, "adaptive_spp": 0})
+    r = _renderer(pose, spec)
+    r.render()
+    assert not r.adaptive and r.extra_spp == 0 and r.extra_pixels == 0
+    spec = SceneSpec().replace(render=RAW | {"spp": 4, "adaptive_fraction": 0.0})
+    assert not _renderer(pose, spec).adaptive
+
+
+SCALAR = """
+import logging, sys
+logging.basicConfig(level=logging.WARNING, stream=sys.stdout, format="%(message)s")
+import numpy as np
+from harness.render.mitsuba_backend import MitsubaRenderer, single_part
+from harness.render.scene import SceneSpec
+from harness.render.variant import init_mitsuba
+mi, choice = init_mitsuba("scalar_rgb")
+spec = SceneSpec().replace(render={"width": 8, "height": 8, "denoise": False})
+V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=float)
+F = np.array([[0, 1, 2]])
+r = MitsubaRenderer(spec=spec, parts=[single_part(F, 3, color=(0.8, 0.8, 0.8))], extent=V,
+                    variant="scalar_rgb")
+print("RESULT", r.adaptive, r.spp, r.extra_spp)
+"""
+
+
+def test_scalar_variant_takes_the_uniform_equivalent():
+    """scalar_rgb cannot build wavefronts: it renders every pixel at the power of two at or
+    above the adaptive render's mean samples (4 + 16 x 0.2 -> 8), and says so."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", SCALAR], capture_output=True, text=True, timeout=300
+    )
+    if "RESULT" not in out.stdout:
+        pytest.skip(f"scalar_rgb unavailable here: {out.stderr.strip()[-300:]}")
+    assert "RESULT False 8 0" in out.stdout
+    assert "adaptive sampling needs a JIT variant" in out.stdout
