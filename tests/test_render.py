@@ -210,7 +210,19 @@ def test_golden_image(capsule, tmp_path, update_golden):
     if update_golden:
         GOLDEN_DIR.mkdir(exist_ok=True)
         write_exr(golden, img)
-        meta.write_text(json.dumps({"variant": choice.variant, "spp": 16, "seed": 0}) + "\n")
+        r = TINY.render
+        meta.write_text(
+            json.dumps(
+                {
+                    "variant": choice.variant,
+                    "spp": r.spp,
+                    "adaptive_spp": r.adaptive_spp,
+                    "adaptive_fraction": r.adaptive_fraction,
+                    "seed": r.seed,
+                }
+            )
+            + "\n"
+        )
         pytest.skip("golden regenerated")
     info = json.loads(meta.read_text())
     ref = read_image(golden)
