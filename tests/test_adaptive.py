@@ -10,6 +10,8 @@ integrator. Images are 48x48 so the tests stay fast.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import pytest
 
@@ -207,6 +209,8 @@ def test_adaptive_off(pose):
 SCALAR = """
 import logging, sys
 logging.basicConfig(level=logging.WARNING, stream=sys.stdout, format="%(message)s")
+import logging
+
 import numpy as np
 from harness.render.mitsuba_backend import MitsubaRenderer, single_part
 from harness.render.scene import SceneSpec
@@ -234,3 +238,16 @@ def test_scalar_variant_takes_the_uniform_equivalent():
         pytest.skip(f"scalar_rgb unavailable here: {out.stderr.strip()[-300:]}")
     assert "RESULT False 8 0" in out.stdout
     assert "adaptive sampling needs a JIT variant" in out.stdout
+
+
+def test_any_sample_count_is_bit_stable(pose, caplog):
+    """The passes sum each pixel's samples in one order, so counts that are not powers of
+    two (which Mitsuba's film adds in no fixed order) give the same bits, unwarned."""
+    spec = SceneSpec().replace(render=RAW | {"spp": 9, "adaptive_spp": 12})
+    with caplog.at_level(logging.WARNING, logger="harness.render.mitsuba_backend"):
+        r = _renderer(pose, spec)
+    assert not any("power of two" in m for m in caplog.messages)
+    a = r.render(frame=0)
+    assert r.spp == 9 and r.extra_spp == 12
+    for _ in range(3):
+        assert np.array_equal(r.render(frame=0), a)

@@ -54,7 +54,16 @@ def test_structure_and_values(runs: tuple[dict[str, Any], dict[str, Any], Path])
             assert p["psnr_db"] > p["psnr_raw_db"], name
     pr = d["presets"]
     assert pr["final"]["psnr_db"] >= pr["draft"]["psnr_db"] - 1.0
-    assert pr["final"]["psnr_raw_db"] > pr["draft"]["psnr_raw_db"]  # 64 spp vs 4 spp
+    assert pr["final"]["psnr_raw_db"] > pr["draft"]["psnr_raw_db"]  # 16 + 64 spp vs 4 spp
+    # adaptive sampling: default and final add a second pass over a fifth of the pixels
+    for name in ("default", "final"):
+        p = pr[name]
+        assert p["adaptive_spp_used"] >= p["adaptive_spp"] > 0
+        assert p["adaptive_pixels"] == round(p["adaptive_fraction"] * 64 * 64)
+        want = p["spp_used"] + p["adaptive_spp_used"] * p["adaptive_pixels"] / 64**2
+        assert p["mean_spp"] == pytest.approx(want)
+        assert 0 < p["warm"]["adaptive"]["min"] <= p["warm"]["render"]["min"]
+    assert pr["draft"]["adaptive_pixels"] == 0 and pr["draft"]["mean_spp"] == 4
     ref = d["reference"]
     assert ref["cached"] is False and ref["seconds"] > 0
     assert ref["spp_used"] == 256 and ref["passes"] * ref["pass_spp"] == 256

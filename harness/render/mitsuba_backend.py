@@ -333,7 +333,8 @@ class MitsubaRenderer:
                     r.adaptive_spp,
                     self.extra_spp,
                 )
-        if self.spp & (self.spp - 1) and self.spp not in _warned_spp:
+        # (the adaptive passes sum each pixel's samples in one order: any count is stable)
+        if not self.adaptive and self.spp & (self.spp - 1) and self.spp not in _warned_spp:
             # measured: 49 spp differ by 1-2 ulps from one render to the next, 64 do not
             _warned_spp.add(self.spp)
             log.warning(

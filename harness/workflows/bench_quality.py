@@ -249,6 +249,7 @@ def _stages(t: Any) -> dict[str, float]:
         "render": t.render,
         "aux": t.aux,
         "denoise": t.denoise,
+        "adaptive": t.adaptive,
     }
 
 
@@ -374,6 +375,12 @@ def _measure(*, quick: bool, variant: str | None, cache_dir: Path, repeat: int) 
             "warm_same_as_first": bool(
                 np.array_equal(first_raw, r.last.raw) and np.array_equal(first_shown, r.last.shown)
             ),
+            "adaptive_spp": q.adaptive_spp,
+            "adaptive_spp_used": r.extra_spp,
+            "adaptive_fraction": q.adaptive_fraction,
+            "adaptive_pixels": r.extra_pixels,
+            "mean_spp": r.spp + r.extra_spp * r.extra_pixels / (size * size),
+            "guides_from_first_pass": bool(r._fused_guides),
             "aux_spp": q.aux_spp,
             "aux_prefilter": q.aux_prefilter,
             "denoise_quality": q.denoise_quality,
@@ -385,7 +392,8 @@ def _measure(*, quick: bool, variant: str | None, cache_dir: Path, repeat: int) 
             "first_stages": first,
             "warm_runs": repeat,
             "warm": {
-                k: _stats([w[k] for w in warm]) for k in ("total", "render", "aux", "denoise")
+                k: _stats([w[k] for w in warm])
+                for k in ("total", "render", "aux", "denoise", "adaptive")
             },
         }
         del r
@@ -546,6 +554,8 @@ def format_quality_report(d: dict[str, Any]) -> str:
             f"{wm['render']['median']:.2f}+{wm['aux']['median']:.2f}+{wm['denoise']['median']:.2f}"
         )
         spp = f"{p['spp_requested']}->{p['spp_used']}"
+        if p.get("adaptive_spp_used"):
+            spp += f"+{p['adaptive_spp_used']}"
         if not p.get("warm_same_as_first", True):
             spp += "!"
             warnings.append(
@@ -560,7 +570,16 @@ def format_quality_report(d: dict[str, Any]) -> str:
             f"{wm['total']['min']:>7.2f}/{wm['total']['median']:<7.2f}  {stages:<24} "
             f"{p['first_s']:>7.2f} {p['setup_s']:>7.2f}"
         )
-        extra = f", aux {p['aux_spp']} spp" + (" prefiltered" if p["aux_prefilter"] else "")
+        if p.get("guides_from_first_pass"):
+            extra = ", guides from the first pass"
+        else:
+            extra = f", aux {p['aux_spp']} spp" + (" prefiltered" if p["aux_prefilter"] else "")
+        if p.get("adaptive_spp_used"):
+            extra += (
+                f"; adaptive: {p['adaptive_spp_used']} spp more in {p['adaptive_pixels']} pixels "
+                f"({p['adaptive_fraction']:.0%}), {p['mean_spp']:.1f} spp on average, the "
+                f"second pass {wm['adaptive']['median']:.2f} s of the render"
+            )
         if p["denoised"]:
             extra += f", {p.get('denoise_quality', 'high')} quality"
         notes.append(f"    {name}: {p.get('integrator', '?')}; {p['denoise_note']}{extra}")
