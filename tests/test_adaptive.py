@@ -197,6 +197,20 @@ def test_guides_come_from_the_first_pass(pose):
     assert np.isclose(np.median(fused.last.albedo[SIZE // 2, SIZE // 2 - 2 : SIZE // 2 + 2]), 0.8)
 
 
+def test_volpath_takes_twice_the_uniform_equivalent(pose):
+    """Where volpath renders (here: one bounce of interreflection), every pixel gets what
+    the presets took before adaptive sampling: 2 x 8 = 16 for 4 + 16 in 20%."""
+    spec = SceneSpec().replace(render=RAW | {"spp": 4, "adaptive_spp": 16, "max_depth": 3})
+    r = _renderer(pose, spec)
+    assert r.integrator_note.startswith("volpath")
+    assert not r.adaptive and r.spp == 16 and r.extra_spp == 0
+    assert r.sampling_info() == {
+        "spp_used": 16,
+        "adaptive_spp_used": 0,
+        "adaptive_fraction": 0.0,
+    }
+
+
 def test_adaptive_off(pose):
     spec = SceneSpec().replace(render=RAW | {"spp": 4, "adaptive_spp": 0})
     r = _renderer(pose, spec)
@@ -208,7 +222,7 @@ def test_adaptive_off(pose):
 
 SCALAR = """
 import logging, sys
-logging.basicConfig(level=logging.WARNING, stream=sys.stdout, format="%(message)s")
+logging.basicConfig(level=logging.INFO, stream=sys.stdout, format="%(message)s")
 import logging
 
 import numpy as np
@@ -226,8 +240,9 @@ print("RESULT", r.adaptive, r.spp, r.extra_spp)
 
 
 def test_scalar_variant_takes_the_uniform_equivalent():
-    """scalar_rgb cannot build wavefronts: it renders every pixel at the power of two at or
-    above the adaptive render's mean samples (4 + 16 x 0.2 -> 8), and says so."""
+    """scalar_rgb has no studio_direct (and no wavefronts): its volpath renders every pixel
+    at twice the power of two at or above the adaptive render's mean samples (4 + 16 x 0.2
+    = 7.2 -> 8 -> 16), and says so."""
     import subprocess
     import sys
 
@@ -236,8 +251,8 @@ def test_scalar_variant_takes_the_uniform_equivalent():
     )
     if "RESULT" not in out.stdout:
         pytest.skip(f"scalar_rgb unavailable here: {out.stderr.strip()[-300:]}")
-    assert "RESULT False 8 0" in out.stdout
-    assert "adaptive sampling needs a JIT variant" in out.stdout
+    assert "RESULT False 16 0" in out.stdout
+    assert "adaptive sampling needs studio_direct" in out.stdout
 
 
 def test_any_sample_count_is_bit_stable(pose, caplog):

@@ -259,19 +259,22 @@ class MitsubaRenderer:
                 "hide_emitters": hide,
             }
         filt = {"box": "box", "gaussian": "gaussian", "tent": "tent"}[r.filter]
-        # adaptive sampling (harness.render.adaptive) builds its own wavefronts: JIT only
+        # Adaptive sampling (harness.render.adaptive) builds its own wavefronts of
+        # studio_direct (a JIT variant). Mitsuba's volpath, which picks one light per
+        # sample, is far noisier at a few samples (a translucent overlay's frame at 4 + 16
+        # in 20% showed dark specks after denoising): it takes twice the power of two at or
+        # above the adaptive mean in every pixel (16 and 64 for the presets).
         wants_adaptive = int(r.adaptive_spp) > 0 and float(r.adaptive_fraction) > 0.0
-        self.adaptive = wants_adaptive and not str(mi.variant()).startswith("scalar")
+        self.adaptive = wants_adaptive and studio
         base_spp = int(r.spp)
         if wants_adaptive and not self.adaptive:
-            base_spp = uniform_equivalent(r.spp, r.adaptive_spp, r.adaptive_fraction)
-            why = (
-                f"adaptive sampling needs a JIT variant (llvm_ad_rgb, cuda_ad_rgb): "
-                f"{mi.variant()} takes {base_spp} spp in every pixel instead"
+            base_spp = 2 * uniform_equivalent(r.spp, r.adaptive_spp, r.adaptive_fraction)
+            log.info(
+                "adaptive sampling needs %s: %s takes %d spp in every pixel instead",
+                STUDIO,
+                self.integrator_note,
+                base_spp,
             )
-            if why not in _warned:
-                _warned.add(why)
-                log.warning("%s", why)
         scene["sensor"] = self._sensor_dict(filt, base_spp)
         self._add_environment(scene)
         self._rig = rig_frame(center, self._floor, self._rig_direction(), up)
