@@ -266,3 +266,27 @@ def test_any_sample_count_is_bit_stable(pose, caplog):
     assert r.spp == 9 and r.extra_spp == 12
     for _ in range(3):
         assert np.array_equal(r.render(frame=0), a)
+
+
+def test_a_large_pass_goes_in_wavefronts(pose, monkeypatch):
+    """Past MAX_LANES samples a pass goes in wavefronts of whole pixels, each seeded apart:
+    the first wavefront is the one-wavefront pass's, the others are new samples of the same
+    pixels (no two wavefronts share sequences), and the whole is still bit-stable."""
+    spec = SceneSpec().replace(render=RAW | {"spp": 8, "adaptive_spp": 0})
+    r = _renderer(pose, spec)
+    r.render()
+    whole = adaptive.sample_pass(r.mi, r.scene, spp=8, seed=3).means
+    n = SIZE * SIZE
+    monkeypatch.setattr(adaptive, "MAX_LANES", 8 * (n // 3 + 1))  # three wavefronts
+    split = adaptive.sample_pass(r.mi, r.scene, spp=8, seed=3).means
+    assert np.array_equal(adaptive.sample_pass(r.mi, r.scene, spp=8, seed=3).means, split)
+    first = n // 3 + 1
+    assert np.array_equal(split[:first], whole[:first])
+    rest = slice(first, n)
+    assert not np.array_equal(split[rest], whole[rest])
+    # the same pixels' light, within sampling noise
+    assert abs(float(split[rest, :3].mean() - whole[rest, :3].mean())) < 0.01
+    # a subset goes in wavefronts too
+    px = np.arange(0, n, 2, dtype=np.int64)
+    sub = adaptive.sample_pass(r.mi, r.scene, spp=8, seed=5, pixels=px).means
+    assert sub.shape == (px.size, 5) and np.isfinite(sub).all()

@@ -46,6 +46,10 @@ WINDOW = 5
 DARK_FLOOR = 0.05
 #: Seed offset of the second pass (its samples are apart from the first pass's).
 EXTRA_SEED = 0x9E3779B9
+#: Seed offset between the wavefronts of one pass (odd, so that no two of 2^32 coincide).
+CHUNK_SEED = 0x85EBCA6B
+#: Samples per wavefront: a pass holds 4 bytes per sample and channel (5 + AOVs) at once.
+MAX_LANES = 1 << 21
 
 
 @dataclass
@@ -71,31 +75,61 @@ def sample_pass(
 
     The samples are those :func:`mitsuba.render` takes for the whole film with the same
     ``seed`` and ``spp`` (the sensor's sampler type, positions jittered in the pixel, ray
-    differentials scaled by ``1/sqrt(spp)``); over a subset of pixels the sampler's
-    sequences are those of the subset's own wavefront. ``aovs`` is the number of extra
-    channels the integrator returns (as its third result) to average as well.
+    differentials scaled by ``1/sqrt(spp)``) where the pass fits one wavefront of
+    :data:`MAX_LANES` samples; a larger one goes in wavefronts of whole pixels, each seeded
+    apart (so that no two share their sequences), which keeps the per-sample values that
+    are held at once to about ``MAX_LANES * (5 + aovs) * 4`` bytes. Over a subset of pixels
+    the sampler's sequences are those of the subset's own wavefronts. ``aovs`` is the
+    number of extra channels the integrator returns (as its third result) to average too.
     """
+    sensor = scene.sensors()[0]
+    sampler = sensor.sampler().clone()
+    sampler.set_sample_count(int(spp))
+    k = int(sampler.sample_count())
+    film = sensor.film()
+    W, H = (int(v) for v in film.crop_size())
+    n = W * H if pixels is None else int(pixels.size)
+    out = np.empty((n, 5 + aovs), dtype=np.float32)
+    step = max(1, MAX_LANES // k)
+    for c, start in enumerate(range(0, n, step)):  # a loop over wavefronts (a few)
+        stop = min(n, start + step)
+        part = None if pixels is None else np.asarray(pixels[start:stop], dtype=np.uint32)
+        chunk_seed = (int(seed) + c * CHUNK_SEED) & 0xFFFFFFFF
+        out[start:stop] = _wavefront(mi, scene, sampler, k, chunk_seed, start, stop, part, aovs)
+    return PassResult(out, k)
+
+
+def _wavefront(
+    mi: Any,
+    scene: Any,
+    sampler: Any,
+    k: int,
+    seed: int,
+    start: int,
+    stop: int,
+    pixels: NDArray[np.uint32] | None,
+    aovs: int,
+) -> NDArray[np.float32]:
+    """The means of ``k`` samples in each pixel of one wavefront: the pixels ``start`` to
+    ``stop`` of the film (``pixels`` None) or ``pixels`` themselves."""
     import drjit as dr
 
     sensor = scene.sensors()[0]
     film = sensor.film()
     W, H = (int(v) for v in film.crop_size())
     ox, oy = (int(v) for v in film.crop_offset())
-    n = W * H if pixels is None else int(pixels.size)
-    sampler = sensor.sampler().clone()
-    sampler.set_sample_count(int(spp))
-    k = int(sampler.sample_count())
-    if n == 0:
-        return PassResult(np.zeros((0, 5 + aovs), dtype=np.float32), k)
+    n = stop - start
     sampler.set_samples_per_wavefront(k)
-    sampler.seed(int(seed) & 0xFFFFFFFF, n * k)
-    idx = dr.arange(mi.UInt32, n * k)
+    sampler.seed(seed, n * k)
+    lane = dr.arange(mi.UInt32, n * k)
     if k & (k - 1) == 0:
-        idx >>= int(math.log2(k))
+        idx = lane >> int(math.log2(k))
     else:
-        idx //= dr.opaque(mi.UInt32, k)
+        idx = lane // dr.opaque(mi.UInt32, k)
     if pixels is not None:
-        idx = dr.gather(mi.UInt32, mi.UInt32(np.asarray(pixels, dtype=np.uint32)), idx)
+        idx = dr.gather(mi.UInt32, mi.UInt32(pixels), idx)
+    elif start:
+        idx += start
     py = idx // W
     px = idx - py * W
     pos = mi.Vector2f(mi.Float(px + ox), mi.Float(py + oy)) + sampler.next_2d()
@@ -126,7 +160,7 @@ def sample_pass(
     dr.eval(*sums)
     means = np.stack([np.asarray(s, dtype=np.float32) for s in sums], axis=1)
     means *= np.float32(1.0 / k)
-    return PassResult(means, k)
+    return means
 
 
 def noisy_pixels(

@@ -3,7 +3,8 @@
 The Knight's ``2H_Melee_Attack_Spin`` clip is smeared with the paper's defaults, then, in a
 fresh subprocess (so that its peak memory is the render's own):
 
-* one frame at 512x512 with the default preset (16 spp, denoised), clay studio scene:
+* one frame at 512x512 with the default preset (4 spp and 16 more in the noisiest 20% of
+  the pixels, denoised), clay studio scene:
   set-up seconds and the first frame's seconds (kernel compilation included);
 * a 24-frame sequence with the same scene built once: seconds of every frame, of its pure
   render + aux + denoise work, the ratio of later frames to that pure time (set-up amortized
@@ -40,7 +41,12 @@ def _measure(width: int, height: int, spp: int, frames: int, variant: str | None
         anim = load_animation("builtin:capsule_bend")
         case = "capsule_bend (shared assets not found)"
     res = smear_animation(anim)
-    spec = SceneSpec().replace(render={"width": width, "height": height, "spp": spp})
+    # spp 0: the scene's default sampling (the default preset's, adaptive); else that many
+    # in every pixel
+    render: dict[str, Any] = {"width": width, "height": height}
+    if spp > 0:
+        render |= {"spp": spp, "adaptive_spp": 0}
+    spec = SceneSpec().replace(render=render)
     mid = anim.n_frames // 2
     t0 = time.perf_counter()
     single = render_frames(res.positions[mid : mid + 1], anim.F, spec=spec, variant=variant)
@@ -65,7 +71,7 @@ def _measure(width: int, height: int, spp: int, frames: int, variant: str | None
         "case": case,
         "variant": single.variant,
         "resolution": [width, height],
-        "spp": spp,
+        "spp": _samples(single.render_info()),
         "vertices": anim.n_vertices,
         "single_setup_s": single.timings["setup"],
         "single_frame_s": single_frame,
@@ -81,6 +87,14 @@ def _measure(width: int, height: int, spp: int, frames: int, variant: str | None
     }
 
 
+def _samples(info: dict[str, Any]) -> str:
+    """``4 spp + 16 in 20%`` (or ``16 spp``) from a render's manifest fields."""
+    text = f"{info['spp_used']} spp"
+    if info.get("adaptive_spp_used"):
+        text += f" + {info['adaptive_spp_used']} in {info['adaptive_fraction']:.0%}"
+    return text
+
+
 def _subprocess(args: list[str], variant: str | None) -> dict[str, Any]:
     cmd = [sys.executable, "-m", "harness.workflows.bench_render", *args, variant or "auto"]
     out = subprocess.run(cmd, capture_output=True, text=True, check=False)
@@ -92,8 +106,8 @@ def _subprocess(args: list[str], variant: str | None) -> dict[str, Any]:
 
 def run_render_bench(*, quick: bool = False, variant: str | None = None) -> dict[str, Any]:
     """Run the measurements in subprocesses and return their numbers."""
-    r = _subprocess(["64", "64", "4", "3"] if quick else ["512", "512", "16", "24"], variant)
-    stim = _subprocess(["64", "36", "4", "3"] if quick else ["1280", "720", "16", "6"], variant)
+    r = _subprocess(["64", "64", "0", "3"] if quick else ["512", "512", "0", "24"], variant)
+    stim = _subprocess(["64", "36", "0", "3"] if quick else ["1280", "720", "0", "6"], variant)
     frames = stim["sequence_frame_s"]
     r["stimulus"] = {
         "resolution": stim["resolution"],
@@ -110,7 +124,7 @@ def run_render_bench(*, quick: bool = False, variant: str | None = None) -> dict
 def format_render_report(r: dict[str, Any]) -> str:
     w, h = r["resolution"]
     lines = [
-        f"render benchmark: {r['case']}, {r['vertices']} vertices, {w}x{h}, {r['spp']} spp, "
+        f"render benchmark: {r['case']}, {r['vertices']} vertices, {w}x{h}, {r['spp']}, "
         f"denoised, box filter, {r['variant']}",
         f"  one frame:     set-up {r['single_setup_s']:.2f} s + frame {r['single_frame_s']:.2f} s "
         f"(total {r['single_total_s']:.2f} s)",
@@ -124,7 +138,7 @@ def format_render_report(r: dict[str, Any]) -> str:
         sw, sh = st["resolution"]
         later = "" if st["fps_later"] is None else f", {st['fps_later']:.2f} after the first"
         lines.append(
-            f"  stimuli ({sw}x{sh}, {st['spp']} spp, {st['frames']} frames): "
+            f"  stimuli ({sw}x{sh}, {st['spp']}, {st['frames']} frames): "
             f"{st['fps_whole']:.2f} frames/s for the whole sequence (set-up "
             f"{st['setup_s']:.2f} s){later}"
         )
