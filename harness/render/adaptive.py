@@ -48,8 +48,14 @@ DARK_FLOOR = 0.05
 EXTRA_SEED = 0x9E3779B9
 #: Seed offset between the wavefronts of one pass (odd, so that no two of 2^32 coincide).
 CHUNK_SEED = 0x85EBCA6B
-#: Samples per wavefront: a pass holds 4 bytes per sample and channel (5 + AOVs) at once.
-MAX_LANES = 1 << 21
+#: Samples per wavefront. A wavefront holds its per-sample values (4 bytes per sample and
+#: channel: 5, and 6 more with the guides) and, in Dr.Jit's LLVM backend, the rays it
+#: traces. The peak resident memory of ``smear bench --render`` (24 frames of 512x512 with
+#: the default preset) was 549 MB with one wavefront of 2^20 samples, 500 MB with 2^19 (and
+#: the cache flushed), 492-494 MB with 2^18 (482 MB with one uniform 16-spp pass), and
+#: 518-538 MB with the second pass in wavefronts of 2^19; each more wavefront costs about
+#: 5 ms.
+MAX_LANES = 1 << 18
 
 
 @dataclass
@@ -76,9 +82,8 @@ def sample_pass(
     The samples are those :func:`mitsuba.render` takes for the whole film with the same
     ``seed`` and ``spp`` (the sensor's sampler type, positions jittered in the pixel, ray
     differentials scaled by ``1/sqrt(spp)``) where the pass fits one wavefront of
-    :data:`MAX_LANES` samples; a larger one goes in wavefronts of whole pixels, each seeded
-    apart (so that no two share their sequences), which keeps the per-sample values that
-    are held at once to about ``MAX_LANES * (5 + aovs) * 4`` bytes. Over a subset of pixels
+    :data:`MAX_LANES` samples; a larger one goes in wavefronts of whole
+    pixels, each seeded apart (so that no two share their sequences). Over a subset of pixels
     the sampler's sequences are those of the subset's own wavefronts. ``aovs`` is the
     number of extra channels the integrator returns (as its third result) to average too.
     """
@@ -90,12 +95,18 @@ def sample_pass(
     W, H = (int(v) for v in film.crop_size())
     n = W * H if pixels is None else int(pixels.size)
     out = np.empty((n, 5 + aovs), dtype=np.float32)
-    step = max(1, MAX_LANES // k)
+    step = max(1, MAX_LANES // k)  # pixels per wavefront
     for c, start in enumerate(range(0, n, step)):  # a loop over wavefronts (a few)
         stop = min(n, start + step)
         part = None if pixels is None else np.asarray(pixels[start:stop], dtype=np.uint32)
         chunk_seed = (int(seed) + c * CHUNK_SEED) & 0xFFFFFFFF
         out[start:stop] = _wavefront(mi, scene, sampler, k, chunk_seed, start, stop, part, aovs)
+    # Dr.Jit keeps freed buffers for reuse; the next pass's wavefronts have other sizes, so
+    # give them back (smear bench --render's peak: 507 MB without, 500 MB with, at 2^19
+    # lanes)
+    import drjit as dr
+
+    dr.flush_malloc_cache()
     return PassResult(out, k)
 
 
@@ -176,9 +187,8 @@ def noisy_pixels(
         return np.zeros(0, dtype=np.int64)
     if count >= H * W:
         return np.arange(H * W, dtype=np.int64)
-    m = means.astype(np.float64)
-    lum = m[:, :3] @ np.asarray(LUMINANCE)
-    var = np.maximum(m[:, 4] - lum * lum, 0.0) / max(int(spp), 1)
+    lum = means[:, :3].astype(np.float64) @ np.asarray(LUMINANCE)
+    var = np.maximum(means[:, 4] - lum * lum, 0.0) / max(int(spp), 1)
     floor = (DARK_FLOOR * float(np.mean(np.abs(lum)))) ** 2 + 1e-30
     rel = var / (lum * lum + floor)
     est = uniform_filter(rel.reshape(H, W), WINDOW, mode="nearest").ravel()
