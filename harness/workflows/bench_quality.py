@@ -574,14 +574,14 @@ def format_quality_report(d: dict[str, Any]) -> str:
             extra = ", guides from the first pass"
         else:
             extra = f", aux {p['aux_spp']} spp" + (" prefiltered" if p["aux_prefilter"] else "")
+        if p["denoised"]:
+            extra += f", {p.get('denoise_quality', 'high')} quality"
         if p.get("adaptive_spp_used"):
             extra += (
                 f"; adaptive: {p['adaptive_spp_used']} spp more in {p['adaptive_pixels']} pixels "
                 f"({p['adaptive_fraction']:.0%}), {p['mean_spp']:.1f} spp on average, the "
                 f"second pass {wm['adaptive']['median']:.2f} s of the render"
             )
-        if p["denoised"]:
-            extra += f", {p.get('denoise_quality', 'high')} quality"
         notes.append(f"    {name}: {p.get('integrator', '?')}; {p['denoise_note']}{extra}")
     lines += notes + warnings
     n_runs = next(iter(d["presets"].values()))["warm_runs"]
