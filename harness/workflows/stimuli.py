@@ -18,7 +18,8 @@ Example (``experiments/study_demo.toml``)::
     fps = 24
     duration = 2.0               # seconds: every video has round(fps * duration) frames
     crf = 18
-    spp = 16
+    spp = 4                      # samples of every pixel; the scene's adaptive sampling adds
+                                 # 16 in the noisiest 20% (the default preset's sampling)
     preset = "medium"            # x264 preset
     fit = "loop"                 # clip shorter than the video: "loop", "hold" or "strict"
 
@@ -223,6 +224,7 @@ from numpy.typing import NDArray
 
 from harness.errors import InputError, read_toml
 from harness.io.manifest import base_manifest, dumps_json, write_json
+from harness.render.scene import RenderSettings
 from harness.validate import (
     Where,
     as_float,
@@ -288,7 +290,7 @@ _VIDEO_DEFAULTS: dict[str, Any] = {
     "fps": 24,
     "duration": 2.0,
     "crf": 18,
-    "spp": 16,
+    "spp": RenderSettings.spp,  # the scene's (adaptive sampling adds its own)
     "preset": "medium",
     "fit": "loop",
 }
@@ -318,7 +320,7 @@ class VideoSpec:
     fps: float = 24.0
     duration: float = 2.0
     crf: float = 18.0
-    spp: int = 16
+    spp: int = RenderSettings.spp
     preset: str = "medium"
     fit: str = "loop"
 
