@@ -22,9 +22,10 @@ consecutive lanes), so the same input gives the same bits, as a render whose sam
 is a power of two does.
 
 Measured on the Knight frame of ``smear bench --quality`` (512x512, denoised, against its
-4096-spp reference; a one-off script, 2026-12-24): 8 spp + 16 on 15% of the pixels scored
-43.4 dB in 0.74 s of rendering, 16 spp everywhere 43.0 dB in 0.97 s; 16 spp + 64 on 20%
-47.6 dB in about 2.5 s, 64 everywhere 47.9 dB in 4.6 s.
+4096-spp reference; README, *Quality presets*): 4 spp + 16 on 20% of the pixels (the
+``default`` preset) 42.6 dB with 0.70-0.74 s of rendering, where 16 spp everywhere scored
+43.0 dB in 0.9-1.1 s; 16 spp + 64 on 20% (``final``) 47.7 dB in 2.5-3.5 s, where 64
+everywhere scored 47.9 dB in 3.6-3.9 s.
 """
 
 from __future__ import annotations
@@ -207,12 +208,6 @@ class AdaptiveFrame:
     spp: int
     extra_spp: int
     second_seconds: float = 0.0  # the second pass's (and the choice of its pixels')
-
-    @property
-    def mean_spp(self) -> float:
-        """Samples per pixel over the whole frame."""
-        n = self.rgba.shape[0] * self.rgba.shape[1]
-        return self.spp + self.extra_spp * self.pixels.size / max(n, 1)
 
 
 def render_adaptive(
