@@ -290,3 +290,21 @@ def test_a_large_pass_goes_in_wavefronts(pose, monkeypatch):
     px = np.arange(0, n, 2, dtype=np.int64)
     sub = adaptive.sample_pass(r.mi, r.scene, spp=8, seed=5, pixels=px).means
     assert sub.shape == (px.size, 5) and np.isfinite(sub).all()
+
+
+def test_the_same_bits_on_one_thread(pose):
+    """Each pixel's samples are summed by one thread in one order: Dr.Jit's thread count
+    does not change the image (the first pass, the choice of pixels, the second pass)."""
+    import drjit as dr
+
+    spec = SceneSpec().replace(render=RAW | {"spp": 4, "adaptive_spp": 16})
+    r = _renderer(pose, spec)
+    before = dr.thread_count()
+    a = r.render(frame=0)
+    try:
+        dr.set_thread_count(1)
+        b = r.render(frame=0)
+    finally:
+        dr.set_thread_count(before)
+    assert before >= 1
+    assert np.array_equal(a, b)
