@@ -402,7 +402,8 @@ def _render_stills(
         render={
             "width": int(r.get("width", 256)),
             "height": int(r.get("height", 256)),
-            "spp": int(r.get("spp", 16)),
+            # the scene's sampling by default (the default preset's, adaptive)
+            "spp": int(r.get("spp", SceneSpec().render.spp)),
             "seed": int(job.seed),
         },
         material={"mode": "weights"} if r.get("weights") else {},
