@@ -55,7 +55,8 @@ CHUNK_SEED = 0x85EBCA6B
 #: the default preset) was 549 MB with one wavefront of 2^20 samples, 500 MB with 2^19 (and
 #: the cache flushed), 492-494 MB with 2^18 (482 MB with one uniform 16-spp pass), and
 #: 518-538 MB with the second pass in wavefronts of 2^19; each more wavefront costs about
-#: 5 ms.
+#: 5 ms: a 1024x1024 ``final`` frame of the Knight rendered in 8.4-8.6 s with 2^18 and
+#: 7.8-8.0 s with 2^21 (peaks 1033 and 1011 MB; one-off script, two warm frames each).
 MAX_LANES = 1 << 18
 
 
