@@ -54,9 +54,11 @@ CHUNK_SEED = 0x85EBCA6B
 #: traces. The peak resident memory of ``smear bench --render`` (24 frames of 512x512 with
 #: the default preset) was 549 MB with one wavefront of 2^20 samples, 500 MB with 2^19 (and
 #: the cache flushed), 492-494 MB with 2^18 (482 MB with one uniform 16-spp pass), and
-#: 518-538 MB with the second pass in wavefronts of 2^19; each more wavefront costs about
-#: 5 ms: a 1024x1024 ``final`` frame of the Knight rendered in 8.4-8.6 s with 2^18 and
-#: 7.8-8.0 s with 2^21 (peaks 1033 and 1011 MB; one-off script, two warm frames each).
+#: 518-538 MB with the second pass in wavefronts of 2^19. Each more wavefront costs about
+#: 5 ms, so a wavefront takes at least one sample per pixel of the film: a 1024x1024
+#: ``final`` frame of the Knight (2^20 then) rendered in 7.9-10.4 s with a 983 MB peak,
+#: against 7.8-9.1 s and 1009-1011 MB with 2^21 and 8.4-8.6 s and 1033 MB with 2^18 (one-off
+#: script, two warm frames per run, three, three and one runs: within this machine's noise).
 MAX_LANES = 1 << 18
 
 
@@ -84,10 +86,11 @@ def sample_pass(
     The samples are those :func:`mitsuba.render` takes for the whole film with the same
     ``seed`` and ``spp`` (the sensor's sampler type, positions jittered in the pixel, ray
     differentials scaled by ``1/sqrt(spp)``) where the pass fits one wavefront of
-    :data:`MAX_LANES` samples; a larger one goes in wavefronts of whole
-    pixels, each seeded apart (so that no two share their sequences). Over a subset of pixels
-    the sampler's sequences are those of the subset's own wavefronts. ``aovs`` is the
-    number of extra channels the integrator returns (as its third result) to average too.
+    :data:`MAX_LANES` samples (or the film's pixel count, if larger); a larger one goes in
+    wavefronts of whole pixels, each seeded apart (so that no two share their sequences).
+    Over a subset of pixels the sampler's sequences are those of the subset's own
+    wavefronts. ``aovs`` is the number of extra channels the integrator returns (as its
+    third result) to average too.
     """
     sensor = scene.sensors()[0]
     sampler = sensor.sampler().clone()
@@ -97,7 +100,9 @@ def sample_pass(
     W, H = (int(v) for v in film.crop_size())
     n = W * H if pixels is None else int(pixels.size)
     out = np.empty((n, 5 + aovs), dtype=np.float32)
-    step = max(1, MAX_LANES // k)  # pixels per wavefront
+    # pixels per wavefront: MAX_LANES samples, or one per pixel of the film if that is more
+    # (a larger frame holds larger buffers anyway)
+    step = max(1, max(MAX_LANES, W * H) // k)
     for c, start in enumerate(range(0, n, step)):  # a loop over wavefronts (a few)
         stop = min(n, start + step)
         part = None if pixels is None else np.asarray(pixels[start:stop], dtype=np.uint32)
