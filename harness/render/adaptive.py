@@ -5,16 +5,16 @@ cleans from a few samples; the noise that is left after denoising is on the subj
 soft shadows, the terminator, the textures) and in the subject's shadows on the floor.
 :func:`render_adaptive` renders the frame in two passes of the scene's own integrator:
 
-1. **every pixel**, ``spp`` samples (the same samples :func:`mitsuba.render` takes: the
-   same sampler, seed, positions and ray differentials), keeping each pixel's mean and the
-   mean of its luminance squared;
+1. **every pixel**, ``spp`` samples (within a wavefront, the samples :func:`mitsuba.render`
+   takes: the same sampler, seed, positions and ray differentials; see
+   :func:`sample_pass`), keeping each pixel's mean and the mean of its luminance squared;
 2. the share ``fraction`` of the pixels whose estimated *relative* noise is largest (the
    variance of the pixel's mean over its squared luminance, ``var / (Y^2 + eps)``, averaged
    over a 5x5 window so that a noisy region is chosen whole, not its brightest samples),
    ``extra`` samples more each, from a sampler seeded apart; their mean is combined with
    the first pass's by sample count.
 
-Both passes are wavefronts of exactly the pixels they sample (the second one's rays are
+Both passes build wavefronts of exactly the pixels they sample (the second one's rays are
 built for its pixels only), so the second costs about ``fraction * extra / spp`` of the
 first, more where the chosen pixels are the subject's (whose rays cost more than the
 backdrop's). Each pixel's samples are summed in one fixed order (``drjit.block_sum`` of
