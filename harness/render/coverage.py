@@ -59,6 +59,7 @@ def coverage_spec(size: int = COVERAGE_SIZE, *, seed: int = 0, base: Any = None)
             "width": int(size),
             "height": int(size),
             "spp": 1,
+            "adaptive_spp": 0,  # one sample: no second pass
             "aux_spp": 1,
             "denoise": False,
             "seed": int(seed),
