@@ -542,15 +542,6 @@ def _effects_flag(command: Any) -> Any:
     )(command)
 
 
-def _samples_text(manifest: dict[str, Any]) -> str:
-    """``4 spp + 16 in the noisiest 20% of pixels`` (or ``16 spp``) from a manifest."""
-    text = f"{manifest['spp_used']} spp"
-    extra, share = manifest.get("adaptive_spp_used", 0), manifest.get("adaptive_fraction", 0.0)
-    if extra and share:
-        text += f" + {extra} in the noisiest {share:.0%} of pixels"
-    return text
-
-
 def _look_options(command: Any) -> Any:
     """``--quality`` and ``--no-denoise``, shared by every command that renders."""
     command = click.option(
@@ -633,6 +624,7 @@ def render(
     """Render a bake folder, an input animation or a mesh sequence with Mitsuba 3, with
     the multiples and motion lines the bake holds."""
     from harness.render.job import open_source, run_render
+    from harness.render.pipeline import samples_text
     from harness.render.scene import load_scene
     from harness.render.variant import VariantError
 
@@ -677,7 +669,7 @@ def render(
     n = len(t["frames"])
     later = t["frames"][1:]
     click.echo(
-        f"rendered {n} image(s) with {manifest['variant']}, {_samples_text(manifest)}, "
+        f"rendered {n} image(s) with {manifest['variant']}, {samples_text(manifest)}, "
         f"{'denoised' if manifest['denoised'] else 'not denoised'}, into {out_dir}: "
         f"set-up {t['setup']:.2f} s, first {t['frames'][0]:.2f} s"
         + (f", then {sum(later) / len(later):.2f} s per image" if later else "")

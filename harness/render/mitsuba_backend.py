@@ -266,9 +266,11 @@ class MitsubaRenderer:
         # above the adaptive mean in every pixel (16 and 64 for the presets).
         wants_adaptive = int(r.adaptive_spp) > 0 and float(r.adaptive_fraction) > 0.0
         self.adaptive = wants_adaptive and studio
+        # twice the power of two at or above the adaptive mean (also the painted pass's)
+        uniform = 2 * uniform_equivalent(r.spp, r.adaptive_spp, r.adaptive_fraction)
         base_spp = int(r.spp)
         if wants_adaptive and not self.adaptive:
-            base_spp = 2 * uniform_equivalent(r.spp, r.adaptive_spp, r.adaptive_fraction)
+            base_spp = uniform
             log.info(
                 "adaptive sampling needs %s: %s takes %d spp in every pixel instead",
                 STUDIO,
@@ -322,9 +324,7 @@ class MitsubaRenderer:
         self.extra_pixels = 0
         #: Samples of the painted (unlit) parts' pass: twice the mean samples of the beauty
         #: (its edges are the subject's silhouette, which the beauty's pixels only share).
-        self.flat_spp = self.spp
-        if wants_adaptive:
-            self.flat_spp = 2 * uniform_equivalent(r.spp, r.adaptive_spp, r.adaptive_fraction)
+        self.flat_spp = uniform if wants_adaptive else self.spp
         if self.adaptive:
             probe = self.scene.sensors()[0].sampler().clone()
             probe.set_sample_count(int(r.adaptive_spp))
@@ -358,7 +358,7 @@ class MitsubaRenderer:
                 log.warning("rendering without denoising: %s", why)
         # with adaptive sampling, studio_direct gives the denoiser's guides from the first
         # pass's own samples; otherwise a pass of Mitsuba's aov integrator does
-        self._fused_guides = self.denoised and self.adaptive and studio
+        self._fused_guides = self.denoised and self.adaptive
         if self.denoised and not self._fused_guides:
             self._aux_integrator = mi.load_dict(
                 {"type": "aov", "aovs": "albedo:albedo,normal:sh_normal"}

@@ -133,6 +133,16 @@ class RenderResult:
         }
 
 
+def samples_text(info: dict[str, Any]) -> str:
+    """``4 spp + 16 in the noisiest 20% of pixels`` (or ``16 spp``) from the sampling fields
+    of a manifest (:meth:`RenderResult.render_info`)."""
+    text = f"{info['spp_used']} spp"
+    extra, share = info.get("adaptive_spp_used", 0), info.get("adaptive_fraction", 0.0)
+    if extra and share:
+        text += f" + {extra} in the noisiest {share:.0%} of pixels"
+    return text
+
+
 def render_frames(
     positions: FloatArray,
     F: NDArray[np.int64],
@@ -211,15 +221,16 @@ def render_frames(
         spec=spec, parts=parts, extent=extent, variant=variant, vertex_colors=colored
     )
     attach_effects(r, spec, fx_list, painted=colored)
+    sampling = r.sampling_info()
     result = RenderResult(
         variant=r.choice.variant,
         variant_reason=r.choice.reason,
         denoised=r.denoised,
         denoise_note=r.denoise_note,
         integrator=r.integrator_note,
-        spp=r.spp,
-        adaptive_spp=r.extra_spp,
-        adaptive_fraction=r.sampling_info()["adaptive_fraction"],
+        spp=sampling["spp_used"],
+        adaptive_spp=sampling["adaptive_spp_used"],
+        adaptive_fraction=sampling["adaptive_fraction"],
     )
     per_frame = []
     last = None

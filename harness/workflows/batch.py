@@ -395,7 +395,7 @@ def _render_stills(
     from harness.render.effects import effect_frames
     from harness.render.images import write_png
     from harness.render.pipeline import render_frames
-    from harness.render.scene import SceneSpec
+    from harness.render.scene import RenderSettings, SceneSpec
 
     r = job.render or {}
     spec = SceneSpec().replace(
@@ -403,7 +403,7 @@ def _render_stills(
             "width": int(r.get("width", 256)),
             "height": int(r.get("height", 256)),
             # the scene's sampling by default (the default preset's, adaptive)
-            "spp": int(r.get("spp", SceneSpec().render.spp)),
+            "spp": int(r.get("spp", RenderSettings.spp)),
             "seed": int(job.seed),
         },
         material={"mode": "weights"} if r.get("weights") else {},

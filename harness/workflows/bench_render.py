@@ -29,7 +29,7 @@ from harness.io.assets import knight_path
 
 def _measure(width: int, height: int, spp: int, frames: int, variant: str | None) -> dict[str, Any]:
     from harness.io.load import load_animation
-    from harness.render.pipeline import render_frames
+    from harness.render.pipeline import render_frames, samples_text
     from harness.render.scene import SceneSpec
     from smear import smear_animation
 
@@ -71,7 +71,7 @@ def _measure(width: int, height: int, spp: int, frames: int, variant: str | None
         "case": case,
         "variant": single.variant,
         "resolution": [width, height],
-        "spp": _samples(single.render_info()),
+        "spp": samples_text(single.render_info()),
         "vertices": anim.n_vertices,
         "single_setup_s": single.timings["setup"],
         "single_frame_s": single_frame,
@@ -85,14 +85,6 @@ def _measure(width: int, height: int, spp: int, frames: int, variant: str | None
         "sequence_over_singles": seq_wall / (len(frames_s) * single_wall),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     }
-
-
-def _samples(info: dict[str, Any]) -> str:
-    """``4 spp + 16 in 20%`` (or ``16 spp``) from a render's manifest fields."""
-    text = f"{info['spp_used']} spp"
-    if info.get("adaptive_spp_used"):
-        text += f" + {info['adaptive_spp_used']} in {info['adaptive_fraction']:.0%}"
-    return text
 
 
 def _subprocess(args: list[str], variant: str | None) -> dict[str, Any]:
