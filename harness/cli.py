@@ -580,7 +580,7 @@ def _apply_look(
 @click.option(
     "--spp",
     type=click.IntRange(min=1),
-    help="Samples of every pixel (default 4; the noisiest 20% get 16 more).",
+    help="Samples of every pixel (default 4; the noisiest 20% get 16 more on average).",
 )
 @click.option("--res", "resolution", help="N or WxH pixels (default 512).")
 @click.option("--seed", type=click.IntRange(min=0), help="Sampler seed (default 0).")

@@ -1,8 +1,9 @@
 """Adaptive sampling (``harness.render.adaptive``): a first pass at ``spp`` everywhere,
-``adaptive_spp`` more in the noisiest ``adaptive_fraction`` of the pixels.
+``adaptive_spp`` more on average in the noisiest ``adaptive_fraction`` of the pixels, in
+two tiers.
 
 The first pass must be the render Mitsuba would make (the same samples), the choice of
-pixels must follow the estimated relative noise, the two passes must combine by sample
+pixels must follow the estimated noise as displayed, the passes must combine by sample
 count, the result must be bit-stable and converge to the same image as a uniform render,
 and the denoiser's guides taken from the first pass must be those of Mitsuba's ``aov``
 integrator. Images are 48x48 so the tests stay fast.
@@ -97,54 +98,115 @@ def _means(values, second):
     return m
 
 
-def test_noisy_pixels_follow_relative_noise():
+def test_tier_plan():
+    """Two tiers: the noisiest quarter of the chosen pixels 2.5x the others' samples,
+    ``extra`` on average over the chosen pixels (rounded)."""
+    assert adaptive.tier_plan(16, 0.2) == [(pytest.approx(0.05), 30), (pytest.approx(0.15), 12)]
+    plan = adaptive.tier_plan(64, 0.2)
+    assert [k for _, k in plan] == [118, 47]
+    assert sum(s for s, _ in plan) == pytest.approx(0.2)
+    for extra in (1, 2, 5, 16, 64, 100):
+        (s1, k1), (s2, k2) = adaptive.tier_plan(extra, 0.4)
+        assert k1 >= k2 >= 1 and s1 == pytest.approx(0.1) and s2 == pytest.approx(0.3)
+        mean = (s1 * k1 + s2 * k2) / 0.4
+        assert abs(mean - extra) <= 1.0 + 0.05 * extra
+    assert adaptive.tier_plan(0, 0.2) == [] and adaptive.tier_plan(16, 0.0) == []
+
+
+def test_display_slope_is_the_derivative_of_the_display():
+    """The slope of the display transform, interpolated on a log grid: the sRGB curve's
+    (12.92 on its linear segment, 1.055/2.4 x^(1/2.4 - 1) above), 0 past the clip."""
+    y = np.array([0.0, 1e-7, 1e-3, 0.002, 0.01, 0.1, 0.5, 0.9, 1.5, 3.0])
+    got = adaptive.display_slope(y)
+    want = np.where(y <= 0.0031308, 12.92, 1.055 / 2.4 * np.maximum(y, 1e-9) ** (1 / 2.4 - 1))
+    want[y > 1.0] = 0.0
+    assert np.allclose(got, want, rtol=2e-3)
+    # a custom display (here, twice the linear value): slope 2 everywhere
+    assert np.allclose(adaptive.display_slope(y, lambda v: 2.0 * v), 2.0)
+    assert adaptive.display_slope(np.zeros(0)).shape == (0,)
+
+
+def test_noise_scores_weigh_noise_as_displayed():
     H, W = 20, 30
     v = np.full(H * W, 0.5)
     second = v * v  # no noise
     img = second.reshape(H, W).copy()
-    img[5:10, 10:20] = 0.5 * 0.5 * 1.5  # a noisy block of 50 pixels
-    px = adaptive.noisy_pixels(_means(v, img.ravel()), 4, (H, W), 50 / (H * W))
-    assert px.size == 50 and np.all(np.diff(px) > 0)
-    rows, cols = np.divmod(px, W)
-    # the 5x5 window spreads the estimate by two pixels at most
-    assert rows.min() >= 3 and rows.max() <= 11 and cols.min() >= 8 and cols.max() <= 21
-    # most of the chosen pixels are the block's own
-    inside = (rows >= 5) & (rows < 10) & (cols >= 10) & (cols < 20)
-    assert inside.sum() >= 30
-    # relative: the same absolute variance on a dark pixel weighs more than on a bright one
-    v2 = np.full(H * W, 1.0)
-    v2[:W] = 0.1  # a dark first row
-    s2 = v2 * v2 + 0.01  # equal absolute variance everywhere
-    px2 = adaptive.noisy_pixels(_means(v2, s2), 4, (H, W), W / (H * W))
-    assert np.all(px2 < 3 * W) and np.count_nonzero(px2 < W) >= W // 2
-    assert adaptive.noisy_pixels(_means(v, second), 4, (H, W), 0.0).size == 0
-    assert np.array_equal(
-        adaptive.noisy_pixels(_means(v, second), 4, (H, W), 1.0), np.arange(H * W)
-    )
+    img[8, 12] = 0.5 * 0.5 * 1.5  # one noisy pixel
+    s = adaptive.noise_scores(_means(v, img.ravel()), 4, (H, W))
+    grid = s.reshape(H, W)
+    # the variance of the mean luminance times the squared slope, the largest of each 3x3
+    # window (a 3x3 block here), averaged over 5x5: at a pixel, the share of its 5x5 window
+    # that the block covers
+    want = 0.5 * 0.5 * 0.5 / 4 * adaptive.display_slope(np.array([0.5]))[0] ** 2
+    block = np.zeros((H, W))
+    block[7:10, 11:14] = 1.0
+    dy, dx = np.mgrid[-2:3, -2:3]
+    cover = np.zeros((H, W))
+    for oy, ox in zip(dy.ravel(), dx.ravel(), strict=True):  # 25 shifts
+        cover += np.roll(np.roll(block, oy, axis=0), ox, axis=1)
+    assert np.allclose(grid, want * cover / 25.0, rtol=1e-5, atol=1e-12)
+    assert np.isclose(grid[8, 12], want * 9 / 25, rtol=1e-5)
+    assert np.all(grid[:4] == 0.0) and grid[5:12, 9:16].min() > 0.0
+    # the same variance counts more where the display is steeper (a dark row)
+    v2 = np.full(H * W, 0.5)
+    v2[:W] = 0.02
+    s2 = adaptive.noise_scores(_means(v2, v2 * v2 + 1e-4), 4, (H, W)).reshape(H, W)
+    assert s2[0].min() > s2[10].max() > 0.0
+    # through the renderer's display (a tone curve), values past its clip count for nothing
+    clip = adaptive.noise_scores(_means(v, img.ravel()), 4, (H, W), lambda y: np.minimum(y, 0.4))
+    assert np.all(clip == 0.0)
+
+
+def test_choose_tiers():
+    scores = np.array([5.0, 0.0, 9.0, 1.0, 7.0, 3.0, 8.0, 2.0, 6.0, 4.0])
+    a, b = adaptive.choose_tiers(scores, [0.2, 0.3])
+    assert a.tolist() == [2, 6] and b.tolist() == [0, 4, 8]
+    assert all(t.dtype == np.int64 for t in (a, b))
+    (every,) = adaptive.choose_tiers(scores, [1.0])
+    assert every.tolist() == list(range(10))
+    assert [t.size for t in adaptive.choose_tiers(scores, [0.0, 0.0])] == [0, 0]
+    # shares past the frame stop at its pixels
+    a, b = adaptive.choose_tiers(scores, [0.8, 0.8])
+    assert a.size == 8 and b.size == 2 and np.intersect1d(a, b).size == 0
 
 
 def test_uniform_equivalent():
-    assert adaptive.uniform_equivalent(4, 16, 0.2) == 8  # 7.2 -> 8
-    assert adaptive.uniform_equivalent(16, 64, 0.2) == 32  # 28.8 -> 32
-    assert adaptive.uniform_equivalent(8, 0, 0.0) == 8
-    assert adaptive.uniform_equivalent(1, 0, 0.0) == 1
+    assert adaptive.uniform_equivalent(4, adaptive.tier_plan(16, 0.2)) == 8  # 7.3 -> 8
+    assert adaptive.uniform_equivalent(16, adaptive.tier_plan(64, 0.2)) == 32  # 29.0 -> 32
+    assert adaptive.uniform_equivalent(8, []) == 8
+    assert adaptive.uniform_equivalent(1, []) == 1
 
 
 def test_adaptive_render_combines_the_passes(pose):
     spec = SceneSpec().replace(render=RAW | {"spp": 4, "adaptive_spp": 16})
     r = _renderer(pose, spec)
     img = r.render(frame=0)
-    assert r.adaptive and r.extra_spp == 16
-    assert r.extra_pixels == round(0.2 * SIZE * SIZE)
+    assert r.adaptive and [k for _, k in r.extra_tiers] == [30, 12]
+    assert r.extra_spp == pytest.approx(16.5)
+    n = SIZE * SIZE
+    assert r.extra_tier_pixels == [round(0.05 * n), round(0.2 * n) - round(0.05 * n)]
+    assert r.extra_pixels == round(0.2 * n)
     first = adaptive.sample_pass(r.mi, r.scene, spp=4, seed=0)
-    chosen = adaptive.noisy_pixels(first.means, 4, (SIZE, SIZE), 0.2)
-    second = adaptive.sample_pass(r.mi, r.scene, spp=16, seed=adaptive.EXTRA_SEED, pixels=chosen)
+    scores = adaptive.noise_scores(first.means, 4, (SIZE, SIZE), r._display_luminance)
+    top, rest = adaptive.choose_tiers(scores, [0.05, 0.15])
+    # the noisiest tier's pixels are noisier (as displayed) than the other tier's
+    assert scores[top].min() >= scores[rest].max()
     want = first.means[:, :4].copy()
-    want[chosen] = (4 * want[chosen] + 16 * second.means[:, :4]) / 20
+    for t, (px, k) in enumerate([(top, 30), (rest, 12)]):
+        more = adaptive.sample_pass(
+            r.mi, r.scene, spp=k, seed=(t + 1) * adaptive.EXTRA_SEED, pixels=px
+        )
+        want[px] = (4 * want[px] + k * more.means[:, :4]) / (4 + k)
     raw = r.last.raw.reshape(-1, 4)
     assert np.array_equal(raw, want)
-    others = np.setdiff1d(np.arange(SIZE * SIZE), chosen)
+    others = np.setdiff1d(np.arange(n), np.concatenate([top, rest]))
     assert np.array_equal(raw[others], first.means[others, :4])
+    assert r.sampling_info() == {
+        "spp_used": 4,
+        "adaptive_spp_used": [30, 12],
+        "adaptive_shares": [pytest.approx(0.05), pytest.approx(0.15)],
+        "adaptive_fraction": 0.2,
+    }
     # bit-stable: the same frame again, and a new renderer
     again = r.render(frame=0)
     assert np.array_equal(img, again)
@@ -203,10 +265,11 @@ def test_volpath_takes_twice_the_uniform_equivalent(pose):
     spec = SceneSpec().replace(render=RAW | {"spp": 4, "adaptive_spp": 16, "max_depth": 3})
     r = _renderer(pose, spec)
     assert r.integrator_note.startswith("volpath")
-    assert not r.adaptive and r.spp == 16 and r.extra_spp == 0
+    assert not r.adaptive and r.spp == 16 and r.extra_spp == 0 and r.extra_tiers == []
     assert r.sampling_info() == {
         "spp_used": 16,
-        "adaptive_spp_used": 0,
+        "adaptive_spp_used": [],
+        "adaptive_shares": [],
         "adaptive_fraction": 0.0,
     }
 
@@ -215,7 +278,7 @@ def test_adaptive_off(pose):
     spec = SceneSpec().replace(render=RAW | {"spp": 4, "adaptive_spp": 0})
     r = _renderer(pose, spec)
     r.render()
-    assert not r.adaptive and r.extra_spp == 0 and r.extra_pixels == 0
+    assert not r.adaptive and r.extra_tiers == [] and r.extra_pixels == 0
     spec = SceneSpec().replace(render=RAW | {"spp": 4, "adaptive_fraction": 0.0})
     assert not _renderer(pose, spec).adaptive
 
@@ -235,14 +298,14 @@ V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=float)
 F = np.array([[0, 1, 2]])
 r = MitsubaRenderer(spec=spec, parts=[single_part(F, 3, color=(0.8, 0.8, 0.8))], extent=V,
                     variant="scalar_rgb")
-print("RESULT", r.adaptive, r.spp, r.extra_spp)
+print("RESULT", r.adaptive, r.spp, r.extra_tiers)
 """
 
 
 def test_scalar_variant_takes_the_uniform_equivalent():
     """scalar_rgb has no studio_direct (and no wavefronts): its volpath renders every pixel
-    at twice the power of two at or above the adaptive render's mean samples (4 + 16 x 0.2
-    = 7.2 -> 8 -> 16), and says so."""
+    at twice the power of two at or above the adaptive render's mean samples (4 + 30 x 0.05
+    + 12 x 0.15 = 7.3 -> 8 -> 16), and says so."""
     import subprocess
     import sys
 
@@ -251,19 +314,20 @@ def test_scalar_variant_takes_the_uniform_equivalent():
     )
     if "RESULT" not in out.stdout:
         pytest.skip(f"scalar_rgb unavailable here: {out.stderr.strip()[-300:]}")
-    assert "RESULT False 16 0" in out.stdout
+    assert "RESULT False 16 []" in out.stdout
     assert "adaptive sampling needs studio_direct" in out.stdout
 
 
 def test_any_sample_count_is_bit_stable(pose, caplog):
     """The passes sum each pixel's samples in one order, so counts that are not powers of
     two (which Mitsuba's film adds in no fixed order) give the same bits, unwarned."""
-    spec = SceneSpec().replace(render=RAW | {"spp": 9, "adaptive_spp": 12})
+    spec = SceneSpec().replace(render=RAW | {"spp": 9, "adaptive_spp": 14})
     with caplog.at_level(logging.WARNING, logger="harness.render.mitsuba_backend"):
         r = _renderer(pose, spec)
     assert not any("power of two" in m for m in caplog.messages)
     a = r.render(frame=0)
-    assert r.spp == 9 and r.extra_spp == 12
+    # tiers of 25 and 10, the multijitter sampler's 10 rounded to 3 x 4
+    assert r.spp == 9 and [k for _, k in r.extra_tiers] == [25, 12]
     for _ in range(3):
         assert np.array_equal(r.render(frame=0), a)
 

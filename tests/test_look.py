@@ -235,9 +235,10 @@ def test_cli_quality_and_no_denoise(tmp_path, flags, denoise, spp):
     assert m["scene"]["render"]["denoise"] is denoise
     assert m["scene"]["render"]["spp"] == spp and m["spp_used"] == spp
     # the draft preset samples uniformly; the scene's default adds the adaptive pass
-    extra = 0 if flags[0] == "--quality" else SceneSpec().render.adaptive_spp
-    assert m["adaptive_spp_used"] == extra
-    assert m["adaptive_fraction"] == (SceneSpec().render.adaptive_fraction if extra else 0.0)
+    adaptive = flags[0] != "--quality"
+    assert m["adaptive_spp_used"] == ([30, 12] if adaptive else [])  # 16 on average
+    assert m["adaptive_shares"] == ([pytest.approx(0.05), pytest.approx(0.15)] if adaptive else [])
+    assert m["adaptive_fraction"] == (SceneSpec().render.adaptive_fraction if adaptive else 0.0)
     assert (m["scene"]["render"]["width"], m["scene"]["render"]["height"]) == (32, 32)
     assert m["denoised"] is (denoise and denoiser_status()[0])
     if flags == ["--quality", "draft"]:
@@ -534,7 +535,7 @@ def test_quality_presets():
     assert draft.render.adaptive_spp == 0  # one uniform pass
     assert draft.render.denoise_quality == "fast"  # OIDN's preview quality
     assert final.render.denoise_quality == "high"
-    assert apply_quality(base, "default").render.denoise_quality == "high"
+    assert apply_quality(base, "default").render.denoise_quality == "fast"
     assert (draft.render.width, draft.render.height) == (320, 320)  # resolution untouched
     assert apply_quality(base, "draft", resolution=True).render.width == PRESETS["draft"].size
     half = apply_quality(base, "draft", figure=True)

@@ -100,7 +100,8 @@ def test_rendered_weight_colors_are_ordered(capsule):
         img = r.render()
         hit = img[..., 3] > 0.99
         means.append(float(img[hit][:, :3].mean()))
-    assert means[0] == 0.0 < means[1] < means[2]  # black reflects nothing
+    # black reflects nothing (OIDN's fast filter, the default's, leaves about 1e-11 there)
+    assert 0.0 <= means[0] < 1e-9 and means[0] < means[1] < means[2]
 
 
 # ----------------------------------------------------------------------------- scene

@@ -2,36 +2,52 @@
 
 Most of a studio frame is backdrop, whose light varies slowly and which the denoiser
 cleans from a few samples; the noise that is left after denoising is on the subject (its
-soft shadows, the terminator, the textures) and in the subject's shadows on the floor.
-:func:`render_adaptive` renders the frame in two passes of the scene's own integrator:
+soft shadows, the terminator, the textures), in the subject's shadows on the floor, and
+along edges, where the denoiser keeps what the guides show as detail. On the Knight frame
+of ``smear bench --quality`` (default preset, denoised, against its 4096-spp reference,
+errors of the sRGB values) 1% of the pixels held 69% of the squared error, nearly all of
+them on edges of dark parts. :func:`render_adaptive` renders the frame in passes of the
+scene's own integrator:
 
 1. **every pixel**, ``spp`` samples (within a wavefront, the samples :func:`mitsuba.render`
    takes: the same sampler, seed, positions and ray differentials; see
    :func:`sample_pass`), keeping each pixel's mean and the mean of its luminance squared;
-2. the share ``fraction`` of the pixels whose estimated *relative* noise is largest (the
-   variance of the pixel's mean over its squared luminance, ``var / (Y^2 + eps)``, averaged
-   over a 5x5 window so that a noisy region is chosen whole, not its brightest samples),
-   ``extra`` samples more each, from a sampler seeded apart; their mean is combined with
-   the first pass's by sample count.
+2. the share ``fraction`` of the pixels whose estimated noise *as displayed* is largest
+   (:func:`noise_scores`: the variance of the pixel's mean luminance times the squared
+   slope of the display transform there, exposure, tone curve and sRGB encoding, so that
+   the noise of a dark part counts as much as it shows; each pixel takes the largest
+   value of its 3x3 window, so that an edge a pixel's few samples missed is still chosen,
+   then the mean of those over its 5x5 window)
+   get more samples, in two tiers (:func:`tier_plan`): the noisiest quarter of them 2.5
+   times as many as the others, ``extra`` on average (30 and 12 for 16), each tier from a
+   sampler seeded apart; each pixel's means are combined by sample count.
 
-Both passes build wavefronts of exactly the pixels they sample (the second one's rays are
-built for its pixels only), so the second costs about ``fraction * extra / spp`` of the
-first, more where the chosen pixels are the subject's (whose rays cost more than the
-backdrop's). Each pixel's samples are summed in one fixed order (``drjit.block_sum`` of
-consecutive lanes), so the same input gives the same bits, as a render whose sample count
-is a power of two does.
+Two tiers stand for an allocation in proportion to each pixel's noise, which minimizes the
+summed variance for a given number of samples (Neyman's allocation); more tiers each cost
+their own wavefronts (about 10 ms each). Measured with one-off scripts (2026-12-24, 4 spp
+first; PSNR against references of 4096 spp at 512x512 and 1024 spp at 320x320, OIDN
+``high``), with about the same mean samples as one tier of 16 in 20% chosen by relative
+noise averaged over 5x5 (what came before): the Knight frame of the bench 43.28 dB
+against 42.56, Knight frames 12 and 45 42.30 and 43.16 against 41.65 and 42.51, the
+built-in capsule (smooth, far above the others) 51.50 against 51.60. Taking the 5x5 window's
+largest value instead of the 3x3 one's averaged over 5x5 scored about the same but left
+plateaus of equal scores: with the vertices jittered by 1e-6 (the regression suite's proxy
+for another machine's rounding, 64x64, 16 spp) 16-24 pixels of the thrown object changed
+by more than 2/255, where the 3x3-then-5x5 scores change 1-2 (eight jitters).
 
-Measured on the Knight frame of ``smear bench --quality`` (512x512, denoised, against its
-4096-spp reference; README, *Quality presets*): 4 spp + 16 on 20% of the pixels (the
-``default`` preset) 42.6 dB with 0.70-0.74 s of rendering, where 16 spp everywhere scored
-43.0 dB in 0.9-1.1 s; 16 spp + 64 on 20% (``final``) 47.7 dB in 2.5-3.5 s, where 64
-everywhere scored 47.9 dB in 3.6-3.9 s.
+Every pass builds wavefronts of exactly the pixels it samples (the later ones' rays are
+built for their pixels only), so a tier costs about ``share * k / spp`` of the first pass,
+more where its pixels are the subject's (whose rays cost about twice the backdrop's). Each
+pixel's samples are summed in one fixed order (``drjit.block_sum`` of consecutive lanes),
+so the same input gives the same bits, as a render whose sample count is a power of two
+does.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,12 +56,23 @@ from numpy.typing import NDArray
 
 #: Rec. 709 luminance of linear RGB (the noise estimate's).
 LUMINANCE = (0.2126, 0.7152, 0.0722)
-#: Side of the window the relative noise is averaged over, in pixels.
+#: Side of the window over which a pixel first takes the largest noise of its neighbours
+#: (an edge that a pixel's few samples missed is still chosen), then of the window over
+#: which those values are averaged (so that the scores have no plateaus: a tier's border
+#: then moves by a pixel or two, not by a whole block, when the geometry moves by a
+#: rounding error), in pixels.
+PEAK_WINDOW = 3
 WINDOW = 5
-#: The noise estimate's floor, as a share of the frame's mean luminance: below it a dark
-#: pixel's relative noise does not grow without bound.
-DARK_FLOOR = 0.05
-#: Seed offset of the second pass (its samples are apart from the first pass's).
+#: Share of the chosen pixels (the noisiest) in the first tier of the second pass ...
+TOP_SHARE = 0.25
+#: ... and how many times the other tier's samples each of them gets.
+TOP_RATIO = 2.5
+#: Luminances at which the display transform's slope is computed (:func:`display_slope`),
+#: and the smallest of them.
+SLOPE_GRID = 256
+SLOPE_FLOOR = 1e-6
+#: Seed offset of the later passes (tier ``t`` at ``seed + (t + 1) * EXTRA_SEED``: their
+#: samples are apart from the first pass's and from each other's).
 EXTRA_SEED = 0x9E3779B9
 #: Seed offset between the wavefronts of one pass (odd, so that no two of 2^32 coincide).
 CHUNK_SEED = 0x85EBCA6B
@@ -181,39 +208,113 @@ def _wavefront(
     return means
 
 
-def noisy_pixels(
-    means: NDArray[np.float32], spp: int, shape: tuple[int, int], fraction: float
-) -> NDArray[np.int64]:
-    """Flat indices (sorted) of the ``fraction`` of the pixels whose estimated relative
-    noise (module notes) is largest, from a first pass's :attr:`PassResult.means`."""
-    from scipy.ndimage import uniform_filter
+def tier_plan(extra_spp: int, fraction: float) -> list[tuple[float, int]]:
+    """The second pass's tiers, ``(share of the frame, samples per pixel)``, noisiest first:
+    the noisiest :data:`TOP_SHARE` of the ``fraction`` of the pixels chosen get
+    :data:`TOP_RATIO` times the samples of the others, ``extra_spp`` on average over the
+    chosen pixels, rounded (30 and 12 for 16 in 20%: 5% of the frame and 15%). Empty
+    without a second pass."""
+    extra, share = int(extra_spp), float(fraction)
+    if extra <= 0 or share <= 0.0:
+        return []
+    low = max(1, round(extra / (TOP_SHARE * TOP_RATIO + 1.0 - TOP_SHARE)))
+    high = max(low, round(TOP_RATIO * low))
+    return [(share * TOP_SHARE, high), (share * (1.0 - TOP_SHARE), low)]
+
+
+def _srgb_of_linear(y: NDArray[np.float64]) -> NDArray[np.float64]:
+    from harness.render.images import linear_to_srgb
+
+    return np.asarray(linear_to_srgb(np.clip(y, 0.0, 1.0)), dtype=np.float64)
+
+
+def display_slope(
+    lum: NDArray[np.float64], display: Callable[[NDArray[Any]], NDArray[Any]] | None = None
+) -> NDArray[np.float64]:
+    """``dD/dY``: how fast the displayed value ``D`` (``display``: linear luminance to the
+    encoded value in [0, 1], the renderer's exposure, tone curve and sRGB encoding; default
+    the sRGB encoding of ``Y`` clipped to [0, 1]) changes with the linear luminance.
+
+    The slope is a central difference of relative step 1e-3 on :data:`SLOPE_GRID`
+    luminances log-spaced from :data:`SLOPE_FLOOR` to the largest of ``lum``, interpolated
+    linearly in ``log Y`` (below the floor, the floor's): ``display`` runs on the grid
+    only, and the grid's index of a luminance is its logarithm's (4-5 ms for the 262,144
+    pixels of a 512x512 frame, against 20-30 ms for ``display`` at every pixel and 13 ms
+    for :func:`numpy.interp`'s search)."""
+    f = _srgb_of_linear if display is None else display
+    y = np.maximum(np.asarray(lum, dtype=np.float64), SLOPE_FLOOR)
+    n = SLOPE_GRID
+    top = max(float(y.max()) if y.size else 0.0, 10.0 * SLOPE_FLOOR)
+    grid = np.geomspace(SLOPE_FLOOR, top, n)
+    h = 1e-3 * grid
+    d = np.asarray(f(np.concatenate([grid + h, grid - h])), dtype=np.float64)
+    slope = np.abs(d[:n] - d[n:]) / (2.0 * h)
+    u = np.log(y)
+    u -= math.log(SLOPE_FLOOR)
+    u *= (n - 1) / math.log(top / SLOPE_FLOOR)
+    np.clip(u, 0.0, n - 1.0, out=u)
+    i = np.minimum(u.astype(np.int64), n - 2)
+    u -= i  # the fraction past grid point i
+    return np.asarray(slope[i] + u * (slope[i + 1] - slope[i]), dtype=np.float64)
+
+
+def noise_scores(
+    means: NDArray[np.float32],
+    spp: int,
+    shape: tuple[int, int],
+    display: Callable[[NDArray[Any]], NDArray[Any]] | None = None,
+) -> NDArray[np.float64]:
+    """Each pixel's estimated noise as displayed (module notes), from a first pass's
+    :attr:`PassResult.means`: the variance of its mean luminance times the squared slope
+    of the display transform there (:func:`display_slope`), the largest over the
+    :data:`PEAK_WINDOW`-wide window around each pixel, averaged over the :data:`WINDOW`-wide
+    one. ``(H*W,)`` float64."""
+    from scipy.ndimage import maximum_filter, uniform_filter
 
     H, W = shape
-    count = round(float(fraction) * H * W)
-    if count <= 0:
-        return np.zeros(0, dtype=np.int64)
-    if count >= H * W:
-        return np.arange(H * W, dtype=np.int64)
     lum = means[:, :3].astype(np.float64) @ np.asarray(LUMINANCE)
     var = np.maximum(means[:, 4] - lum * lum, 0.0) / max(int(spp), 1)
-    floor = (DARK_FLOOR * float(np.mean(np.abs(lum)))) ** 2 + 1e-30
-    rel = var / (lum * lum + floor)
-    est = uniform_filter(rel.reshape(H, W), WINDOW, mode="nearest").ravel()
-    top = np.argpartition(-est, count - 1)[:count]
-    return np.sort(top).astype(np.int64)
+    shown = var * display_slope(lum, display) ** 2
+    peak = maximum_filter(shown.reshape(H, W), PEAK_WINDOW, mode="nearest")
+    return np.asarray(uniform_filter(peak, WINDOW, mode="nearest").ravel())
+
+
+def choose_tiers(scores: NDArray[np.float64], shares: list[float]) -> list[NDArray[np.int64]]:
+    """The pixels of each tier (flat indices, sorted): the ``shares[0]`` of the pixels with
+    the largest ``scores``, then the next ``shares[1]``, and so on (tier boundaries at the
+    rounded cumulative shares, within the frame)."""
+    n = int(scores.size)
+    bounds = [min(n, max(0, round(float(s) * n))) for s in np.cumsum(shares)]
+    total = bounds[-1] if bounds else 0
+    if total <= 0:
+        return [np.zeros(0, dtype=np.int64) for _ in shares]
+    neg = -np.asarray(scores, dtype=np.float64)
+    top = np.arange(n) if total >= n else np.argpartition(neg, total - 1)[:total]
+    top = top[np.argsort(neg[top], kind="stable")]  # noisiest first
+    out, start = [], 0
+    for stop in bounds:
+        out.append(np.sort(top[start:stop]).astype(np.int64))
+        start = max(start, stop)
+    return out
 
 
 @dataclass
 class AdaptiveFrame:
     """A frame of :func:`render_adaptive`: ``rgba`` ``(H,W,4)`` float32, the first pass's
-    AOVs ``(H,W,aovs)`` (or None), the second pass's pixels, and the samples taken."""
+    AOVs ``(H,W,aovs)`` (or None), each tier's pixels and samples, and the first pass's
+    samples."""
 
     rgba: NDArray[np.float32]
     aovs: NDArray[np.float32] | None
-    pixels: NDArray[np.int64]
+    tiers: list[tuple[NDArray[np.int64], int]]
     spp: int
-    extra_spp: int
-    second_seconds: float = 0.0  # the second pass's (and the choice of its pixels')
+    second_seconds: float = 0.0  # the later passes' (and the choice of their pixels')
+
+    @property
+    def pixels(self) -> NDArray[np.int64]:
+        """Every pixel the later passes sampled (sorted)."""
+        parts = [px for px, _ in self.tiers]
+        return np.sort(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
 
 
 def render_adaptive(
@@ -221,30 +322,40 @@ def render_adaptive(
     scene: Any,
     *,
     spp: int,
-    extra_spp: int,
-    fraction: float,
+    tiers: list[tuple[float, int]],
     seed: int,
     aovs: int = 0,
+    display: Callable[[NDArray[Any]], NDArray[Any]] | None = None,
 ) -> AdaptiveFrame:
-    """The two passes of the module notes, combined: ``(H,W,4)`` linear RGBA."""
+    """The passes of the module notes, combined: ``(H,W,4)`` linear RGBA. ``tiers`` are
+    ``(share of the frame, samples)``, noisiest first (:func:`tier_plan`); ``display``
+    maps linear luminance to the displayed value (:func:`display_slope`)."""
     film = scene.sensors()[0].film()
     W, H = (int(v) for v in film.crop_size())
     first = sample_pass(mi, scene, spp=spp, seed=seed, aovs=aovs)
     t0 = time.perf_counter()
     rgba = first.means[:, :4].copy()
-    pixels = noisy_pixels(first.means, first.spp, (H, W), fraction)
-    k = 0
-    if pixels.size and extra_spp > 0:
-        second = sample_pass(mi, scene, spp=extra_spp, seed=int(seed) + EXTRA_SEED, pixels=pixels)
-        k = second.spp
-        a, b = np.float32(first.spp), np.float32(k)
-        rgba[pixels] = (a * rgba[pixels] + b * second.means[:, :4]) / (a + b)
+    done: list[tuple[NDArray[np.int64], int]] = []
+    wanted = [(share, int(k)) for share, k in tiers if int(k) > 0 and share > 0]
+    if wanted:
+        scores = noise_scores(first.means, first.spp, (H, W), display)
+        chosen = choose_tiers(scores, [share for share, _ in wanted])
+        a = np.float32(first.spp)
+        for t, (pixels, (_, k)) in enumerate(zip(chosen, wanted, strict=True)):
+            if not pixels.size:
+                continue
+            tier_seed = (int(seed) + (t + 1) * EXTRA_SEED) & 0xFFFFFFFF
+            more = sample_pass(mi, scene, spp=k, seed=tier_seed, pixels=pixels)
+            b = np.float32(more.spp)
+            rgba[pixels] = (a * rgba[pixels] + b * more.means[:, :4]) / (a + b)
+            done.append((pixels, more.spp))
     aux = first.means[:, 5:].reshape(H, W, aovs) if aovs else None
-    return AdaptiveFrame(rgba.reshape(H, W, 4), aux, pixels, first.spp, k, time.perf_counter() - t0)
+    return AdaptiveFrame(rgba.reshape(H, W, 4), aux, done, first.spp, time.perf_counter() - t0)
 
 
-def uniform_equivalent(spp: int, extra_spp: int, fraction: float) -> int:
-    """The power of two at or above the mean samples per pixel of an adaptive render: what
-    a renderer that cannot sample adaptively (the ``scalar_rgb`` variant) takes instead."""
-    mean = int(spp) + int(extra_spp) * float(fraction)
+def uniform_equivalent(spp: int, tiers: list[tuple[float, int]]) -> int:
+    """The power of two at or above the mean samples per pixel of an adaptive render
+    (``tiers`` as :func:`tier_plan` gives them): what a renderer that cannot sample
+    adaptively (the ``scalar_rgb`` variant) takes instead."""
+    mean = int(spp) + sum(float(share) * int(k) for share, k in tiers)
     return 1 << max(0, math.ceil(math.log2(max(mean, 1.0))))

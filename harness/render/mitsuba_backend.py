@@ -17,8 +17,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from harness.render.adaptive import render_adaptive, uniform_equivalent
+from harness.render.adaptive import render_adaptive, tier_plan, uniform_equivalent
 from harness.render.denoise import denoise, denoiser_status
+from harness.render.images import linear_to_srgb
 from harness.render.integrator import FALLBACK, SweepOcclusion, studio_integrator_reason
 from harness.render.integrator import NAME as STUDIO
 from harness.render.integrator import register as register_studio
@@ -267,7 +268,8 @@ class MitsubaRenderer:
         wants_adaptive = int(r.adaptive_spp) > 0 and float(r.adaptive_fraction) > 0.0
         self.adaptive = wants_adaptive and studio
         # twice the power of two at or above the adaptive mean (also the painted pass's)
-        uniform = 2 * uniform_equivalent(r.spp, r.adaptive_spp, r.adaptive_fraction)
+        plan = tier_plan(r.adaptive_spp, r.adaptive_fraction)
+        uniform = 2 * uniform_equivalent(r.spp, plan)
         base_spp = int(r.spp)
         if wants_adaptive and not self.adaptive:
             base_spp = uniform
@@ -317,25 +319,28 @@ class MitsubaRenderer:
         self.spp = int(self.scene.sensors()[0].sampler().sample_count())
         if self.spp != base_spp:
             log.info("%s sampler: %d spp rounded to %d", r.sampler, base_spp, self.spp)
-        #: Samples the second pass gives each of its pixels (0 without adaptive
-        #: sampling; the sampler's rounding of ``render.adaptive_spp``), and how many
-        #: pixels it sampled in the last frame.
-        self.extra_spp = 0
+        #: The second pass's tiers, ``(share of the frame, samples per pixel)``, noisiest
+        #: first (none without adaptive sampling; the samples as the sampler rounds
+        #: them), and how many pixels they sampled in the last frame.
+        self.extra_tiers: list[tuple[float, int]] = []
+        self.extra_tier_pixels: list[int] = []
         self.extra_pixels = 0
         #: Samples of the painted (unlit) parts' pass: twice the mean samples of the beauty
         #: (its edges are the subject's silhouette, which the beauty's pixels only share).
         self.flat_spp = uniform if wants_adaptive else self.spp
         if self.adaptive:
             probe = self.scene.sensors()[0].sampler().clone()
-            probe.set_sample_count(int(r.adaptive_spp))
-            self.extra_spp = int(probe.sample_count())
-            if self.extra_spp != r.adaptive_spp:
-                log.info(
-                    "%s sampler: %d adaptive spp rounded to %d",
-                    r.sampler,
-                    r.adaptive_spp,
-                    self.extra_spp,
-                )
+            level = mi.log_level()
+            for share, k in plan:  # two tiers
+                mi.set_log_level(mi.LogLevel.Error)  # the rounding is logged below
+                try:
+                    probe.set_sample_count(int(k))
+                finally:
+                    mi.set_log_level(level)
+                used = int(probe.sample_count())
+                if used != k:
+                    log.info("%s sampler: %d adaptive spp rounded to %d", r.sampler, k, used)
+                self.extra_tiers.append((share, used))
         # (the adaptive passes sum each pixel's samples in one order: any count is stable)
         if not self.adaptive and self.spp & (self.spp - 1) and self.spp not in _warned_spp:
             # measured: 49 spp differ by 1-2 ulps from one render to the next, 64 do not
@@ -768,15 +773,29 @@ class MitsubaRenderer:
 
     def sampling_info(self) -> dict[str, Any]:
         """What a manifest records about the samples: ``spp_used`` (every pixel's), and
-        ``adaptive_spp_used`` and ``adaptive_fraction``: the second pass's samples per chosen
-        pixel and the share of the pixels it chooses (0 and 0 without adaptive sampling)."""
+        ``adaptive_spp_used`` and ``adaptive_shares``: the samples each tier of the second
+        pass gives its pixels and the tiers' shares of the pixels, noisiest first, and
+        ``adaptive_fraction``: their sum (empty, empty and 0 without adaptive sampling)."""
         return {
             "spp_used": self.spp,
-            "adaptive_spp_used": self.extra_spp,
+            "adaptive_spp_used": [k for _, k in self.extra_tiers],
+            "adaptive_shares": [share for share, _ in self.extra_tiers],
             "adaptive_fraction": (
                 float(self.spec.render.adaptive_fraction) if self.adaptive else 0.0
             ),
         }
+
+    def _display_luminance(self, y: NDArray[np.float64]) -> NDArray[np.float32]:
+        """The displayed value of linear luminance ``y``: exposure, tone curve and sRGB
+        encoding (what the second pass's choice of pixels weighs noise by)."""
+        r = self.spec.render
+        return linear_to_srgb(tone_map(np.asarray(y), exposure=r.exposure, tone=r.tone))
+
+    @property
+    def extra_spp(self) -> float:
+        """The second pass's mean samples per chosen pixel (0 without adaptive sampling)."""
+        share = sum(s for s, _ in self.extra_tiers)
+        return sum(s * k for s, k in self.extra_tiers) / share if share > 0 else 0.0
 
     def set_camera(self, pose: CameraPose) -> None:
         """Aim the camera; the light rig and the backdrop turn with its azimuth."""
@@ -816,16 +835,17 @@ class MitsubaRenderer:
                     mi,
                     self.scene,
                     spp=self.spp,
-                    extra_spp=self.extra_spp,
-                    fraction=float(r.adaptive_fraction),
+                    tiers=self.extra_tiers,
                     seed=seed,
                     aovs=6 if self._fused_guides else 0,
+                    display=self._display_luminance,
                 )
             finally:
                 if self._fused_guides:
                     integrator.guides = False
             raw, guides = frame_buf.rgba, frame_buf.aovs
-            self.extra_pixels = int(frame_buf.pixels.size)
+            self.extra_tier_pixels = [int(px.size) for px, _ in frame_buf.tiers]
+            self.extra_pixels = sum(self.extra_tier_pixels)
             timing.adaptive = frame_buf.second_seconds
         else:
             # spp every time: mi.render(spp=N) changes the sampler's count for later calls

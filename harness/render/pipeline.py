@@ -116,7 +116,8 @@ class RenderResult:
     denoise_note: str = ""
     integrator: str = ""
     spp: int = 0
-    adaptive_spp: int = 0
+    adaptive_spp: list[int] = field(default_factory=list)
+    adaptive_shares: list[float] = field(default_factory=list)
     adaptive_fraction: float = 0.0
 
     def render_info(self) -> dict[str, Any]:
@@ -125,7 +126,8 @@ class RenderResult:
             "variant": self.variant,
             "variant_reason": self.variant_reason,
             "spp_used": self.spp,
-            "adaptive_spp_used": self.adaptive_spp,
+            "adaptive_spp_used": list(self.adaptive_spp),
+            "adaptive_shares": list(self.adaptive_shares),
             "adaptive_fraction": self.adaptive_fraction,
             "denoised": self.denoised,
             "denoiser": self.denoise_note,
@@ -134,12 +136,15 @@ class RenderResult:
 
 
 def samples_text(info: dict[str, Any]) -> str:
-    """``4 spp + 16 in the noisiest 20% of pixels`` (or ``16 spp``) from the sampling fields
-    of a manifest (:meth:`RenderResult.render_info`)."""
+    """``4 spp + 30 in the noisiest 5% of pixels and 12 in the next 15%`` (or ``16 spp``)
+    from the sampling fields of a manifest (:meth:`RenderResult.render_info`)."""
     text = f"{info['spp_used']} spp"
-    extra, share = info.get("adaptive_spp_used", 0), info.get("adaptive_fraction", 0.0)
-    if extra and share:
-        text += f" + {extra} in the noisiest {share:.0%} of pixels"
+    counts, shares = info.get("adaptive_spp_used") or [], info.get("adaptive_shares") or []
+    tiers = zip(counts, shares, strict=True)
+    for t, (k, share) in enumerate(tiers):
+        where = "the noisiest" if t == 0 else "the next"
+        text += (" + " if t == 0 else " and ") + f"{k} in {where} {share:.0%}"
+        text += " of pixels" if t == 0 else ""
     return text
 
 
@@ -230,6 +235,7 @@ def render_frames(
         integrator=r.integrator_note,
         spp=sampling["spp_used"],
         adaptive_spp=sampling["adaptive_spp_used"],
+        adaptive_shares=sampling["adaptive_shares"],
         adaptive_fraction=sampling["adaptive_fraction"],
     )
     per_frame = []

@@ -4,23 +4,30 @@ A preset sets the sampling and denoising keys of ``[render]`` and a resolution d
 everything else of the scene stays as configured. Measured PSNR and seconds of each preset
 (``smear bench --quality``) are in the README.
 
-=======  ===========================  =======  =============  ==========  ============
-preset   spp (+ adaptive)             aux_spp  denoise        resolution  figure scale
-=======  ===========================  =======  =============  ==========  ============
-draft    4                            1        yes, ``fast``  256         0.5
-default  4 + 16 on the noisiest 20%   (fused)  yes, ``high``  512         1
-final    16 + 64 on the noisiest 20%  (fused)  yes, ``high``  1024        2 (>= 1024)
-=======  ===========================  =======  =============  ==========  ============
+=======  ==============================  =======  =============  ==========  ============
+preset   spp (+ adaptive, on average)    aux_spp  denoise        resolution  figure scale
+=======  ==============================  =======  =============  ==========  ============
+draft    4                               1        yes, ``fast``  256         0.5
+default  4 + 16 on the noisiest 20%      (fused)  yes, ``fast``  512         1
+final    16 + 64 on the noisiest 20%     (fused)  yes, ``high``  1024        2 (>= 1024)
+=======  ==============================  =======  =============  ==========  ============
 
 ``+ N on the noisiest P%``: adaptive sampling (:mod:`harness.render.adaptive`), a second
-pass for the pixels whose estimated relative noise after the first pass is largest.
+pass for the pixels whose estimated noise as displayed is largest after the first pass,
+in two tiers: the noisiest quarter of them 2.5 times the others' samples, ``N`` on
+average (30 and 12 for 16; 120 and 48 for 64, as the multijitter sampler rounds 118
+and 47).
 ``(fused)``: with ``studio_direct`` the denoiser's albedo and normals come from the first
 pass's own samples, not from a pass of their own (``aux_spp`` is then not used; it is
 where Mitsuba's ``volpath`` renders). No preset prefilters the guides.
 
-``fast`` is OIDN's quality for previews: on the Knight frame of ``smear bench --quality``
-at 4 spp it denoises in about half the time of ``high`` for 0.2 dB less (and 0.3-0.4 dB
-less with the other presets' sampling, so they keep ``high``).
+``fast`` is OIDN's quality for previews; on this project's 2-core machine it denoises a
+512x512 frame in 0.22 s against 0.43 s for ``high`` (one-off timing, 2026-12-24). On the
+Knight frame of ``smear bench --quality`` with the default sampling it scores 0.4 dB
+less than ``high``. With the two tiers of the second pass the ``default`` preset still
+scores above what it did with ``high`` and one tier (README, *Quality presets*), and only
+with ``fast`` does a frame fit in a second here, so ``default`` takes it; ``final`` keeps
+``high``.
 """
 
 from __future__ import annotations
@@ -79,7 +86,16 @@ class Quality:
 PRESETS: dict[str, Quality] = {
     "draft": Quality("draft", 4, 1, True, False, 256, 0.5, denoise_quality="fast"),
     "default": Quality(
-        "default", 4, 4, True, False, 512, 1.0, adaptive_spp=16, adaptive_fraction=0.2
+        "default",
+        4,
+        4,
+        True,
+        False,
+        512,
+        1.0,
+        denoise_quality="fast",
+        adaptive_spp=16,
+        adaptive_fraction=0.2,
     ),
     "final": Quality(
         "final",

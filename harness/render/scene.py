@@ -56,9 +56,10 @@ Example (every key optional; these are the studio defaults)::
     width = 512
     height = 512
     spp = 4                 # samples of every pixel (rounded as the sampler needs; logged)
-    adaptive_spp = 16       # more samples for the noisiest pixels (0: every pixel gets spp)
-    adaptive_fraction = 0.2 # the share of the pixels that get them (by estimated
-                            # relative noise after the first pass; harness.render.adaptive)
+    adaptive_spp = 16       # more samples for the noisiest pixels, on average (0: every
+                            # pixel gets spp): their noisiest quarter 2.5x the others' (30, 12)
+    adaptive_fraction = 0.2 # the share of the pixels that get them (by estimated noise
+                            # as displayed after the first pass; harness.render.adaptive)
     sampler = "multijitter" # or "stratified", "ldsampler", "orthogonal", "independent"
     seed = 0
     seed_policy = "fixed"   # "fixed": the same seed every frame (no flicker on still
@@ -72,8 +73,8 @@ Example (every key optional; these are the studio defaults)::
                             # adaptive sampling and studio_direct the guides come from the
                             # first pass's samples instead, and this is not used)
     aux_prefilter = false   # denoise albedo and normal first (+0.9 dB, 2.4 s per 512x512 frame)
-    denoise_quality = "high"  # OIDN's filter quality: "high", "balanced" or "fast" (the
-                            # draft preset's: half the time, -0.2 dB on the Knight)
+    denoise_quality = "fast"  # OIDN's filter quality: "fast" (half the time of "high",
+                            # 0.4 dB less on the Knight), "balanced" or "high" (final's)
     exposure = 1.0          # stops (x 2^exposure before the tone curve)
     tone = "filmic"         # "filmic" (soft shoulder and toe) or "standard" (plain sRGB)
     shadow_terminator = "offset"  # shadow rays from the smooth surface the vertex normals
@@ -185,7 +186,7 @@ class RenderSettings:
     denoise: bool = True
     aux_spp: int = 4
     aux_prefilter: bool = False
-    denoise_quality: Literal["high", "balanced", "fast"] = "high"
+    denoise_quality: Literal["high", "balanced", "fast"] = "fast"
     exposure: float = 1.0
     tone: Literal["filmic", "standard"] = "filmic"
     shadow_terminator: Literal["offset", "none"] = "offset"

@@ -376,10 +376,13 @@ def _measure(*, quick: bool, variant: str | None, cache_dir: Path, repeat: int) 
                 np.array_equal(first_raw, r.last.raw) and np.array_equal(first_shown, r.last.shown)
             ),
             "adaptive_spp": q.adaptive_spp,
-            "adaptive_spp_used": r.extra_spp,
+            "adaptive_spp_used": [k for _, k in r.extra_tiers],
             "adaptive_fraction": q.adaptive_fraction,
             "adaptive_pixels": r.extra_pixels,
-            "mean_spp": r.spp + r.extra_spp * r.extra_pixels / (size * size),
+            "adaptive_tier_pixels": list(r.extra_tier_pixels),
+            "mean_spp": r.spp
+            + sum(k * n for (_, k), n in zip(r.extra_tiers, r.extra_tier_pixels, strict=True))
+            / (size * size),
             "guides_from_first_pass": bool(r._fused_guides),
             "aux_spp": q.aux_spp,
             "aux_prefilter": q.aux_prefilter,
@@ -555,7 +558,7 @@ def format_quality_report(d: dict[str, Any]) -> str:
         )
         spp = f"{p['spp_requested']}->{p['spp_used']}"
         if p.get("adaptive_spp_used"):
-            spp += f"+{p['adaptive_spp_used']}"
+            spp += "+" + "/".join(str(k) for k in p["adaptive_spp_used"])
         if not p.get("warm_same_as_first", True):
             spp += "!"
             warnings.append(
@@ -577,9 +580,12 @@ def format_quality_report(d: dict[str, Any]) -> str:
         if p["denoised"]:
             extra += f", {p.get('denoise_quality', 'high')} quality"
         if p.get("adaptive_spp_used"):
+            tiers = " and ".join(
+                f"{k} in {n} ({n / (w * h):.0%})"
+                for k, n in zip(p["adaptive_spp_used"], p["adaptive_tier_pixels"], strict=True)
+            )
             extra += (
-                f"; adaptive: {p['adaptive_spp_used']} spp more in {p['adaptive_pixels']} pixels "
-                f"({p['adaptive_fraction']:.0%}), {p['mean_spp']:.1f} spp on average, the "
+                f"; adaptive: spp more {tiers}, {p['mean_spp']:.1f} spp on average, the "
                 f"second pass {wm['adaptive']['median']:.2f} s of the render"
             )
         notes.append(f"    {name}: {p.get('integrator', '?')}; {p['denoise_note']}{extra}")

@@ -3,8 +3,8 @@
 The Knight's ``2H_Melee_Attack_Spin`` clip is smeared with the paper's defaults, then, in a
 fresh subprocess (so that its peak memory is the render's own):
 
-* one frame at 512x512 with the default preset (4 spp and 16 more in the noisiest 20% of
-  the pixels, denoised), clay studio scene:
+* one frame at 512x512 with the default preset (4 spp, then 30 more in the noisiest 5% of
+  the pixels and 12 in the next 15%, denoised), clay studio scene:
   set-up seconds and the first frame's seconds (kernel compilation included);
 * a 24-frame sequence with the same scene built once: seconds of every frame, of its pure
   render + aux + denoise work, the ratio of later frames to that pure time (set-up amortized

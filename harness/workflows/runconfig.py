@@ -40,7 +40,8 @@ Example (``experiments/batch_demo.toml``)::
     width = 256
     height = 256
     spp = 4                             # every pixel's samples (default: the scene's, 4;
-                                        # adaptive sampling adds 16 in the noisiest 20%)
+                                        # adaptive sampling adds 16 on average in the
+                                        # noisiest 20%)
 
 ``effect_coverage`` applies to the jobs whose style draws multiples or motion lines (it is
 left out of the other jobs, so their ids do not change): every metrics frame gets the

@@ -19,7 +19,7 @@ Example (``experiments/study_demo.toml``)::
     duration = 2.0               # seconds: every video has round(fps * duration) frames
     crf = 18
     spp = 4                      # samples of every pixel; the scene's adaptive sampling adds
-                                 # 16 in the noisiest 20% (the default preset's sampling)
+                                 # 16 on average in the noisiest 20% (the default preset's)
     preset = "medium"            # x264 preset
     fit = "loop"                 # clip shorter than the video: "loop", "hold" or "strict"
 
