@@ -372,3 +372,18 @@ def test_the_same_bits_on_one_thread(pose):
         dr.set_thread_count(before)
     assert before >= 1
     assert np.array_equal(a, b)
+
+
+def test_samples_text():
+    """The line ``smear render`` and ``smear bench --render`` print about the samples."""
+    from harness.render.pipeline import samples_text
+
+    info = {
+        "spp_used": 4,
+        "adaptive_spp_used": [30, 12],
+        "adaptive_shares": [0.05, 0.15],
+        "adaptive_fraction": 0.2,
+    }
+    assert samples_text(info) == "4 spp + 30 in the noisiest 5% of pixels and 12 in the next 15%"
+    flat = {"spp_used": 16, "adaptive_spp_used": [], "adaptive_shares": [], "adaptive_fraction": 0}
+    assert samples_text(flat) == "16 spp"

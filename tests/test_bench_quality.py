@@ -55,12 +55,18 @@ def test_structure_and_values(runs: tuple[dict[str, Any], dict[str, Any], Path])
     pr = d["presets"]
     assert pr["final"]["psnr_db"] >= pr["draft"]["psnr_db"] - 1.0
     assert pr["final"]["psnr_raw_db"] > pr["draft"]["psnr_raw_db"]  # 16 + 64 spp vs 4 spp
-    # adaptive sampling: default and final add a second pass over a fifth of the pixels
+    # adaptive sampling: default and final add a second pass over a fifth of the pixels,
+    # in two tiers (the noisiest quarter of them with 2.5x the others' samples)
     for name in ("default", "final"):
         p = pr[name]
-        assert p["adaptive_spp_used"] >= p["adaptive_spp"] > 0
+        high, low = p["adaptive_spp_used"]
+        assert high > low > 0 and p["adaptive_spp"] > 0
+        assert low <= p["adaptive_spp"] <= high
         assert p["adaptive_pixels"] == round(p["adaptive_fraction"] * 64 * 64)
-        want = p["spp_used"] + p["adaptive_spp_used"] * p["adaptive_pixels"] / 64**2
+        assert sum(p["adaptive_tier_pixels"]) == p["adaptive_pixels"]
+        assert p["adaptive_tier_pixels"][0] == round(p["adaptive_fraction"] / 4 * 64 * 64)
+        tiers = zip(p["adaptive_spp_used"], p["adaptive_tier_pixels"], strict=True)
+        want = p["spp_used"] + sum(k * n for k, n in tiers) / 64**2
         assert p["mean_spp"] == pytest.approx(want)
         assert 0 < p["warm"]["adaptive"]["min"] <= p["warm"]["render"]["min"]
     assert pr["draft"]["adaptive_pixels"] == 0 and pr["draft"]["mean_spp"] == 4

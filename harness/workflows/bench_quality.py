@@ -580,12 +580,13 @@ def format_quality_report(d: dict[str, Any]) -> str:
         if p["denoised"]:
             extra += f", {p.get('denoise_quality', 'high')} quality"
         if p.get("adaptive_spp_used"):
-            tiers = " and ".join(
+            tiers = [
                 f"{k} in {n} ({n / (w * h):.0%})"
                 for k, n in zip(p["adaptive_spp_used"], p["adaptive_tier_pixels"], strict=True)
-            )
+            ]
+            tiers[0] = tiers[0].replace(" in ", " spp more in ", 1).replace(" (", " pixels (", 1)
             extra += (
-                f"; adaptive: spp more {tiers}, {p['mean_spp']:.1f} spp on average, the "
+                f"; adaptive: {' and '.join(tiers)}, {p['mean_spp']:.1f} spp on average, the "
                 f"second pass {wm['adaptive']['median']:.2f} s of the render"
             )
         notes.append(f"    {name}: {p.get('integrator', '?')}; {p['denoise_note']}{extra}")
