@@ -152,6 +152,12 @@ def test_noise_scores_weigh_noise_as_displayed():
     v2[:W] = 0.02
     s2 = adaptive.noise_scores(_means(v2, v2 * v2 + 1e-4), 4, (H, W)).reshape(H, W)
     assert s2[0].min() > s2[10].max() > 0.0
+    # a pixel with a NaN sample counts as noiseless; the others are scored as before
+    bad = _means(v, img.ravel())
+    bad[0, :] = np.nan
+    s_bad = adaptive.noise_scores(bad, 4, (H, W)).reshape(H, W)
+    assert np.isfinite(s_bad).all() and np.allclose(s_bad, grid, rtol=1e-5, atol=1e-12)
+    assert np.isfinite(adaptive.display_slope(np.array([np.nan, np.inf, -1.0, 0.5]))).all()
     # through the renderer's display (a tone curve), values past its clip count for nothing
     clip = adaptive.noise_scores(_means(v, img.ravel()), 4, (H, W), lambda y: np.minimum(y, 0.4))
     assert np.all(clip == 0.0)

@@ -242,7 +242,8 @@ def display_slope(
     pixels of a 512x512 frame, against 20-30 ms for ``display`` at every pixel and 13 ms
     for :func:`numpy.interp`'s search)."""
     f = _srgb_of_linear if display is None else display
-    y = np.maximum(np.asarray(lum, dtype=np.float64), SLOPE_FLOOR)
+    y = np.nan_to_num(np.asarray(lum, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    y = np.maximum(y, SLOPE_FLOOR)
     n = SLOPE_GRID
     top = max(float(y.max()) if y.size else 0.0, 10.0 * SLOPE_FLOOR)
     grid = np.geomspace(SLOPE_FLOOR, top, n)
@@ -268,13 +269,15 @@ def noise_scores(
     :attr:`PassResult.means`: the variance of its mean luminance times the squared slope
     of the display transform there (:func:`display_slope`), the largest over the
     :data:`PEAK_WINDOW`-wide window around each pixel, averaged over the :data:`WINDOW`-wide
-    one. ``(H*W,)`` float64."""
+    one. ``(H*W,)`` float64. A pixel whose samples are not finite (a NaN from the
+    integrator) counts as noiseless: more samples would not mend it."""
     from scipy.ndimage import maximum_filter, uniform_filter
 
     H, W = shape
     lum = means[:, :3].astype(np.float64) @ np.asarray(LUMINANCE)
     var = np.maximum(means[:, 4] - lum * lum, 0.0) / max(int(spp), 1)
     shown = var * display_slope(lum, display) ** 2
+    shown[~np.isfinite(shown)] = 0.0
     peak = maximum_filter(shown.reshape(H, W), PEAK_WINDOW, mode="nearest")
     return np.asarray(uniform_filter(peak, WINDOW, mode="nearest").ravel())
 
