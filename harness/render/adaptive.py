@@ -313,12 +313,6 @@ class AdaptiveFrame:
     spp: int
     second_seconds: float = 0.0  # the later passes' (and the choice of their pixels')
 
-    @property
-    def pixels(self) -> NDArray[np.int64]:
-        """Every pixel the later passes sampled (sorted)."""
-        parts = [px for px, _ in self.tiers]
-        return np.sort(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
-
 
 def render_adaptive(
     mi: Any,
