@@ -5,8 +5,9 @@ two tiers.
 The first pass must be the render Mitsuba would make (the same samples), the choice of
 pixels must follow the estimated noise as displayed, the passes must combine by sample
 count, the result must be bit-stable and converge to the same image as a uniform render,
-and the denoiser's guides taken from the first pass must be those of Mitsuba's ``aov``
-integrator. Images are 48x48 so the tests stay fast.
+and the denoiser's guides taken from the passes' own samples must be those of Mitsuba's
+``aov`` integrator, combined over the passes as the beauty is. Images are 48x48 so the
+tests stay fast.
 """
 
 from __future__ import annotations
@@ -87,6 +88,105 @@ def test_subset_pass_samples_only_its_pixels(pose):
     # each pixel's mean estimates that pixel (its own sequences, not the full frame's)
     assert np.abs(a.means[:, :3] - full[px, :3]).max() < 0.05
     assert adaptive.sample_pass(r.mi, r.scene, spp=4, seed=0, pixels=px[:0]).means.shape == (0, 5)
+
+
+def test_a_pixels_samples_do_not_depend_on_the_others(pose, monkeypatch):
+    """Over a subset, a pixel's samples are keyed by the pixel: the same means whatever
+    other pixels the pass takes and in whatever wavefront it falls (a pixel that joins or
+    leaves a tier changes no other pixel)."""
+    spec = SceneSpec().replace(render=RAW | {"spp": 4, "adaptive_spp": 0})
+    r = _renderer(pose, spec)
+    r.render()
+    n = SIZE * SIZE
+    a = np.array([10, 200, n // 2 + 7, n - 1], dtype=np.int64)
+    b = np.array([3, 10, 77, 200, 1000, n // 2 + 7, n - 1], dtype=np.int64)
+    ma = adaptive.sample_pass(r.mi, r.scene, spp=12, seed=7, pixels=a).means
+    mb = adaptive.sample_pass(r.mi, r.scene, spp=12, seed=7, pixels=b).means
+    assert np.array_equal(ma, mb[np.searchsorted(b, a)])
+    monkeypatch.setattr(adaptive, "MAX_LANES", 12 * 2)  # two pixels per wavefront
+    split = adaptive.sample_pass(r.mi, r.scene, spp=12, seed=7, pixels=b).means
+    assert np.array_equal(split, mb)
+    # another seed, other samples
+    other = adaptive.sample_pass(r.mi, r.scene, spp=12, seed=8, pixels=a).means
+    assert not np.array_equal(other, ma)
+
+
+@pytest.mark.parametrize("k", [1, 2, 12, 30, 48])
+def test_pixel_keyed_sampler_is_correlated_multijitter(k):
+    """Each pixel's ``k`` samples are stratified as Mitsuba's multijitter's: in 2D one per
+    cell of the ``rx x ry`` grid and one per 1/k band along each axis; in 1D one per 1/k
+    band; every value in [0, 1); another pixel, another permutation."""
+    import drjit as dr
+    import mitsuba as mi
+
+    from harness.render.variant import init_mitsuba
+
+    init_mitsuba(None)
+    assert adaptive.keyed_sample_count(k) == k
+    pixels = 3
+    lane = dr.arange(mi.UInt32, pixels * k)
+    pixel = lane // k + 100
+    sampler = adaptive.PixelKeyedSampler(mi, 5, pixel, lane - (lane // k) * k, k)
+    ry = int(np.sqrt(k))
+    rx = k // ry
+    p2 = np.array(sampler.next_2d()).T.reshape(pixels, k, 2)
+    p1 = np.array(sampler.next_1d()).reshape(pixels, k)
+    assert ((p2 >= 0) & (p2 < 1)).all() and ((p1 >= 0) & (p1 < 1)).all()
+    for q in range(pixels):
+        cells = np.floor(p2[q, :, 0] * rx) + rx * np.floor(p2[q, :, 1] * ry)
+        assert sorted(cells) == list(range(k))
+        for axis in range(2):
+            assert sorted(np.floor(p2[q, :, axis] * k)) == list(range(k))
+        assert sorted(np.floor(p1[q] * k)) == list(range(k))
+    if k > 2:
+        assert not np.array_equal(np.argsort(p1[0]), np.argsort(p1[1]))
+    with pytest.raises(ValueError, match="grid"):
+        adaptive.PixelKeyedSampler(mi, 0, pixel, lane, 7)
+
+
+def test_keyed_sample_count():
+    assert [adaptive.keyed_sample_count(k) for k in (1, 2, 3, 7, 12, 30, 47, 118)] == [
+        1,
+        2,
+        3,
+        8,
+        12,
+        30,
+        48,
+        120,
+    ]
+
+
+def test_a_rounding_of_the_geometry_moves_no_tier(pose):
+    """A change of every vertex by about one float32 rounding (what another CPU's or
+    build's ray-triangle test may give) leaves the adaptive image as it is, to a pixel or
+    two, even where it moves pixels into or out of a tier: before the second pass was
+    keyed by pixel, such a pixel gave every later pixel of its tier other samples (34 of
+    these 4096 pixels moved past 2/255, the regression suite's threshold, in the fifth of
+    these jitters: the suite's capsule_bend case)."""
+    V = pose[0]
+    spec = SceneSpec().replace(
+        render={"width": 64, "height": 64, "spp": 16, "seed": 0}, camera={"path": "fixed"}
+    )
+    r = _renderer(pose, spec)
+
+    def tiers():
+        first = adaptive.sample_pass(r.mi, r.scene, spp=16, seed=0)
+        scores = adaptive.noise_scores(first.means, 16, (64, 64), r._display_luminance)
+        return np.concatenate(adaptive.choose_tiers(scores, [s for s, _ in r.extra_tiers]))
+
+    base, base_tiers = r.render(frame=0).copy(), tiers()
+    rng = np.random.default_rng(0)
+    eps = 1.2e-7 * float(np.abs(V).max())
+    moved, changed = [], 0
+    for _ in range(6):
+        r.set_positions(V + rng.uniform(-eps, eps, V.shape))
+        d = np.abs(r.render(frame=0) - base).max(axis=2)
+        moved.append(int((d > 2 / 255).sum()))
+        changed += not np.array_equal(tiers(), base_tiers)
+    assert max(moved) <= 3, moved
+    if not changed:
+        pytest.skip("no jitter moved a pixel into or out of a tier on this CPU")
 
 
 def _means(values, second):
@@ -244,7 +344,7 @@ def test_adaptive_converges_to_the_uniform_image(pose):
 
 
 def test_guides_come_from_the_first_pass(pose):
-    """With studio_direct, the denoiser's albedo and normals are the first pass's: those
+    """With studio_direct, the denoiser's albedo and normals are the passes' own: those
     of Mitsuba's aov integrator (the separate pass otherwise), to sampling noise."""
     base = SceneSpec().replace(
         render={"width": SIZE, "height": SIZE, "seed": 0, "spp": 16, "aux_spp": 16}
@@ -263,6 +363,35 @@ def test_guides_come_from_the_first_pass(pose):
         assert np.abs(a - b).max() <= 2.0 + 1e-6
     # the clay subject's albedo is its color where the pixel is covered by it alone
     assert np.isclose(np.median(fused.last.albedo[SIZE // 2, SIZE // 2 - 2 : SIZE // 2 + 2]), 0.8)
+
+
+def test_guides_are_combined_over_the_passes(pose):
+    """The guides of a pixel of a tier are the means of all its samples, the first pass's
+    and the tier's, as its beauty is: an edge the second pass sampled more is as sharp in
+    the guides the denoiser follows (OIDN takes them as clean: render.aux_clean)."""
+    spec = SceneSpec().replace(render={"width": SIZE, "height": SIZE, "seed": 0, "spp": 4})
+    r = _renderer(pose, spec)
+    r.render(frame=0)
+    if not r.denoised:
+        pytest.skip(f"OIDN unavailable: {r.denoise_note}")
+    assert r._fused_guides and [k for _, k in r.extra_tiers] == [30, 12]
+    integrator = r.scene.integrator()
+    integrator.guides = True
+    try:
+        first = adaptive.sample_pass(r.mi, r.scene, spp=4, seed=0, aovs=6)
+        scores = adaptive.noise_scores(first.means, 4, (SIZE, SIZE), r._display_luminance)
+        want = first.means[:, 5:].copy()
+        tiers = adaptive.choose_tiers(scores, [0.05, 0.15])
+        for t, (px, k) in enumerate(zip(tiers, [30, 12], strict=True)):
+            seed = (t + 1) * adaptive.EXTRA_SEED
+            more = adaptive.sample_pass(r.mi, r.scene, spp=k, seed=seed, pixels=px, aovs=6)
+            want[px] = (4 * want[px] + k * more.means[:, 5:]) / (4 + k)
+    finally:
+        integrator.guides = False
+    got = np.concatenate([r.last.albedo, r.last.normal], axis=2).reshape(-1, 6)
+    assert np.array_equal(got, want)
+    # the tiers changed the guides of some pixels (their edges' coverage)
+    assert not np.array_equal(got, first.means[:, 5:])
 
 
 def test_volpath_takes_twice_the_uniform_equivalent(pose):
@@ -332,7 +461,7 @@ def test_any_sample_count_is_bit_stable(pose, caplog):
         r = _renderer(pose, spec)
     assert not any("power of two" in m for m in caplog.messages)
     a = r.render(frame=0)
-    # tiers of 25 and 10, the multijitter sampler's 10 rounded to 3 x 4
+    # tiers of 25 and 10, the keyed sampler's 10 rounded to a grid of 3 x 4
     assert r.spp == 9 and [k for _, k in r.extra_tiers] == [25, 12]
     for _ in range(3):
         assert np.array_equal(r.render(frame=0), a)

@@ -177,6 +177,50 @@ def test_denoise_quality_reaches_the_filter(capsule):
     assert d_hf < d_raw
 
 
+@needs_oidn
+def test_fast_denoise_leaves_no_grain_on_smooth_clay():
+    """OIDN's ``fast`` filter with guides it takes as noisy (``render.aux_clean = false``)
+    leaves a fine grain on smooth lit clay, where ``high`` is smooth (seen on the capsule
+    of Figs. 4 and 7); with the guides taken as clean (the default) ``fast`` is as smooth.
+    Grain: the high-pass (pixel minus its 3x3 mean) of the 8-bit luminance, RMS over 9x9
+    windows, in the subject's pixels where ``high``'s is under 0.3 levels; at 256x256 the
+    99th percentile of it is 0.32 levels with clean guides and 1.56 with noisy ones."""
+    from scipy.ndimage import minimum_filter, uniform_filter
+
+    from harness.render.images import to_srgb8
+
+    anim = load_animation("builtin:capsule_translate")
+    V = anim.X[anim.n_frames // 2]
+    base = SceneSpec().replace(
+        render={"width": 256, "height": 256}, camera={"azimuth": 25.0, "elevation": 15.0}
+    )
+    assert base.render.aux_clean and base.render.denoise_quality == "fast"
+    energy, smooth = {}, None
+    for name, keys in {
+        "high": {"aux_clean": False, "denoise_quality": "high"},
+        "clean": {},
+        "noisy": {"aux_clean": False},
+    }.items():
+        spec = base.replace(render=keys)
+        r = MitsubaRenderer(
+            spec=spec,
+            parts=[single_part(anim.F, anim.n_vertices, color=spec.material.color)],
+            extent=V,
+        )
+        r.set_positions(V)
+        r.set_camera(camera_path(V[None], spec.camera, aspect=1.0)[0])
+        y = to_srgb8(r.render()[..., :3]).astype(np.float64) @ [0.2126, 0.7152, 0.0722]
+        hf = y - uniform_filter(y, 3)
+        energy[name] = np.maximum(uniform_filter(hf * hf, 9), 0.0)
+        if smooth is None:  # high's: the subject (its clay albedo) where it is smooth
+            subject = minimum_filter(np.abs(r.last.albedo[..., 1] - 0.8) < 1e-3, 7)
+            smooth = subject & (energy[name] < 0.3**2)
+    assert smooth.mean() > 0.05  # a real share of the frame
+    grain = {k: float(np.sqrt(np.percentile(e[smooth], 99))) for k, e in energy.items()}
+    assert grain["clean"] < 0.6, grain
+    assert grain["noisy"] > 1.0, grain  # what the test would see of the grain
+
+
 # ----------------------------------------------------------------------------- 2. fallback
 
 REASON = "pyoidn missing (test)"
@@ -536,6 +580,10 @@ def test_quality_presets():
     assert draft.render.denoise_quality == "fast"  # OIDN's preview quality
     assert final.render.denoise_quality == "high"
     assert apply_quality(base, "default").render.denoise_quality == "fast"
+    # the guides are taken as clean where fast denoises them (no grain), not by high
+    # (whose clean-guide network takes 2.4x the time) nor from draft's 1-spp aux pass
+    assert apply_quality(base, "default").render.aux_clean is True
+    assert draft.render.aux_clean is False and final.render.aux_clean is False
     assert (draft.render.width, draft.render.height) == (320, 320)  # resolution untouched
     assert apply_quality(base, "draft", resolution=True).render.width == PRESETS["draft"].size
     half = apply_quality(base, "draft", figure=True)

@@ -20,7 +20,12 @@ scene's own integrator:
    then the mean of those over its 5x5 window)
    get more samples, in two tiers (:func:`tier_plan`): the noisiest quarter of them 2.5
    times as many as the others, ``extra`` on average (30 and 12 for 16), each tier from a
-   sampler seeded apart; each pixel's means are combined by sample count.
+   sampler seeded apart; each pixel's means are combined by sample count, the
+   integrator's AOVs (the denoiser's guides) as its beauty: where the second pass
+   sampled an edge more, the guides the denoiser follows show it as the beauty does
+   (on the Knight frame of ``smear bench --quality``, default preset: 42.89 dB against
+   42.83 with the first pass's guides, and 42.67 against 42.47 with the guides taken as
+   clean, ``render.aux_clean``; one-off script, 2026-12-24).
 
 Two tiers stand for an allocation in proportion to each pixel's noise, which minimizes the
 summed variance for a given number of samples (Neyman's allocation); more tiers each cost
@@ -41,6 +46,18 @@ more where its pixels are the subject's (whose rays cost about twice the backdro
 pixel's samples are summed in one fixed order (``drjit.block_sum`` of consecutive lanes),
 so the same input gives the same bits, as a render whose sample count is a power of two
 does.
+
+The later passes sample with :class:`PixelKeyedSampler` (correlated multi-jitter, as
+Mitsuba's ``multijitter``, whatever ``render.sampler`` says) so that a pixel's samples do
+not depend on which other pixels its tier holds: with Mitsuba's samplers, seeded by
+wavefront lane, a pixel that joined or left a tier gave every later pixel of the tier
+other samples. Under the regression suite's proxy for another machine's rounding (every
+vertex moved by up to one float32 rounding, 1.2e-7 of the largest coordinate, four
+jitters per case, 64x64 images; one-off script, 2026-12-24) up to 84 of a Knight
+turntable view's 4096 pixels and 34 of the capsule's moved past 2/255 that way (the suite
+fails a case past 20); keyed by pixel, at most 1 of any case's; with 1e-6 (ten roundings)
+152 of the thrown object's then, at most 6 now. The Knight frame of ``smear bench
+--quality`` scores 42.65 dB with it against 42.67 (one-off script).
 """
 
 from __future__ import annotations
@@ -115,14 +132,19 @@ def sample_pass(
     differentials scaled by ``1/sqrt(spp)``) where the pass fits one wavefront of
     :data:`MAX_LANES` samples (or the film's pixel count, if larger); a larger one goes in
     wavefronts of whole pixels, each seeded apart (so that no two share their sequences).
-    Over a subset of pixels the sampler's sequences are those of the subset's own
-    wavefronts. ``aovs`` is the number of extra channels the integrator returns (as its
-    third result) to average too.
+    Over a subset of pixels the samples are :class:`PixelKeyedSampler`'s (of
+    :func:`keyed_sample_count` samples per pixel): each pixel's depend on the pixel and
+    ``seed`` alone, not on the others of the subset nor on its wavefront. ``aovs`` is the
+    number of extra channels the integrator returns (as its third result) to average too.
     """
     sensor = scene.sensors()[0]
-    sampler = sensor.sampler().clone()
-    sampler.set_sample_count(int(spp))
-    k = int(sampler.sample_count())
+    sampler = None
+    if pixels is None:
+        sampler = sensor.sampler().clone()
+        sampler.set_sample_count(int(spp))
+        k = int(sampler.sample_count())
+    else:
+        k = keyed_sample_count(spp)
     film = sensor.film()
     W, H = (int(v) for v in film.crop_size())
     n = W * H if pixels is None else int(pixels.size)
@@ -133,7 +155,8 @@ def sample_pass(
     for c, start in enumerate(range(0, n, step)):  # a loop over wavefronts (a few)
         stop = min(n, start + step)
         part = None if pixels is None else np.asarray(pixels[start:stop], dtype=np.uint32)
-        chunk_seed = (int(seed) + c * CHUNK_SEED) & 0xFFFFFFFF
+        # a subset's samples are keyed by pixel, whatever wavefront the pixel falls in
+        chunk_seed = (int(seed) + (c * CHUNK_SEED if pixels is None else 0)) & 0xFFFFFFFF
         out[start:stop] = _wavefront(mi, scene, sampler, k, chunk_seed, start, stop, part, aovs)
     # Dr.Jit keeps freed buffers for reuse; the next pass's wavefronts have other sizes, so
     # give them back (smear bench --render's peak: 507 MB without, 500 MB with, at 2^19
@@ -142,6 +165,82 @@ def sample_pass(
 
     dr.flush_malloc_cache()
     return PassResult(out, k)
+
+
+def keyed_sample_count(spp: int) -> int:
+    """The samples per pixel :class:`PixelKeyedSampler` takes for ``spp``: the smallest
+    grid of ``rx x ry`` cells at or above it, ``ry = isqrt(spp)`` (the rounding of
+    Mitsuba's ``multijitter``: 30 and 12 stay, 118 and 47 become 120 and 48)."""
+    k = max(1, int(spp))
+    ry = math.isqrt(k)
+    return -(-k // ry) * ry
+
+
+class PixelKeyedSampler:
+    """Correlated multi-jittered samples (Kensler, "Correlated Multi-Jittered Sampling",
+    Pixar Technical Memo 13-01, 2013; what Mitsuba's ``multijitter`` computes) whose every
+    value is a function of the seed, the pixel, the sample's index in the pixel and the
+    dimension alone, not of the sample's place in the wavefront.
+
+    A pass over a subset of the pixels lays their samples out one after the other, so
+    with a sampler seeded by wavefront lane (Mitsuba's) a pixel that joins or leaves the
+    subset would give every later pixel other samples: a change of the geometry by one
+    float32 rounding moved up to 84 of the 4096 pixels of a 64x64 regression image by
+    more than 2/255 that way (one-off script, 2026-12-24). Here pixel ``p``'s permutation
+    key is ``tea(seed, p)`` and its sample ``j``'s jitter stream is PCG32 seeded with
+    ``tea(key, j)``; dimension ``d`` permutes the ``k = rx * ry`` samples by Kensler's
+    ``permute`` with the seed ``key + d`` (:func:`keyed_sample_count`). In 2D, sample
+    ``s`` (after the permutation) takes cell ``(s mod rx, s div rx)`` of the ``rx x ry``
+    grid and, within it, the substratum that the permutations of its column and row give,
+    so that each axis alone is stratified in ``k`` as well (the N-rooks property).
+
+    Only the methods :class:`harness.render.integrator.StudioDirect` and
+    :func:`_wavefront` call (``next_1d``, ``next_2d``) exist: it is not a Mitsuba plugin.
+    """
+
+    def __init__(self, mi: Any, seed: int, pixel: Any, sample: Any, k: int) -> None:
+        if keyed_sample_count(k) != k:
+            raise ValueError(f"{k} samples per pixel is not a grid (keyed_sample_count)")
+        self.mi, self.k = mi, int(k)
+        self.ry = math.isqrt(self.k)
+        self.rx = self.k // self.ry
+        self.sample = sample
+        self.key = mi.sample_tea_32(mi.UInt32(int(seed) & 0xFFFFFFFF), pixel)[0]
+        v0, v1 = mi.sample_tea_32(self.key, sample)
+        self.rng = mi.PCG32()
+        self.rng.seed(mi.UInt64(v0), mi.UInt64(v1))  # seed(): no offset by lane
+        self.dimension = 0
+
+    def _next_seed(self) -> Any:
+        seed = self.key + self.dimension
+        self.dimension += 1
+        return seed
+
+    def _jitter(self, active: Any) -> Any:
+        if isinstance(active, bool):
+            return self.rng.next_float32()
+        return self.rng.next_float32(active)
+
+    def next_1d(self, active: Any = True) -> Any:
+        mi = self.mi
+        seed = self._next_seed()
+        p = mi.permute_kensler(self.sample, self.k, seed * 0x45FBE943, active)
+        return (mi.Float(p) + self._jitter(active)) * (1.0 / self.k)
+
+    def next_2d(self, active: Any = True) -> Any:
+        mi = self.mi
+        rx, ry = self.rx, self.ry
+        seed = self._next_seed()
+        s = mi.permute_kensler(self.sample, self.k, seed * 0x51633E2D, active)
+        y = s // rx
+        x = s - y * rx
+        sx = mi.permute_kensler(x, rx, seed * 0x68BC21EB, active)
+        sy = mi.permute_kensler(y, ry, seed * 0x02E5BE93, active)
+        jx, jy = self._jitter(active), self._jitter(active)
+        return mi.Point2f(
+            (mi.Float(x) + (mi.Float(sy) + jx) * (1.0 / ry)) * (1.0 / rx),
+            (mi.Float(y) + (mi.Float(sx) + jy) * (1.0 / rx)) * (1.0 / ry),
+        )
 
 
 def _wavefront(
@@ -164,15 +263,18 @@ def _wavefront(
     W, H = (int(v) for v in film.crop_size())
     ox, oy = (int(v) for v in film.crop_offset())
     n = stop - start
-    sampler.set_samples_per_wavefront(k)
-    sampler.seed(seed, n * k)
+    if sampler is not None:
+        sampler.set_samples_per_wavefront(k)
+        sampler.seed(seed, n * k)
     lane = dr.arange(mi.UInt32, n * k)
     if k & (k - 1) == 0:
         idx = lane >> int(math.log2(k))
     else:
         idx = lane // dr.opaque(mi.UInt32, k)
     if pixels is not None:
+        j = lane - idx * k  # the sample's index in its pixel
         idx = dr.gather(mi.UInt32, mi.UInt32(pixels), idx)
+        sampler = PixelKeyedSampler(mi, seed, idx, j, k)
     elif start:
         idx += start
     py = idx // W
@@ -331,7 +433,7 @@ def render_adaptive(
     W, H = (int(v) for v in film.crop_size())
     first = sample_pass(mi, scene, spp=spp, seed=seed, aovs=aovs)
     t0 = time.perf_counter()
-    rgba = first.means[:, :4].copy()
+    acc = first.means.copy()  # every channel, combined by sample count below
     done: list[tuple[NDArray[np.int64], int]] = []
     wanted = [(share, int(k)) for share, k in tiers if int(k) > 0 and share > 0]
     if wanted:
@@ -342,12 +444,13 @@ def render_adaptive(
             if not pixels.size:
                 continue
             tier_seed = (int(seed) + (t + 1) * EXTRA_SEED) & 0xFFFFFFFF
-            more = sample_pass(mi, scene, spp=k, seed=tier_seed, pixels=pixels)
+            more = sample_pass(mi, scene, spp=k, seed=tier_seed, pixels=pixels, aovs=aovs)
             b = np.float32(more.spp)
-            rgba[pixels] = (a * rgba[pixels] + b * more.means[:, :4]) / (a + b)
+            acc[pixels] = (a * acc[pixels] + b * more.means) / (a + b)
             done.append((pixels, more.spp))
-    aux = first.means[:, 5:].reshape(H, W, aovs) if aovs else None
-    return AdaptiveFrame(rgba.reshape(H, W, 4), aux, done, first.spp, time.perf_counter() - t0)
+    rgba = np.ascontiguousarray(acc[:, :4]).reshape(H, W, 4)
+    aux = np.ascontiguousarray(acc[:, 5:]).reshape(H, W, aovs) if aovs else None
+    return AdaptiveFrame(rgba, aux, done, first.spp, time.perf_counter() - t0)
 
 
 def uniform_equivalent(spp: int, tiers: list[tuple[float, int]]) -> int:

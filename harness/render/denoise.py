@@ -1,11 +1,27 @@
 """Denoising with Intel Open Image Denoise (OIDN 2.x) through the ``pyoidn`` binding.
 
 The RT filter runs in HDR mode on the linear beauty, guided by an albedo and a normal
-buffer from a separate, cheap AOV pass (:mod:`harness.render.mitsuba_backend`). With
-``prefilter`` the two auxiliary buffers are first denoised on their own (OIDN's
-recommended prefiltering, ``cleanAux``), which keeps more detail: +0.9 dB on the 64-spp
-Knight frame of ``smear bench --quality``, for three filter runs instead of one (about
-2.4 s more per 512x512 frame on 2 cores), so no quality preset does it.
+buffer: the means over the beauty's own samples with adaptive sampling and
+``studio_direct`` (:mod:`harness.render.adaptive`), else from a separate, cheap AOV pass
+(:mod:`harness.render.mitsuba_backend`). With ``prefilter`` the two auxiliary buffers are
+first denoised on their own (OIDN's recommended prefiltering, ``cleanAux``), which keeps
+more detail: +0.9 dB on the 64-spp Knight frame of ``smear bench --quality``, for three
+filter runs instead of one (about 2.4 s more per 512x512 frame on 2 cores), so no quality
+preset does it.
+
+With ``clean_aux`` (``render.aux_clean``) the filter is told that the guides are
+noise-free as given. Guides averaged over the beauty's own samples nearly are: a clay or
+textured surface's albedo and its interpolated normals hardly change within a pixel, and
+where they do (edges) the beauty's samples see the same edge. Taken as noisy, they make
+OIDN's ``fast`` network leave a fine grain on smooth lit clay (the capsule of Figs. 4
+and 7: in a 25x25 window of Fig. 4's panel (a) near the terminator, the RMS of the 8-bit
+values minus their 3x3 mean is 1.88 levels, against 0.33 taken as clean and 0.33 with
+``high``; one-off script, 2026-12-24; tested at 256x256 in ``tests/test_look.py``). The
+Knight frame of ``smear bench --quality`` scores 0.2 dB less with them taken as clean
+(42.67 against 42.89 dB, default preset), for the same time. With ``high`` OIDN's clean
+guide network costs 2.4x the time (1.03 s against 0.42 s at 512x512, for +0.5 dB), so
+``final`` keeps them taken as noisy, and so does ``draft``, whose guides are one sample
+of an AOV pass.
 
 OIDN on the CPU is deterministic: the same inputs give bit-identical outputs, whatever the
 number of threads (tested). When the binding is missing or its device cannot be created,
@@ -73,9 +89,10 @@ def _run(
     dev = _device()
     first = next(iter(images.values()))
     out = np.empty_like(first)
-    key = (tuple(images), quality)
+    key = (tuple(images), quality, bool(clean_aux))
     with _LOCK:
-        # One filter per set of inputs, kept: its network weights are set up once.
+        # One filter per set of inputs, quality and cleanAux (each its own network), kept:
+        # its weights are set up once.
         flt = _FILTERS.get(key)
         if flt is None:
             flt = _FILTERS[key] = pyoidn.Filter(dev, pyoidn.OIDN_FILTER_TYPE_RT)
@@ -110,6 +127,7 @@ def denoise(
     albedo: NDArray[Any] | None = None,
     normal: NDArray[Any] | None = None,
     prefilter: bool = False,
+    clean_aux: bool = False,
     quality: str = "high",
 ) -> FloatImage:
     """Denoise a linear HDR image with OIDN's RT filter.
@@ -124,6 +142,10 @@ def denoise(
         World-space shading normals in [-1, 1] (0 where nothing is hit).
     prefilter : bool
         Denoise ``albedo`` and ``normal`` first and tell the filter they are clean.
+    clean_aux : bool
+        Tell the filter that ``albedo`` and ``normal`` are noise-free as given (OIDN's
+        ``cleanAux``, without prefiltering): right for guides averaged over the beauty's
+        own samples, whose only noise is at edges the beauty shares (module notes).
     quality : {"high", "balanced", "fast"}
         OIDN's filter quality (``fast``: previews, about half the time of ``high``).
 
@@ -151,7 +173,7 @@ def denoise(
     for name, img in images.items():
         if img.shape != images["color"].shape:
             raise ValueError(f"{name} is {img.shape}, color is {images['color'].shape}")
-    clean = False
+    clean = bool(clean_aux) and albedo is not None
     if prefilter and albedo is not None:
         images["albedo"] = _run(
             {"albedo": images["albedo"]}, hdr=None, clean_aux=False, quality=quality

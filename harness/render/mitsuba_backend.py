@@ -17,7 +17,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from harness.render.adaptive import render_adaptive, tier_plan, uniform_equivalent
+from harness.render.adaptive import (
+    keyed_sample_count,
+    render_adaptive,
+    tier_plan,
+    uniform_equivalent,
+)
 from harness.render.denoise import denoise, denoiser_status
 from harness.render.images import linear_to_srgb
 from harness.render.integrator import FALLBACK, SweepOcclusion, studio_integrator_reason
@@ -320,8 +325,9 @@ class MitsubaRenderer:
         if self.spp != base_spp:
             log.info("%s sampler: %d spp rounded to %d", r.sampler, base_spp, self.spp)
         #: The second pass's tiers, ``(share of the frame, samples per pixel)``, noisiest
-        #: first (none without adaptive sampling; the samples as the sampler rounds
-        #: them), and how many pixels they sampled in the last frame.
+        #: first (none without adaptive sampling; the samples as the second pass's
+        #: pixel-keyed sampler rounds them), and how many pixels they sampled in the last
+        #: frame.
         self.extra_tiers: list[tuple[float, int]] = []
         self.extra_tier_pixels: list[int] = []
         self.extra_pixels = 0
@@ -329,17 +335,10 @@ class MitsubaRenderer:
         #: (its edges are the subject's silhouette, which the beauty's pixels only share).
         self.flat_spp = uniform if wants_adaptive else self.spp
         if self.adaptive:
-            probe = self.scene.sensors()[0].sampler().clone()
-            level = mi.log_level()
             for share, k in plan:  # two tiers
-                mi.set_log_level(mi.LogLevel.Error)  # the rounding is logged below
-                try:
-                    probe.set_sample_count(int(k))
-                finally:
-                    mi.set_log_level(level)
-                used = int(probe.sample_count())
+                used = keyed_sample_count(k)
                 if used != k:
-                    log.info("%s sampler: %d adaptive spp rounded to %d", r.sampler, k, used)
+                    log.info("adaptive sampling: %d spp rounded to %d (a grid)", k, used)
                 self.extra_tiers.append((share, used))
         # (the adaptive passes sum each pixel's samples in one order: any count is stable)
         if not self.adaptive and self.spp & (self.spp - 1) and self.spp not in _warned_spp:
@@ -874,6 +873,7 @@ class MitsubaRenderer:
                 albedo=albedo,
                 normal=normal,
                 prefilter=r.aux_prefilter,
+                clean_aux=r.aux_clean,
                 quality=r.denoise_quality,
             )
             timing.aux, timing.denoise = t3 - t2, time.perf_counter() - t3

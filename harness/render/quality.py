@@ -18,8 +18,10 @@ in two tiers: the noisiest quarter of them 2.5 times the others' samples, ``N`` 
 average (30 and 12 for 16; 120 and 48 for 64, as the multijitter sampler rounds 118
 and 47).
 ``(fused)``: with ``studio_direct`` the denoiser's albedo and normals come from the first
-pass's own samples, not from a pass of their own (``aux_spp`` is then not used; it is
-where Mitsuba's ``volpath`` renders). No preset prefilters the guides.
+pass's own samples (and the second pass's, where it samples), not from a pass of their
+own (``aux_spp`` is then not used; it is where Mitsuba's ``volpath`` renders). No preset
+prefilters the guides; ``default`` takes them as clean (``render.aux_clean``: no fine
+grain with ``fast`` on smooth clay; :mod:`harness.render.denoise`).
 
 ``fast`` is OIDN's quality for previews; on this project's 2-core machine it denoises a
 512x512 frame in 0.22 s against 0.43 s for ``high`` (one-off timing, 2026-12-24). On the
@@ -50,6 +52,8 @@ class Quality:
     denoise, aux_prefilter : bool
     denoise_quality : str
         OIDN's filter quality (``render.denoise_quality``).
+    aux_clean : bool
+        Whether OIDN takes the guides as noise-free (``render.aux_clean``).
     size : int
         Default square resolution of ``smear render`` and ``smear compare``.
     figure_scale : float
@@ -69,6 +73,7 @@ class Quality:
     denoise_quality: str = "high"
     adaptive_spp: int = 0
     adaptive_fraction: float = 0.0
+    aux_clean: bool = False
 
     def render_keys(self) -> dict[str, object]:
         """The ``[render]`` keys the preset sets (sampling and denoising)."""
@@ -80,6 +85,7 @@ class Quality:
             "denoise": self.denoise,
             "aux_prefilter": self.aux_prefilter,
             "denoise_quality": self.denoise_quality,
+            "aux_clean": self.aux_clean,
         }
 
 
@@ -96,6 +102,7 @@ PRESETS: dict[str, Quality] = {
         denoise_quality="fast",
         adaptive_spp=16,
         adaptive_fraction=0.2,
+        aux_clean=True,
     ),
     "final": Quality(
         "final",

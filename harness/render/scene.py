@@ -73,6 +73,9 @@ Example (every key optional; these are the studio defaults)::
                             # adaptive sampling and studio_direct the guides come from the
                             # first pass's samples instead, and this is not used)
     aux_prefilter = false   # denoise albedo and normal first (+0.9 dB, 2.4 s per 512x512 frame)
+    aux_clean = true        # tell OIDN the guides are noise-free (its cleanAux) without
+                            # prefiltering them: no fine grain with "fast" on smooth clay
+                            # (final keeps false: "high" is 2.4x slower with it)
     denoise_quality = "fast"  # OIDN's filter quality: "fast" (half the time of "high",
                             # 0.4 dB less on the Knight), "balanced" or "high" (final's)
     exposure = 1.0          # stops (x 2^exposure before the tone curve)
@@ -186,6 +189,7 @@ class RenderSettings:
     denoise: bool = True
     aux_spp: int = 4
     aux_prefilter: bool = False
+    aux_clean: bool = True
     denoise_quality: Literal["high", "balanced", "fast"] = "fast"
     exposure: float = 1.0
     tone: Literal["filmic", "standard"] = "filmic"

@@ -68,6 +68,7 @@ SAMPLING_KEYS = (
     "aux_spp",
     "denoise",
     "aux_prefilter",
+    "aux_clean",
     "denoise_quality",
     "seed",
     "seed_policy",
@@ -386,6 +387,7 @@ def _measure(*, quick: bool, variant: str | None, cache_dir: Path, repeat: int) 
             "guides_from_first_pass": bool(r._fused_guides),
             "aux_spp": q.aux_spp,
             "aux_prefilter": q.aux_prefilter,
+            "aux_clean": q.aux_clean,
             "denoise_quality": q.denoise_quality,
             "denoised": bool(r.denoised),
             "denoise_note": r.denoise_note,
@@ -574,9 +576,11 @@ def format_quality_report(d: dict[str, Any]) -> str:
             f"{p['first_s']:>7.2f} {p['setup_s']:>7.2f}"
         )
         if p.get("guides_from_first_pass"):
-            extra = ", guides from the first pass"
+            extra = ", guides from the passes' own samples"
         else:
             extra = f", aux {p['aux_spp']} spp" + (" prefiltered" if p["aux_prefilter"] else "")
+        if p.get("aux_clean") and not p["aux_prefilter"]:
+            extra += " taken as clean"
         if p["denoised"]:
             extra += f", {p.get('denoise_quality', 'high')} quality"
         if p.get("adaptive_spp_used"):
