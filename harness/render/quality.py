@@ -29,7 +29,8 @@ Knight frame of ``smear bench --quality`` with the default sampling it scores 0.
 less than ``high``. With the two tiers of the second pass the ``default`` preset still
 scores above what it did with ``high`` and one tier (README, *Quality presets*), and only
 with ``fast`` does a frame fit in a second here, so ``default`` takes it; ``final`` keeps
-``high``.
+``high``. With ``fast``, ``default`` takes the guides as clean (``aux_clean``): taken as
+noisy they left a fine grain on smooth lit clay, for 0.1-0.2 dB more on the Knight.
 """
 
 from __future__ import annotations
