@@ -57,13 +57,11 @@ def capsule():
     return anim, smear_animation(anim)
 
 
-def _capsule_renderer(capsule, spec: SceneSpec, **kw) -> MitsubaRenderer:
-    """A renderer of the smeared capsule's frame 20, framed by the spec's camera."""
-    anim, res = capsule
-    V = res.positions[FRAME]
+def _renderer_at(F, V, spec: SceneSpec, **kw) -> MitsubaRenderer:
+    """A renderer of the mesh ``(V, F)`` in one part, framed by the spec's camera."""
     r = MitsubaRenderer(
         spec=spec,
-        parts=[single_part(anim.F, anim.n_vertices, color=spec.material.color)],
+        parts=[single_part(F, V.shape[0], color=spec.material.color)],
         extent=V,
         **kw,
     )
@@ -71,6 +69,12 @@ def _capsule_renderer(capsule, spec: SceneSpec, **kw) -> MitsubaRenderer:
     aspect = spec.render.width / spec.render.height
     r.set_camera(camera_path(V[None], spec.camera, aspect=aspect)[0])
     return r
+
+
+def _capsule_renderer(capsule, spec: SceneSpec, **kw) -> MitsubaRenderer:
+    """A renderer of the smeared capsule's frame 20, framed by the spec's camera."""
+    anim, res = capsule
+    return _renderer_at(anim.F, res.positions[FRAME], spec, **kw)
 
 
 def _tone(spec: SceneSpec, rgb: np.ndarray) -> np.ndarray:
@@ -201,14 +205,7 @@ def test_fast_denoise_leaves_no_grain_on_smooth_clay():
         "clean": {},
         "noisy": {"aux_clean": False},
     }.items():
-        spec = base.replace(render=keys)
-        r = MitsubaRenderer(
-            spec=spec,
-            parts=[single_part(anim.F, anim.n_vertices, color=spec.material.color)],
-            extent=V,
-        )
-        r.set_positions(V)
-        r.set_camera(camera_path(V[None], spec.camera, aspect=1.0)[0])
+        r = _renderer_at(anim.F, V, base.replace(render=keys))
         y = to_srgb8(r.render()[..., :3]).astype(np.float64) @ [0.2126, 0.7152, 0.0722]
         hf = y - uniform_filter(y, 3)
         energy[name] = np.maximum(uniform_filter(hf * hf, 9), 0.0)
