@@ -53,11 +53,11 @@ not depend on which other pixels its tier holds: with Mitsuba's samplers, seeded
 wavefront lane, a pixel that joined or left a tier gave every later pixel of the tier
 other samples. Under the regression suite's proxy for another machine's rounding (every
 vertex moved by up to one float32 rounding, 1.2e-7 of the largest coordinate, four
-jitters per case, 64x64 images; one-off script, 2026-12-24) up to 84 of a Knight
-turntable view's 4096 pixels and 34 of the capsule's moved past 2/255 that way (the suite
-fails a case past 20); keyed by pixel, at most 1 of any case's; with 1e-6 (ten roundings)
-152 of the thrown object's then, at most 6 now. The Knight frame of ``smear bench
---quality`` scores 42.65 dB with it against 42.67 (one-off script).
+jitters per case, then eight, 64x64 images; one-off script, 2026-12-24) up to 84 of a
+Knight turntable view's 4096 pixels and 34 of the capsule's moved past 2/255 that way
+(the suite fails a case past 20); keyed by pixel, at most 2 of any case's of the 9; with
+1e-6 (ten roundings) 152 of the thrown object's then, at most 6 now. The Knight frame
+of ``smear bench --quality`` scores 42.65 dB with it against 42.67 (one-off script).
 """
 
 from __future__ import annotations
