@@ -45,6 +45,25 @@ def _renderer(pose, spec, **kw):
     return r
 
 
+def _chosen(r, first):
+    """The noise scores of a renderer's first pass and the tiers' pixels they choose, as
+    :func:`adaptive.render_adaptive` computes them."""
+    shape = (r.spec.render.height, r.spec.render.width)
+    scores = adaptive.noise_scores(first.means, first.spp, shape, r._display_luminance)
+    return scores, adaptive.choose_tiers(scores, [share for share, _ in r.extra_tiers])
+
+
+def _combined(r, first, tiers, aovs=0):
+    """The first pass's means with each tier's own pass (seeded as the renderer seeds it,
+    with seed 0) combined in by sample count: every channel."""
+    want = first.means.copy()
+    for t, (px, (_, k)) in enumerate(zip(tiers, r.extra_tiers, strict=True)):
+        seed = (t + 1) * adaptive.EXTRA_SEED
+        more = adaptive.sample_pass(r.mi, r.scene, spp=k, seed=seed, pixels=px, aovs=aovs)
+        want[px] = (first.spp * want[px] + k * more.means) / (first.spp + k)
+    return want
+
+
 def test_defaults_are_the_default_preset():
     r = SceneSpec().render
     q = PRESETS["default"]
@@ -171,9 +190,7 @@ def test_a_rounding_of_the_geometry_moves_no_tier(pose):
     r = _renderer(pose, spec)
 
     def tiers():
-        first = adaptive.sample_pass(r.mi, r.scene, spp=16, seed=0)
-        scores = adaptive.noise_scores(first.means, 16, (64, 64), r._display_luminance)
-        return np.concatenate(adaptive.choose_tiers(scores, [s for s, _ in r.extra_tiers]))
+        return np.concatenate(_chosen(r, adaptive.sample_pass(r.mi, r.scene, spp=16, seed=0))[1])
 
     base, base_tiers = r.render(frame=0).copy(), tiers()
     rng = np.random.default_rng(0)
@@ -293,16 +310,10 @@ def test_adaptive_render_combines_the_passes(pose):
     assert r.extra_tier_pixels == [round(0.05 * n), round(0.2 * n) - round(0.05 * n)]
     assert r.extra_pixels == round(0.2 * n)
     first = adaptive.sample_pass(r.mi, r.scene, spp=4, seed=0)
-    scores = adaptive.noise_scores(first.means, 4, (SIZE, SIZE), r._display_luminance)
-    top, rest = adaptive.choose_tiers(scores, [0.05, 0.15])
+    scores, (top, rest) = _chosen(r, first)
     # the noisiest tier's pixels are noisier (as displayed) than the other tier's
     assert scores[top].min() >= scores[rest].max()
-    want = first.means[:, :4].copy()
-    for t, (px, k) in enumerate([(top, 30), (rest, 12)]):
-        more = adaptive.sample_pass(
-            r.mi, r.scene, spp=k, seed=(t + 1) * adaptive.EXTRA_SEED, pixels=px
-        )
-        want[px] = (4 * want[px] + k * more.means[:, :4]) / (4 + k)
+    want = _combined(r, first, [top, rest])[:, :4]
     raw = r.last.raw.reshape(-1, 4)
     assert np.array_equal(raw, want)
     others = np.setdiff1d(np.arange(n), np.concatenate([top, rest]))
@@ -379,13 +390,7 @@ def test_guides_are_combined_over_the_passes(pose):
     integrator.guides = True
     try:
         first = adaptive.sample_pass(r.mi, r.scene, spp=4, seed=0, aovs=6)
-        scores = adaptive.noise_scores(first.means, 4, (SIZE, SIZE), r._display_luminance)
-        want = first.means[:, 5:].copy()
-        tiers = adaptive.choose_tiers(scores, [0.05, 0.15])
-        for t, (px, k) in enumerate(zip(tiers, [30, 12], strict=True)):
-            seed = (t + 1) * adaptive.EXTRA_SEED
-            more = adaptive.sample_pass(r.mi, r.scene, spp=k, seed=seed, pixels=px, aovs=6)
-            want[px] = (4 * want[px] + k * more.means[:, 5:]) / (4 + k)
+        want = _combined(r, first, _chosen(r, first)[1], aovs=6)[:, 5:]
     finally:
         integrator.guides = False
     got = np.concatenate([r.last.albedo, r.last.normal], axis=2).reshape(-1, 6)

@@ -216,16 +216,11 @@ class PixelKeyedSampler:
         self.dimension += 1
         return seed
 
-    def _jitter(self, active: Any) -> Any:
-        if isinstance(active, bool):
-            return self.rng.next_float32()
-        return self.rng.next_float32(active)
-
     def next_1d(self, active: Any = True) -> Any:
         mi = self.mi
         seed = self._next_seed()
         p = mi.permute_kensler(self.sample, self.k, seed * 0x45FBE943, active)
-        return (mi.Float(p) + self._jitter(active)) * (1.0 / self.k)
+        return (mi.Float(p) + self.rng.next_float32(active)) * (1.0 / self.k)
 
     def next_2d(self, active: Any = True) -> Any:
         mi = self.mi
@@ -236,7 +231,7 @@ class PixelKeyedSampler:
         x = s - y * rx
         sx = mi.permute_kensler(x, rx, seed * 0x68BC21EB, active)
         sy = mi.permute_kensler(y, ry, seed * 0x02E5BE93, active)
-        jx, jy = self._jitter(active), self._jitter(active)
+        jx, jy = self.rng.next_float32(active), self.rng.next_float32(active)
         return mi.Point2f(
             (mi.Float(x) + (mi.Float(sy) + jx) * (1.0 / ry)) * (1.0 / rx),
             (mi.Float(y) + (mi.Float(sx) + jy) * (1.0 / rx)) * (1.0 / ry),
@@ -433,7 +428,7 @@ def render_adaptive(
     W, H = (int(v) for v in film.crop_size())
     first = sample_pass(mi, scene, spp=spp, seed=seed, aovs=aovs)
     t0 = time.perf_counter()
-    acc = first.means.copy()  # every channel, combined by sample count below
+    acc = first.means  # every channel, combined in place by sample count below
     done: list[tuple[NDArray[np.int64], int]] = []
     wanted = [(share, int(k)) for share, k in tiers if int(k) > 0 and share > 0]
     if wanted:
