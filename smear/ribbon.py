@@ -201,17 +201,22 @@ def ribbon_weights(
     gg = idx[vv, slot]
     if gg.size and (gg.max() >= B):
         raise ValueError(f"skin indices reach bone {int(gg.max())}, the skeleton has {B}")
-    order = np.lexsort((vv, gg))
+    order = np.argsort(gg, kind="stable")  # vv is sorted already: by bone, then vertex
     vv, gg, ww = vv[order], gg[order], wts[vv[order], slot[order]]
-    out = np.zeros((T, n), dtype=np.float64)
     if gg.size == 0:
-        return out
+        return np.zeros((T, n), dtype=np.float64)
     tol = EPS * mesh_scale(X, scale)
+    starts = np.flatnonzero(np.r_[True, gg[1:] != gg[:-1]])  # first pair of each bone
+    bones_with_pairs = gg[starts]
 
-    # per bone and frame: steps 1-3
+    # per bone and frame: steps 1-3; whether a bone is still for every bone (the joint
+    # values), the rest for the bones with vertices only (their positions in
+    # ``bones_with_pairs`` index the arrays below)
     U0, n0 = _normalized(forward_velocity(H))
     U1, n1 = _normalized(forward_velocity(Tl))
     still = (n0 == 0) & (n1 == 0)  # (T,B)
+    u = bones_with_pairs
+    U0, n0, U1, n1, H, Tl = U0[:, u], n0[:, u], U1[:, u], n1[:, u], H[:, u], Tl[:, u]
     cos = np.clip(np.einsum("tbk,tbk->tb", U0, U1), -1.0, 1.0)
     omega = np.where((n0 > 0) & (n1 > 0), np.arccos(cos), 0.0)
     sin_o = np.sin(omega)
@@ -229,8 +234,6 @@ def ribbon_weights(
         child_parent, weights=kept_children[child].astype(np.float64), minlength=B
     )
     roots = parents < 0
-    starts = np.flatnonzero(np.r_[True, gg[1:] != gg[:-1]])  # first pair of each bone
-    bones_with_pairs = gg[starts]
 
     # per bone and frame, the scalars the per-pair terms are built from
     slerp = sin_o > SLERP_MIN_SIN
@@ -263,14 +266,16 @@ def ribbon_weights(
     ends = np.r_[starts[1:], gg.size]
     counts = ends - starts
     segments = []
-    for g, i, j in zip(bones_with_pairs, starts, ends, strict=True):
+    for k, (i, j) in enumerate(zip(starts, ends, strict=True)):
         vb = vv[i:j]
         # a bone whose vertices are one run of indices reads them as a slice (no copy)
         run = slice(int(vb[0]), int(vb[-1]) + 1) if vb[-1] - vb[0] + 1 == vb.size else None
-        segments.append((int(g), slice(int(i), int(j)), run))
+        segments.append((k, slice(int(i), int(j)), run))
     # per-vertex sums of the pairs' terms: slices added when every bone's vertices are one
     # run of indices, else a bincount of every pair per frame (in the pairs' order)
     gathered = any(run is None for _, _, run in segments)
+    # every row of a block is a bincount when gathered; else slices are added to zeros
+    out = np.empty((T, n)) if gathered else np.zeros((T, n))
     P = gg.size
     used = bones_with_pairs
     # Bones are processed in groups of consecutive ones: a bone with at least LONG_ROW
@@ -285,8 +290,8 @@ def ribbon_weights(
                 j1 += 1
         gp = slice(int(starts[j]), int(ends[j1 - 1]))
         local = []
-        for g, sg, run in segments[j:j1]:
-            local.append((g, slice(sg.start - gp.start, sg.stop - gp.start), run))
+        for k, sg, run in segments[j:j1]:
+            local.append((k, slice(sg.start - gp.start, sg.stop - gp.start), run))
         groups.append((j, j1, gp, local))
         j = j1
     # Frames per block (at most SUB_BLOCK numbers per (frame, pair) array, so that a
@@ -307,18 +312,18 @@ def ribbon_weights(
         terms = np.empty((nb, P))  # c_ig w_ig delta_ig, then divided by D_ig
         m = np.zeros((nb, B))
         for j0, j1, gp, local in groups:  # steps 4-9
-            bones = used[j0:j1]
-            m[:, bones] = _group_terms(
+            ks = slice(j0, j1)  # the group's bones in the per-bone arrays
+            m[:, used[ks]] = _group_terms(
                 X[b0:b1],
                 vv[gp],
                 ww[gp],
                 local,
                 rows[b0:b1],
-                offsets[b0:b1][:, bones],
-                frames.sliced(slice(b0, b1), bones),
-                omega[b0:b1][:, bones],
-                inv_sin[b0:b1][:, bones],
-                slerp[b0:b1][:, bones],
+                offsets[b0:b1, ks],
+                frames.sliced(slice(b0, b1), ks),
+                omega[b0:b1, ks],
+                inv_sin[b0:b1, ks],
+                slerp[b0:b1, ks],
                 counts[j0:j1],
                 blend=w0[:, gp],
                 out=terms[:, gp],
@@ -381,7 +386,7 @@ class _BoneFrames(NamedTuple):
     B2: FloatArray
     C: FloatArray
 
-    def sliced(self, sl: slice, bones: IntArray) -> _BoneFrames:
+    def sliced(self, sl: slice, bones: slice | IntArray) -> _BoneFrames:
         return _BoneFrames(*(np.ascontiguousarray(v[sl][:, bones]) for v in self))
 
 
@@ -395,17 +400,19 @@ def _along_rows(
 ) -> FloatArray:
     """``rows . p + offsets`` of a group's pairs, ``(t,3,P)``: ``(p - h) . U0p``,
     ``(p - h) . U1p`` and ``s``, one batched 3x3 product per bone (transposed views go to
-    BLAS as they are), then the offsets (``(t,bones,3)``, the group's bones) added."""
+    BLAS as they are), then the offsets (``(t,bones,3)``, the group's bones) added.
+    ``segments`` holds ``(k, pairs, vertices or None)`` per bone, ``k`` its index in
+    ``rows`` (``(t,K,3,3)``, the bones with vertices)."""
     R = np.empty((Xc.shape[0], 3, vv.size))
     XP = None
-    for g, seg, run in segments:  # a loop over bones (the skeleton's size)
+    for k, seg, run in segments:  # a loop over bones (the skeleton's size)
         if run is not None:
             Xg = Xc[:, run]
         else:
             if XP is None:
                 XP = np.take(Xc, vv, axis=1)
             Xg = XP[:, seg]
-        np.matmul(rows[:, g], Xg.transpose(0, 2, 1), out=R[:, :, seg])
+        np.matmul(rows[:, k], Xg.transpose(0, 2, 1), out=R[:, :, seg])
     R += _each(offsets.transpose(0, 2, 1), counts)
     return R
 
@@ -436,11 +443,8 @@ def _group_terms(
     for those bones.
     """
     R = _along_rows(Xc, vv, segments, rows, offsets, counts)
-    w0 = blend
-    w0[...] = R[:, 2]  # s (step 4)
     # step 4 (continued): w0 = smoothstep(clamp(s))
-    np.maximum(w0, 0.0, out=w0)  # clamp (as np.clip, in two cheaper passes)
-    np.minimum(w0, 1.0, out=w0)
+    w0 = np.clip(R[:, 2], 0.0, 1.0, out=blend)
     w1 = w0 * -2.0  # smoothstep in place: w0 <- w0^2 (3 - 2 w0)
     w1 += 3.0
     w1 *= w0

@@ -613,9 +613,10 @@ def temporal_smoothing(
             rows_out = out[f0 - r0 : f1 - r0]
             tmp = buf[: f1 - f0]
             np.multiply(D[f0:f1], w[k], out=rows_out)
-            for j in range(1, k + 1):
-                rows_out += np.multiply(shifted(f0, f1, j), w[k + j], out=tmp)
-                rows_out += np.multiply(shifted(f0, f1, -j), w[k - j], out=tmp)
+            for j in range(1, k + 1):  # the kernel is even: w[k + j] == w[k - j]
+                np.add(shifted(f0, f1, j), shifted(f0, f1, -j), out=tmp)
+                tmp *= w[k + j]
+                rows_out += tmp
 
     # a block of frames per thread
     map_blocks(frames, range(r0, r1, block), work=D[r0:r1].size)
