@@ -55,7 +55,7 @@ is not positive).
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -255,14 +255,18 @@ def ribbon_weights(
         ],
         axis=2,
     )  # (T,B,3)
-    frames = _BoneFrames(
-        at_one=np.where(slerp, sin_o * inv_sin, 1.0),
-        U0a=U0a,
-        U1a=U1a,
-        A=np.einsum("tbk,tbk->tb", U0p, U0p),
-        B2=2.0 * np.einsum("tbk,tbk->tb", U0p, U1p),
-        C=np.einsum("tbk,tbk->tb", U1p, U1p),
-    )
+    # the per (frame, bone) values the per-pair terms take, stacked (one repeat per group)
+    values = np.stack(
+        [
+            np.where(slerp, sin_o * inv_sin, 1.0),
+            U0a,
+            U1a,
+            np.einsum("tbk,tbk->tb", U0p, U0p),
+            2.0 * np.einsum("tbk,tbk->tb", U0p, U1p),
+            np.einsum("tbk,tbk->tb", U1p, U1p),
+        ],
+        axis=1,
+    )  # (T,6,K): at_one, U0 . a, U1 . a, |U0p|^2, 2 U0p . U1p, |U1p|^2 (see _group_terms)
     ends = np.r_[starts[1:], gg.size]
     counts = ends - starts
     segments = []
@@ -302,6 +306,8 @@ def ribbon_weights(
     block = max(1, min(SUB_BLOCK, int(chunk_bytes) // 8) // widest)
     block = -(-T // -(-T // block))
     p = np.maximum(parents, 0)
+    # the bins of a block's pairs, frame after frame (its first nb * P for a shorter block)
+    frame_vv = (np.arange(block)[:, None] * n + vv[None]).ravel() if gathered else vv
     # the children's m are summed at their parent's tail joint one child at a time, in the
     # order of the bones (the same numbers for any block of frames)
 
@@ -320,7 +326,7 @@ def ribbon_weights(
                 local,
                 rows[b0:b1],
                 offsets[b0:b1, ks],
-                frames.sliced(slice(b0, b1), ks),
+                _each(values[b0:b1, :, ks], counts[j0:j1]),
                 omega[b0:b1, ks],
                 inv_sin[b0:b1, ks],
                 slerp[b0:b1, ks],
@@ -360,9 +366,10 @@ def ribbon_weights(
                 zero |= _each(st[:, j0:j1], cn)
                 part[zero] = 0.0
         acc = out[b0:b1]
-        if gathered:
-            for i in range(nb):  # a loop over the block's frames
-                acc[i] = np.bincount(vv, weights=terms[i], minlength=n)
+        if gathered:  # one bincount for the block: frame i's vertices are bins i n + v
+            acc[...] = np.bincount(
+                frame_vv[: nb * P], weights=terms.ravel(), minlength=nb * n
+            ).reshape(nb, n)
         else:
             for _, seg, run in segments:
                 acc[:, run] += terms[:, seg]
@@ -370,24 +377,6 @@ def ribbon_weights(
     # blocks of frames, on threads (the per-pair steps take about PAIR_PASSES passes)
     map_blocks(one_block, range(0, T, block), work=T * P * PAIR_PASSES)
     return out
-
-
-class _BoneFrames(NamedTuple):
-    """Per (frame, bone) scalars of steps 1-3 that the per-pair terms are built from:
-    ``at_one`` (the coefficient step 5 gives a weight of 1: ``sin(omega)/sin(omega)`` as
-    computed, or 1 where interpolated linearly), ``U0 . a``, ``U1 . a``, and with ``U0p``,
-    ``U1p`` the parts of ``U0``, ``U1`` orthogonal to ``a``: ``|U0p|^2``, ``2 U0p . U1p``
-    and ``|U1p|^2``."""
-
-    at_one: FloatArray
-    U0a: FloatArray
-    U1a: FloatArray
-    A: FloatArray
-    B2: FloatArray
-    C: FloatArray
-
-    def sliced(self, sl: slice, bones: slice | IntArray) -> _BoneFrames:
-        return _BoneFrames(*(np.ascontiguousarray(v[sl][:, bones]) for v in self))
 
 
 def _along_rows(
@@ -424,7 +413,7 @@ def _group_terms(
     segments: list[tuple[int, slice, slice | None]],
     rows: FloatArray,
     offsets: FloatArray,
-    fr: _BoneFrames,
+    values: FloatArray,
     omega: FloatArray,
     inv_sin: FloatArray,
     slerp: BoolArray,
@@ -451,26 +440,24 @@ def _group_terms(
     w0 *= w1
     np.subtract(1.0, w0, out=w1)
     # step 5: coefficients of U0 and U1 in d (slerp where sin(omega) > 0.1)
-    c0, c1 = _direction_coefficients(w0, w1, fr.at_one, omega, inv_sin, slerp, counts)
-
-    def each(v: NDArray[Any]) -> NDArray[Any]:
-        return _each(v, counts)
+    at_one, U0a, U1a, A, B2, C = (values[:, i] for i in range(6))
+    c0, c1 = _direction_coefficients(w0, w1, at_one, omega, inv_sin, slerp, counts)
 
     # step 8: c = 1 - (d . a)^2 (d not re-normalized)
     tmp = np.empty_like(w1)
-    da = c0 * each(fr.U0a)
-    np.multiply(c1, each(fr.U1a), out=tmp)
+    da = c0 * U0a
+    np.multiply(c1, U1a, out=tmp)
     da += tmp
     da *= da
     coll = np.subtract(1.0, da, out=da)
     # steps 6-7: d - (d . a) a = c0 U0p + c1 U1p, whose squared length is
     # c0 (c0 |U0p|^2 + c1 2 U0p . U1p) + c1^2 |U1p|^2; delta = (p - h) . that / its length
-    dd = c0 * each(fr.A)
-    np.multiply(c1, each(fr.B2), out=tmp)
+    dd = c0 * A
+    np.multiply(c1, B2, out=tmp)
     dd += tmp
     dd *= c0
     np.multiply(c1, c1, out=tmp)
-    tmp *= each(fr.C)
+    tmp *= C
     dd += tmp
     num = np.multiply(c0, R[:, 0], out=w1 if c1 is not w1 else None)
     np.multiply(c1, R[:, 1], out=tmp)
@@ -512,15 +499,14 @@ def _direction_coefficients(
 
     ``sin`` runs only where ``0 < w0 < 1``: at a weight of 0 the slerp coefficient is
     ``sin(0) = 0``, at a weight of 1 it is ``at_one``, and ``w * at_one`` gives both (and
-    ``w`` where ``at_one = 1``), with the same rounding as the sine would. ``at_one``,
-    ``omega``, ``inv_sin`` and ``slerp`` are per (frame, bone), ``w0, w1`` per (frame,
-    pair) with ``counts`` pairs per bone.
+    ``w`` where ``at_one = 1``), with the same rounding as the sine would. ``omega``,
+    ``inv_sin`` and ``slerp`` are per (frame, bone); ``w0, w1`` and ``at_one`` (repeated,
+    or broadcast for one bone) per (frame, pair), with ``counts`` pairs per bone.
     """
     if not slerp.any():
         return w0, w1
-    one = _each(at_one, counts)
-    c0 = w0 * one
-    c1 = w1 * one
+    c0 = w0 * at_one
+    c1 = w1 * at_one
     inside = np.multiply(w0, w1) > 0.0  # 0 < w0 < 1 (w1 = 1 - w0)
     if not slerp.all():
         inside &= _each(slerp, counts)
