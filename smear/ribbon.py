@@ -296,13 +296,14 @@ def ribbon_weights(
         local = []
         for k, sg, run in segments[j:j1]:
             local.append((k, slice(sg.start - gp.start, sg.stop - gp.start), run))
-        groups.append((j, j1, gp, local))
+        first = np.r_[0, np.cumsum(counts[j:j1][:-1])]  # each bone's first pair in gp
+        groups.append((j, j1, gp, local, first))
         j = j1
     # Frames per block (at most SUB_BLOCK numbers per (frame, pair) array, so that a
     # block's arrays stay in cache: ``chunk_bytes``), the clip cut into blocks of equal
     # size; each block goes through every step, joint values included, on its own (the
     # blocks run on threads, and the result does not depend on them).
-    widest = max(gp.stop - gp.start for _, _, gp, _ in groups)
+    widest = max(gp.stop - gp.start for _, _, gp, _, _ in groups)
     block = max(1, min(SUB_BLOCK, int(chunk_bytes) // 8) // widest)
     block = -(-T // -(-T // block))
     p = np.maximum(parents, 0)
@@ -317,7 +318,7 @@ def ribbon_weights(
         w0 = np.empty((nb, P))
         terms = np.empty((nb, P))  # c_ig w_ig delta_ig, then divided by D_ig
         m = np.zeros((nb, B))
-        for j0, j1, gp, local in groups:  # steps 4-9
+        for j0, j1, gp, local, first in groups:  # steps 4-9
             ks = slice(j0, j1)  # the group's bones in the per-bone arrays
             m[:, used[ks]] = _group_terms(
                 X[b0:b1],
@@ -331,6 +332,7 @@ def ribbon_weights(
                 inv_sin[b0:b1, ks],
                 slerp[b0:b1, ks],
                 counts[j0:j1],
+                first,
                 blend=w0[:, gp],
                 out=terms[:, gp],
             )
@@ -354,7 +356,7 @@ def ribbon_weights(
         fine &= ~st
         # delta_hat terms: c w delta / D with D = w0 J_head + w1 J_tail, 0 where D <= tol
         # or the bone is still
-        for j0, j1, gp, _ in groups:
+        for j0, j1, gp, _, _ in groups:
             part = terms[:, gp]
             cn = counts[j0:j1]
             D = np.multiply(w0[:, gp], _each(dJ[:, j0:j1], cn))
@@ -418,6 +420,7 @@ def _group_terms(
     inv_sin: FloatArray,
     slerp: BoolArray,
     counts: IntArray,
+    starts: IntArray,
     *,
     blend: FloatArray,
     out: FloatArray,
@@ -425,11 +428,13 @@ def _group_terms(
     """Steps 4-9 for a group of bones on a block of frames, vectorized over (frame, pair).
 
     ``Xc`` is ``(t,n,3)``; ``vv, ww`` the group's pairs' vertices and skin weights,
-    sorted by bone (``segments``, ``counts``); ``rows`` is ``(t,B,3,3)`` and ``offsets``
-    ``(t,bones,3)`` (:func:`_along_rows`); ``fr``, ``omega``, ``inv_sin`` and ``slerp`` hold
-    the per-frame values of the group's bones. ``blend`` and ``out`` are ``(t,P)`` arrays
-    that receive ``w0`` and the terms ``c_ig w_ig delta_ig``; returns ``m_g`` per frame
-    for those bones.
+    sorted by bone (``segments``; ``counts`` pairs each, the first at ``starts``);
+    ``rows`` is ``(t,K,3,3)`` and ``offsets`` ``(t,bones,3)`` (:func:`_along_rows`);
+    ``values`` holds the stacked per (frame, bone) values of :func:`ribbon_weights`
+    repeated over the pairs (``(t,6,P)``, or ``(t,6,1)`` for one bone); ``omega``,
+    ``inv_sin`` and ``slerp`` those of the group's bones. ``blend`` and ``out`` are
+    ``(t,P)`` arrays that receive ``w0`` and the terms ``c_ig w_ig delta_ig``; returns
+    ``m_g`` per frame for those bones.
     """
     R = _along_rows(Xc, vv, segments, rows, offsets, counts)
     # step 4 (continued): w0 = smoothstep(clamp(s))
@@ -441,7 +446,7 @@ def _group_terms(
     np.subtract(1.0, w0, out=w1)
     # step 5: coefficients of U0 and U1 in d (slerp where sin(omega) > 0.1)
     at_one, U0a, U1a, A, B2, C = (values[:, i] for i in range(6))
-    c0, c1 = _direction_coefficients(w0, w1, at_one, omega, inv_sin, slerp, counts)
+    c0, c1 = _direction_coefficients(w0, w1, at_one, omega, inv_sin, slerp, counts, starts)
 
     # step 8: c = 1 - (d . a)^2 (d not re-normalized)
     tmp = np.empty_like(w1)
@@ -470,7 +475,6 @@ def _group_terms(
         num[~ribbon] = 0.0  # d along the axis: no ribbon normal, delta = 0
     delta = num
     # step 9: m_g = max |delta| over the bone's pairs, per frame
-    starts = np.r_[0, np.cumsum(counts[:-1])]
     m = np.maximum(
         np.maximum.reduceat(delta, starts, axis=1), -np.minimum.reduceat(delta, starts, axis=1)
     )
@@ -493,6 +497,7 @@ def _direction_coefficients(
     inv_sin: FloatArray,
     slerp: BoolArray,
     counts: IntArray,
+    starts: IntArray,
 ) -> tuple[FloatArray, FloatArray]:
     """Step 5: ``d = c0 U0 + c1 U1`` with ``c = sin(w omega) / sin(omega)`` on the (frame,
     bone) where the direction is slerped, ``c = w`` on the others.
@@ -501,7 +506,8 @@ def _direction_coefficients(
     ``sin(0) = 0``, at a weight of 1 it is ``at_one``, and ``w * at_one`` gives both (and
     ``w`` where ``at_one = 1``), with the same rounding as the sine would. ``omega``,
     ``inv_sin`` and ``slerp`` are per (frame, bone); ``w0, w1`` and ``at_one`` (repeated,
-    or broadcast for one bone) per (frame, pair), with ``counts`` pairs per bone.
+    or broadcast for one bone) per (frame, pair), with ``counts`` pairs per bone, the
+    first at ``starts``.
     """
     if not slerp.any():
         return w0, w1
@@ -517,7 +523,6 @@ def _direction_coefficients(
         if counts.size == 1:
             per_cell = np.count_nonzero(inside, axis=1)
         else:
-            starts = np.r_[0, np.cumsum(counts[:-1])]
             per_cell = np.add.reduceat(inside, starts, axis=1, dtype=np.int64).ravel()
         om = np.repeat(omega.ravel(), per_cell)
         isn = np.repeat(inv_sin.ravel(), per_cell)
