@@ -255,7 +255,9 @@ def ribbon_weights(
         ],
         axis=2,
     )  # (T,B,3)
-    # the per (frame, bone) values the per-pair terms take, stacked (one repeat per group)
+    # the per (frame, bone) values the per-pair terms take, stacked (one repeat per group):
+    # at_one is the coefficient step 5 gives a weight of 1 (sin(omega) / sin(omega) as
+    # computed, or 1 where the direction is interpolated linearly)
     values = np.stack(
         [
             np.where(slerp, sin_o * inv_sin, 1.0),
