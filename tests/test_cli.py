@@ -214,6 +214,15 @@ def test_bench_quick(tmp_path):
     assert data["settings"]["malloc"]["choice"] in ("tuned", "system")
     cyl = [r for r in rows if r["case"] == "cylinder"]
     assert cyl and all(r["weights_ms_per_frame"] > 0 for r in cyl)
+    for r in cyl:  # the best and the median of --repeat runs (one run with --quick)
+        assert r["weights_ms_median"] == pytest.approx(r["weights_ms"])
+        assert r["ribbon_weights_ms_median"] == pytest.approx(r["ribbon_weights_ms"])
+        assert r["ribbon_over_plane"] == pytest.approx(r["ribbon_weights_ms"] / r["weights_ms"])
+    c = cyl[0]
+    assert (
+        f"cylinder {c['weights_ms']:>13.1f} {c['weights_ms_median']:>7.1f} "
+        f"{c['ribbon_weights_ms']:>10.1f} {c['ribbon_weights_ms_median']:>7.1f}"
+    ) in out
     assert all(0 < r["peak_over_positions"] < 10 for r in cyl)
     from harness.procedural import two_bone_cylinder
     from harness.workflows.bench import BENCH_STYLES
@@ -229,6 +238,29 @@ def test_bench_quick(tmp_path):
     assert [r for r in rows if r["case"] == "knight_spin"] == [
         {"case": "knight_spin", "note": f"skipped: {knight} not found"}
     ]
+
+
+def test_bench_weights_report_best_and_median() -> None:
+    from harness.procedural import two_bone_cylinder
+    from harness.workflows.bench import bench_case, format_report
+
+    rows = bench_case("tiny", two_bone_cylinder(n_vertices=300, n_frames=6), repeat=3, load_s=0.0)
+    for r in rows:
+        assert 0 < r["weights_ms"] <= r["weights_ms_median"]
+        assert 0 < r["ribbon_weights_ms"] <= r["ribbon_weights_ms_median"]
+    lines = format_report(rows).splitlines()
+    head = lines.index(next(x for x in lines if x.startswith("case") and "ribbon ms" in x))
+    assert lines[head].split() == [
+        "case",
+        "plane",
+        "ms",
+        "median",
+        "ribbon",
+        "ms",
+        "median",
+        "ribbon/plane",
+    ]
+    assert lines[head + 1].split()[0] == "tiny" and len(lines[head + 1].split()) == 6
 
 
 def test_compare_grid(tmp_path):

@@ -24,6 +24,8 @@ import tracemalloc
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from harness.io.assets import knight_path
 from harness.io.load import load_animation
 from harness.procedural import two_bone_cylinder
@@ -50,14 +52,19 @@ BENCH_STYLES: dict[str, Style] = {
 }
 
 
-def _best(fn: Any, repeat: int) -> float:
-    best = float("inf")
+def _times(fn: Any, repeat: int) -> list[float]:
+    """Seconds of ``repeat`` runs of ``fn`` (a garbage collection before each)."""
+    out = []
     for _ in range(repeat):
         gc.collect()
         t0 = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def _best(fn: Any, repeat: int) -> float:
+    return min(_times(fn, repeat))
 
 
 def _stylize_stretch(anim: AnimatedMesh, delta_bar: Any, style: Style) -> Any:
@@ -72,9 +79,10 @@ def bench_case(
     """Benchmark rows (one per style) for one animation."""
     opt = WeightOptions()
     T = anim.n_frames
-    t_weights = _best(lambda: compute_weights(anim, opt), repeat)
+    plane_times = _times(lambda: compute_weights(anim, opt), repeat)
     ribbon = WeightOptions(method="ribbon")
-    t_ribbon = _best(lambda: compute_weights(anim, ribbon), repeat)
+    ribbon_times = _times(lambda: compute_weights(anim, ribbon), repeat)
+    t_weights, t_ribbon = min(plane_times), min(ribbon_times)
     w = compute_weights(anim, opt)
     rows = []
     for style_name, style in BENCH_STYLES.items():
@@ -98,6 +106,8 @@ def bench_case(
                 "weights_ms_per_frame": 1e3 * t_weights / T,
                 "weights_ms": 1e3 * t_weights,
                 "ribbon_weights_ms": 1e3 * t_ribbon,
+                "weights_ms_median": 1e3 * float(np.median(plane_times)),
+                "ribbon_weights_ms_median": 1e3 * float(np.median(ribbon_times)),
                 "ribbon_over_plane": t_ribbon / t_weights,
                 "stylize_stretch_ms_per_frame": 1e3 * t_style / T,
                 "peak_mb": peak / 2**20,
@@ -147,16 +157,21 @@ def format_report(rows: list[dict[str, Any]]) -> str:
         "peak <= 3x positions"
     )
     lines.append("")
-    lines.append(f"{'case':<12} {'plane ms':>9} {'ribbon ms':>10} {'ribbon/plane':>13}")
+    lines.append(
+        f"{'case':<12} {'plane ms':>9} {'median':>7} {'ribbon ms':>10} {'median':>7} "
+        f"{'ribbon/plane':>13}"
+    )
     seen = set()
     for r in rows:
         if "note" in r or r["case"] in seen:
             continue
         seen.add(r["case"])
         lines.append(
-            f"{r['case']:<12} {r['weights_ms']:>9.1f} {r['ribbon_weights_ms']:>10.1f} "
+            f"{r['case']:<12} {r['weights_ms']:>9.1f} {r['weights_ms_median']:>7.1f} "
+            f"{r['ribbon_weights_ms']:>10.1f} {r['ribbon_weights_ms_median']:>7.1f} "
             f"{r['ribbon_over_plane']:>13.2f}"
         )
+    lines.append("times: best and median of --repeat runs; ribbon/plane: best against best")
     lines.append(
         "targets: Knight weights <= 20 ms with either method; ribbon <= 2x plane (cylinder)"
     )
