@@ -299,13 +299,18 @@ def ribbon_weights(
         for k, sg, run in segments[j:j1]:
             local.append((k, slice(sg.start - gp.start, sg.stop - gp.start), run))
         first = np.r_[0, np.cumsum(counts[j:j1][:-1])]  # each bone's first pair in gp
-        groups.append((j, j1, gp, local, first))
+        # the columns of the pairs' coordinates in a (t, 3n) block, x then y then z (None
+        # when every bone of the group reads its vertices as a slice)
+        cols = None
+        if any(run is None for _, _, run in local):
+            cols = (3 * vv[gp][None, :] + np.arange(3)[:, None]).ravel()
+        groups.append((j, j1, gp, local, first, cols))
         j = j1
     # Frames per block (at most SUB_BLOCK numbers per (frame, pair) array, so that a
     # block's arrays stay in cache: ``chunk_bytes``), the clip cut into blocks of equal
     # size; each block goes through every step, joint values included, on its own (the
     # blocks run on threads, and the result does not depend on them).
-    widest = max(gp.stop - gp.start for _, _, gp, _, _ in groups)
+    widest = max(gp.stop - gp.start for _, _, gp, _, _, _ in groups)
     block = max(1, min(SUB_BLOCK, int(chunk_bytes) // 8) // widest)
     block = -(-T // -(-T // block))
     p = np.maximum(parents, 0)
@@ -320,11 +325,11 @@ def ribbon_weights(
         w0 = np.empty((nb, P))
         terms = np.empty((nb, P))  # c_ig w_ig delta_ig, then divided by D_ig
         m = np.zeros((nb, B))
-        for j0, j1, gp, local, first in groups:  # steps 4-9
+        for j0, j1, gp, local, first, cols in groups:  # steps 4-9
             ks = slice(j0, j1)  # the group's bones in the per-bone arrays
             m[:, used[ks]] = _group_terms(
                 X[b0:b1],
-                vv[gp],
+                cols,
                 ww[gp],
                 local,
                 rows[b0:b1],
@@ -358,7 +363,7 @@ def ribbon_weights(
         fine &= ~st
         # delta_hat terms: c w delta / D with D = w0 J_head + w1 J_tail, 0 where D <= tol
         # or the bone is still
-        for j0, j1, gp, _, _ in groups:
+        for j0, j1, gp, _, _, _ in groups:
             part = terms[:, gp]
             cn = counts[j0:j1]
             D = np.multiply(w0[:, gp], _each(dJ[:, j0:j1], cn))
@@ -385,34 +390,36 @@ def ribbon_weights(
 
 def _along_rows(
     Xc: FloatArray,
-    vv: IntArray,
+    cols: IntArray | None,
     segments: list[tuple[int, slice, slice | None]],
     rows: FloatArray,
     offsets: FloatArray,
     counts: IntArray,
 ) -> FloatArray:
     """``rows . p + offsets`` of a group's pairs, ``(t,3,P)``: ``(p - h) . U0p``,
-    ``(p - h) . U1p`` and ``s``, one batched 3x3 product per bone (transposed views go to
-    BLAS as they are), then the offsets (``(t,bones,3)``, the group's bones) added.
-    ``segments`` holds ``(k, pairs, vertices or None)`` per bone, ``k`` its index in
-    ``rows`` (``(t,K,3,3)``, the bones with vertices)."""
-    R = np.empty((Xc.shape[0], 3, vv.size))
-    XP = None
-    for k, seg, run in segments:  # a loop over bones (the skeleton's size)
-        if run is not None:
-            Xg = Xc[:, run]
-        else:
-            if XP is None:
-                XP = np.take(Xc, vv, axis=1)
-            Xg = XP[:, seg]
-        np.matmul(rows[:, k], Xg.transpose(0, 2, 1), out=R[:, :, seg])
+    ``(p - h) . U1p`` and ``s``, one batched 3x3 product per bone, then the offsets
+    (``(t,bones,3)``, the group's bones) added. ``segments`` holds ``(k, pairs, vertices or
+    None)`` per bone, ``k`` its index in ``rows`` (``(t,K,3,3)``, the bones with
+    vertices). With ``cols`` the pairs' coordinates are gathered from the block's
+    ``(t, 3n)`` rows, x then y then z (contiguous operands for BLAS); without, every bone
+    reads its vertices as a slice of ``Xc`` (``(t,n,3)``; transposed views go to BLAS as
+    they are)."""
+    t = Xc.shape[0]
+    R = np.empty((t, 3, segments[-1][1].stop))
+    if cols is None:
+        for k, seg, run in segments:  # a loop over bones (the skeleton's size)
+            np.matmul(rows[:, k], Xc[:, run].transpose(0, 2, 1), out=R[:, :, seg])
+    else:
+        XP = np.take(Xc.reshape(t, -1), cols, axis=1).reshape(t, 3, -1)
+        for k, seg, _ in segments:  # a loop over bones (the skeleton's size)
+            np.matmul(rows[:, k], XP[:, :, seg], out=R[:, :, seg])
     R += _each(offsets.transpose(0, 2, 1), counts)
     return R
 
 
 def _group_terms(
     Xc: FloatArray,
-    vv: IntArray,
+    cols: IntArray | None,
     ww: FloatArray,
     segments: list[tuple[int, slice, slice | None]],
     rows: FloatArray,
@@ -429,7 +436,8 @@ def _group_terms(
 ) -> FloatArray:
     """Steps 4-9 for a group of bones on a block of frames, vectorized over (frame, pair).
 
-    ``Xc`` is ``(t,n,3)``; ``vv, ww`` the group's pairs' vertices and skin weights,
+    ``Xc`` is ``(t,n,3)``; ``cols`` the columns of the group's pairs' coordinates (or
+    ``None``: :func:`_along_rows`) and ``ww`` their skin weights,
     sorted by bone (``segments``; ``counts`` pairs each, the first at ``starts``);
     ``rows`` is ``(t,K,3,3)`` and ``offsets`` ``(t,bones,3)`` (:func:`_along_rows`);
     ``values`` holds the stacked per (frame, bone) values of :func:`ribbon_weights`
@@ -438,7 +446,7 @@ def _group_terms(
     ``(t,P)`` arrays that receive ``w0`` and the terms ``c_ig w_ig delta_ig``; returns
     ``m_g`` per frame for those bones.
     """
-    R = _along_rows(Xc, vv, segments, rows, offsets, counts)
+    R = _along_rows(Xc, cols, segments, rows, offsets, counts)
     # step 4 (continued): w0 = smoothstep(clamp(s))
     w0 = np.clip(R[:, 2], 0.0, 1.0, out=blend)
     w1 = w0 * -2.0  # smoothstep in place: w0 <- w0^2 (3 - 2 w0)
