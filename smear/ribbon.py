@@ -255,6 +255,8 @@ def ribbon_weights(
         ],
         axis=2,
     )  # (T,B,3)
+    # the offsets as a fourth column: rows . (x, y, z, 1) (T,K,3,4)
+    rows = np.concatenate([rows, offsets[..., None]], axis=3)
     # the per (frame, bone) values the per-pair terms take, stacked (one repeat per group):
     # at_one is the coefficient step 5 gives a weight of 1 (sin(omega) / sin(omega) as
     # computed, or 1 where the direction is interpolated linearly)
@@ -333,7 +335,6 @@ def ribbon_weights(
                 ww[gp],
                 local,
                 rows[b0:b1],
-                offsets[b0:b1, ks],
                 _each(values[b0:b1, :, ks], counts[j0:j1]),
                 omega[b0:b1, ks],
                 inv_sin[b0:b1, ks],
@@ -393,27 +394,30 @@ def _along_rows(
     cols: IntArray | None,
     segments: list[tuple[int, slice, slice | None]],
     rows: FloatArray,
-    offsets: FloatArray,
     counts: IntArray,
 ) -> FloatArray:
-    """``rows . p + offsets`` of a group's pairs, ``(t,3,P)``: ``(p - h) . U0p``,
-    ``(p - h) . U1p`` and ``s``, one batched 3x3 product per bone, then the offsets
-    (``(t,bones,3)``, the group's bones) added. ``segments`` holds ``(k, pairs, vertices or
-    None)`` per bone, ``k`` its index in ``rows`` (``(t,K,3,3)``, the bones with
-    vertices). With ``cols`` the pairs' coordinates are gathered from the block's
-    ``(t, 3n)`` rows, x then y then z (contiguous operands for BLAS); without, every bone
-    reads its vertices as a slice of ``Xc`` (``(t,n,3)``; transposed views go to BLAS as
-    they are)."""
+    """``rows . (p, 1)`` of a group's pairs, ``(t,3,P)``: ``(p - h) . U0p``,
+    ``(p - h) . U1p`` and ``s``, one batched product per bone. ``segments`` holds ``(k,
+    pairs, vertices or None)`` per bone, ``k`` its index in ``rows`` (``(t,K,3,4)``, the
+    bones with vertices, the offsets in the last column). With ``cols`` the pairs'
+    coordinates are gathered from the block's ``(t, 3n)`` rows, x then y then z, below a
+    row of ones (contiguous operands for BLAS); without, every bone reads its vertices as
+    a slice of ``Xc`` (``(t,n,3)``; transposed views go to BLAS as they are) and the
+    offsets are added after."""
     t = Xc.shape[0]
-    R = np.empty((t, 3, segments[-1][1].stop))
+    P = segments[-1][1].stop
+    R = np.empty((t, 3, P))
     if cols is None:
         for k, seg, run in segments:  # a loop over bones (the skeleton's size)
-            np.matmul(rows[:, k], Xc[:, run].transpose(0, 2, 1), out=R[:, :, seg])
+            np.matmul(rows[:, k, :, :3], Xc[:, run].transpose(0, 2, 1), out=R[:, :, seg])
+        ks = [k for k, _, _ in segments]
+        R += _each(rows[..., 3][:, ks].transpose(0, 2, 1), counts)
     else:
-        XP = np.take(Xc.reshape(t, -1), cols, axis=1).reshape(t, 3, -1)
+        XP = np.empty((t, 4, P))
+        XP[:, :3] = np.take(Xc.reshape(t, -1), cols, axis=1).reshape(t, 3, P)
+        XP[:, 3] = 1.0
         for k, seg, _ in segments:  # a loop over bones (the skeleton's size)
             np.matmul(rows[:, k], XP[:, :, seg], out=R[:, :, seg])
-    R += _each(offsets.transpose(0, 2, 1), counts)
     return R
 
 
@@ -423,7 +427,6 @@ def _group_terms(
     ww: FloatArray,
     segments: list[tuple[int, slice, slice | None]],
     rows: FloatArray,
-    offsets: FloatArray,
     values: FloatArray,
     omega: FloatArray,
     inv_sin: FloatArray,
@@ -439,14 +442,14 @@ def _group_terms(
     ``Xc`` is ``(t,n,3)``; ``cols`` the columns of the group's pairs' coordinates (or
     ``None``: :func:`_along_rows`) and ``ww`` their skin weights,
     sorted by bone (``segments``; ``counts`` pairs each, the first at ``starts``);
-    ``rows`` is ``(t,K,3,3)`` and ``offsets`` ``(t,bones,3)`` (:func:`_along_rows`);
+    ``rows`` is ``(t,K,3,4)`` (:func:`_along_rows`);
     ``values`` holds the stacked per (frame, bone) values of :func:`ribbon_weights`
     repeated over the pairs (``(t,6,P)``, or ``(t,6,1)`` for one bone); ``omega``,
     ``inv_sin`` and ``slerp`` those of the group's bones. ``blend`` and ``out`` are
     ``(t,P)`` arrays that receive ``w0`` and the terms ``c_ig w_ig delta_ig``; returns
     ``m_g`` per frame for those bones.
     """
-    R = _along_rows(Xc, cols, segments, rows, offsets, counts)
+    R = _along_rows(Xc, cols, segments, rows, counts)
     # step 4 (continued): w0 = smoothstep(clamp(s))
     w0 = np.clip(R[:, 2], 0.0, 1.0, out=blend)
     w1 = w0 * -2.0  # smoothstep in place: w0 <- w0^2 (3 - 2 w0)
