@@ -535,8 +535,12 @@ def _direction_coefficients(
         # bone) cells in order, each repeated as many times as it has such pairs
         if counts.size == 1:
             per_cell = np.count_nonzero(inside, axis=1)
-        else:
-            per_cell = np.add.reduceat(inside, starts, axis=1, dtype=np.int64).ravel()
+        else:  # where each cell starts among the sorted flat indices
+            t, P = inside.shape
+            edges = np.empty(t * counts.size + 1, dtype=np.int64)
+            edges[:-1] = (np.arange(t)[:, None] * P + starts[None]).ravel()
+            edges[-1] = t * P
+            per_cell = np.diff(np.searchsorted(idx, edges))
         om = np.repeat(omega.ravel(), per_cell)
         isn = np.repeat(inv_sin.ravel(), per_cell)
         for w, c in ((w0, c0), (w1, c1)):
