@@ -207,15 +207,15 @@ def ribbon_weights(
         return np.zeros((T, n), dtype=np.float64)
     tol = EPS * mesh_scale(X, scale)
     starts = np.flatnonzero(np.r_[True, gg[1:] != gg[:-1]])  # first pair of each bone
-    bones_with_pairs = gg[starts]
+    used = gg[starts]  # the bones with vertices
 
     # per bone and frame: steps 1-3; whether a bone is still for every bone (the joint
     # values), the rest for the bones with vertices only (their positions in
-    # ``bones_with_pairs`` index the arrays below)
+    # ``used`` index the arrays below)
     U0, n0 = _normalized(forward_velocity(H))
     U1, n1 = _normalized(forward_velocity(Tl))
     still = (n0 == 0) & (n1 == 0)  # (T,B)
-    u = bones_with_pairs
+    u = used
     U0, n0, U1, n1, H, Tl = U0[:, u], n0[:, u], U1[:, u], n1[:, u], H[:, u], Tl[:, u]
     cos = np.clip(np.einsum("tbk,tbk->tb", U0, U1), -1.0, 1.0)
     omega = np.where((n0 > 0) & (n1 > 0), np.arccos(cos), 0.0)
@@ -285,7 +285,6 @@ def ribbon_weights(
     # every row of a block is a bincount when gathered; else slices are added to zeros
     out = np.empty((T, n)) if gathered else np.zeros((T, n))
     P = gg.size
-    used = bones_with_pairs
     # Bones are processed in groups of consecutive ones: a bone with at least LONG_ROW
     # pairs alone (its per-frame values broadcast along its pairs), the others together
     # (their per-frame values repeated over their pairs).
@@ -410,8 +409,8 @@ def _along_rows(
     if cols is None:
         for k, seg, run in segments:  # a loop over bones (the skeleton's size)
             np.matmul(rows[:, k, :, :3], Xc[:, run].transpose(0, 2, 1), out=R[:, :, seg])
-        ks = [k for k, _, _ in segments]
-        R += _each(rows[..., 3][:, ks].transpose(0, 2, 1), counts)
+        k0 = segments[0][0]  # a group's bones are consecutive
+        R += _each(rows[:, k0 : k0 + len(segments), :, 3].transpose(0, 2, 1), counts)
     else:
         XP = np.empty((t, 4, P))
         XP[:, :3] = np.take(Xc.reshape(t, -1), cols, axis=1).reshape(t, 3, P)
