@@ -25,6 +25,13 @@ Per bone ``g`` and frame ``f``:
 8. ``c_ig = 1 - (d_i . a)^2``;
 9. ``m_g = max_i |delta_ig|`` over the bone's vertices.
 
+A vertex at or beyond its bone's head (``s >= 1``) or tail (``s <= 0``) has ``w0 = 1`` or
+``0``: its direction is the bone's ``U0`` or ``U1`` (times the coefficient step 5 gives a
+weight of 1), so its normal, ``c`` and (below) ``D`` are per (frame, bone) values and
+``delta`` is one product. Only the pairs strictly between go through steps 5-8 one by one,
+gathered; where they are most of a group's pairs (:data:`DENSE`), every pair does, as that
+is then faster. Both give the same values to rounding (tested).
+
 Joint values: ``S(P) = m_P + sum of m_c`` over the children ``c`` of ``P`` that have
 vertices and are not still; a bone with parent ``P`` has ``J_head = S(P) / (children(P) + 1)``;
 a root bone has ``J_head`` = the sum of ``m`` over every root; ``J_tail = m_g`` for a bone
@@ -55,7 +62,8 @@ is not positive).
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -75,11 +83,15 @@ DIR_EPS = 1e-12
 SLERP_MIN_SIN = 0.1
 #: Numbers per (frame, pair) array of a block of frames (so that its arrays stay in cache).
 SUB_BLOCK = 131072
-#: About how many numpy passes over its (frame, pair) arrays a block takes: the work that
+#: About how many numpy passes over its (frame, pair) arrays a block takes at most (fewer
+#: where many pairs lie beyond their bone's ends): the work that
 #: :func:`smear.parallel.map_blocks` weighs against the threads' cost.
 PAIR_PASSES = 48
 #: Pairs from which a bone's per-pair steps run apart from the others' (per-frame values broadcast).
 LONG_ROW = 4096
+#: Above this share of a group's (frame, pair) values strictly between a bone's head and
+#: tail, every pair goes through steps 5-8 (else only those, gathered).
+DENSE = 0.5
 
 
 def forward_velocity(P: FloatArray) -> FloatArray:
@@ -241,36 +253,40 @@ def ribbon_weights(
     inv_L = np.where(has_axis, 1.0 / Ls, 0.0)
     U0a = np.einsum("tbk,tbk->tb", U0, A)
     U1a = np.einsum("tbk,tbk->tb", U1, A)
-    # the parts of U0 and U1 orthogonal to the axis: n is along c0 U0p + c1 U1p (step 6)
-    U0p = U0 - U0a[..., None] * A
-    U1p = U1 - U1a[..., None] * A
-    # One product per pair and an offset per bone give (p - h) . U0p, (p - h) . U1p and
-    # s = 1 - (p - h) . a / L (step 4; 1/2 without an axis).
-    rows = np.stack([U0p, U1p, -A * inv_L[..., None]], axis=2)  # (T,B,3,3)
+    # the parts of U0 and U1 orthogonal to the axis (d - (d . a) a = c0 U0p + c1 U1p,
+    # step 6), as lengths N times unit vectors (0 for a zero part)
+    N0n, N0 = _normalized(U0 - U0a[..., None] * A)
+    N1n, N1 = _normalized(U1 - U1a[..., None] * A)
+    # One product per pair and an offset per bone give (p - h) . N0n, (p - h) . N1n and
+    # s = 1 - (p - h) . a / L (step 4; 1/2 without an axis), the offsets as a fourth
+    # column: rows . (x, y, z, 1) (T,K,3,4)
+    rows = np.stack([N0n, N1n, -A * inv_L[..., None]], axis=2)
     offsets = np.stack(
         [
-            -np.einsum("tbk,tbk->tb", H, U0p),
-            -np.einsum("tbk,tbk->tb", H, U1p),
+            -np.einsum("tbk,tbk->tb", H, N0n),
+            -np.einsum("tbk,tbk->tb", H, N1n),
             np.where(has_axis, 1.0 + np.einsum("tbk,tbk->tb", H, A) * inv_L, 0.5),
         ],
         axis=2,
-    )  # (T,B,3)
-    # the offsets as a fourth column: rows . (x, y, z, 1) (T,K,3,4)
+    )
     rows = np.concatenate([rows, offsets[..., None]], axis=3)
-    # the per (frame, bone) values the per-pair terms take, stacked (one repeat per group):
-    # at_one is the coefficient step 5 gives a weight of 1 (sin(omega) / sin(omega) as
-    # computed, or 1 where the direction is interpolated linearly)
-    values = np.stack(
-        [
-            np.where(slerp, sin_o * inv_sin, 1.0),
-            U0a,
-            U1a,
-            np.einsum("tbk,tbk->tb", U0p, U0p),
-            2.0 * np.einsum("tbk,tbk->tb", U0p, U1p),
-            np.einsum("tbk,tbk->tb", U1p, U1p),
-        ],
-        axis=1,
-    )  # (T,6,K): at_one, U0 . a, U1 . a, |U0p|^2, 2 U0p . U1p, |U1p|^2 (see _group_terms)
+    # A pair at or beyond the head (s >= 1) has w0 = 1 and d = at_one U0, one at or
+    # beyond the tail (s <= 0) w0 = 0 and d = at_one U1, where at_one is the coefficient
+    # step 5 gives a weight of 1 (sin(omega) / sin(omega) as computed, or 1 where the
+    # direction is interpolated linearly): their normal is N0n (N1n), delta the first
+    # (second) product, c = 1 - (at_one U0 . a)^2 per (frame, bone), and 0 where the
+    # normal's length at_one N is not above DIR_EPS (the bad cells: N > 0, so the
+    # product is not 0 already).
+    at_one = np.where(slerp, sin_o * inv_sin, 1.0)
+    outer = []
+    for N, Ua in ((N0, U0a), (N1, U1a)):
+        length = at_one * N
+        coll = at_one * Ua
+        outer.append((1.0 - coll * coll, (length <= DIR_EPS) & (N > 0)))
+    (coll0, bad0), (coll1, bad1) = outer
+    # the per (frame, bone) values the other pairs take (:func:`_inside_terms`): N0, N1,
+    # 2 N0n . N1n, U0 . a and U1 . a, stacked (one repeat per group)
+    inner = np.stack([N0, N1, 2.0 * np.einsum("tbk,tbk->tb", N0n, N1n), U0a, U1a])
     ends = np.r_[starts[1:], gg.size]
     counts = ends - starts
     segments = []
@@ -323,26 +339,25 @@ def ribbon_weights(
     def one_block(b0: int) -> None:  # writes out[b0 : b0 + block] only
         b1 = min(T, b0 + block)
         nb = b1 - b0
-        w0 = np.empty((nb, P))
-        terms = np.empty((nb, P))  # c_ig w_ig delta_ig, then divided by D_ig
         m = np.zeros((nb, B))
-        for j0, j1, gp, local, first, cols in groups:  # steps 4-9
+        kept = []
+        for j0, j1, _, local, first, cols in groups:  # steps 4-9
             ks = slice(j0, j1)  # the group's bones in the per-bone arrays
-            m[:, used[ks]] = _group_terms(
-                X[b0:b1],
-                cols,
-                ww[gp],
-                local,
-                rows[b0:b1],
-                _each(values[b0:b1, :, ks], counts[j0:j1]),
+            R = _along_rows(X[b0:b1], cols, local, rows[b0:b1], counts[j0:j1])
+            part = _group_deltas(
+                R,
+                inner[:, b0:b1, ks],
                 omega[b0:b1, ks],
                 inv_sin[b0:b1, ks],
                 slerp[b0:b1, ks],
+                at_one[b0:b1, ks],
+                bad0[b0:b1, ks],
+                bad1[b0:b1, ks],
                 counts[j0:j1],
                 first,
-                blend=w0[:, gp],
-                out=terms[:, gp],
             )
+            m[:, used[ks]] = part.m
+            kept.append(part)
         # joint values: S = m + the m of the children that have vertices and move
         active = has_vertices[None] & ~still[b0:b1]
         collected = np.zeros((nb, B))
@@ -355,25 +370,30 @@ def ribbon_weights(
             (n_kept_children > 0)[None], S / (n_children + 1.0)[None], m
         )  # all bones count as having a vertex group
         J_head, J_tail = J_head[:, used], J_tail[:, used]
-        dJ = J_head - J_tail
         st = still[b0:b1][:, used]
-        # D = w0 J_head + w1 J_tail is at least about min(J_head, J_tail): above tol there,
-        # no pair of a moving bone has D <= tol
+        # delta_hat terms: c w delta / D with D = w0 J_head + w1 J_tail, 0 where D <= tol
+        # or the bone is still. D is J_head at or beyond the head, J_tail at or beyond
+        # the tail, and at least about min(J_head, J_tail) between: above tol there, no
+        # pair of a moving bone has D <= tol.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            head = np.where((J_head > tol) & ~st, coll0[b0:b1] / J_head, 0.0)
+            tail = np.where((J_tail > tol) & ~st, coll1[b0:b1] / J_tail, 0.0)
         fine = np.minimum(J_head, J_tail) > 2.0 * tol + 1e-15 * np.maximum(J_head, J_tail)
         fine &= ~st
-        # delta_hat terms: c w delta / D with D = w0 J_head + w1 J_tail, 0 where D <= tol
-        # or the bone is still
-        for j0, j1, gp, _, _, _ in groups:
-            part = terms[:, gp]
+        dJ = J_head - J_tail
+        terms = np.empty((nb, P))
+        for (j0, j1, gp, _, _, _), part in zip(groups, kept, strict=True):
+            ks = slice(j0, j1)
             cn = counts[j0:j1]
-            D = np.multiply(w0[:, gp], _each(dJ[:, j0:j1], cn))
-            D += _each(J_tail[:, j0:j1], cn)
-            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                np.divide(part, D, out=part)  # zeroed below where D <= tol
-            if not fine[:, j0:j1].all():
-                zero = D <= tol
-                zero |= _each(st[:, j0:j1], cn)
-                part[zero] = 0.0
+            if part.idx is None:  # every pair: F = c / D
+                F = _over_d(part, dJ[:, ks], J_tail[:, ks], st[:, ks], fine[:, ks], tol, cn)
+            else:  # c / J_head at or beyond the head, c / J_tail beyond the tail
+                F = np.where(part.high, _each(head[:, ks], cn), _each(tail[:, ks], cn))
+                if part.idx.size:
+                    Fi = _over_d(part, dJ[:, ks], J_tail[:, ks], st[:, ks], fine[:, ks], tol)
+                    F.ravel()[part.idx] = Fi
+            F *= part.delta
+            np.multiply(F, ww[gp], out=terms[:, gp])
         acc = out[b0:b1]
         if gathered:  # one bincount for the block: frame i's vertices are bins i n + v
             acc[...] = np.bincount(
@@ -395,8 +415,8 @@ def _along_rows(
     rows: FloatArray,
     counts: IntArray,
 ) -> FloatArray:
-    """``rows . (p, 1)`` of a group's pairs, ``(t,3,P)``: ``(p - h) . U0p``,
-    ``(p - h) . U1p`` and ``s``, one batched product per bone. ``segments`` holds ``(k,
+    """``rows . (p, 1)`` of a group's pairs, ``(3,t,P)``: ``(p - h) . N0n``,
+    ``(p - h) . N1n`` and ``s``, one batched product per bone. ``segments`` holds ``(k,
     pairs, vertices or None)`` per bone, ``k`` its index in ``rows`` (``(t,K,3,4)``, the
     bones with vertices, the offsets in the last column). With ``cols`` the pairs'
     coordinates are gathered from the block's ``(t, 3n)`` rows, x then y then z, below a
@@ -405,100 +425,245 @@ def _along_rows(
     offsets are added after."""
     t = Xc.shape[0]
     P = segments[-1][1].stop
-    R = np.empty((t, 3, P))
+    R = np.empty((3, t, P))
+    Rt = R.transpose(1, 0, 2)  # (t,3,P): each product's rows, contiguous along the pairs
     if cols is None:
         for k, seg, run in segments:  # a loop over bones (the skeleton's size)
-            np.matmul(rows[:, k, :, :3], Xc[:, run].transpose(0, 2, 1), out=R[:, :, seg])
+            np.matmul(rows[:, k, :, :3], Xc[:, run].transpose(0, 2, 1), out=Rt[:, :, seg])
         k0 = segments[0][0]  # a group's bones are consecutive
-        R += _each(rows[:, k0 : k0 + len(segments), :, 3].transpose(0, 2, 1), counts)
+        R += _each(rows[:, k0 : k0 + len(segments), :, 3].transpose(2, 0, 1), counts)
     else:
         XP = np.empty((t, 4, P))
         XP[:, :3] = np.take(Xc.reshape(t, -1), cols, axis=1).reshape(t, 3, P)
         XP[:, 3] = 1.0
         for k, seg, _ in segments:  # a loop over bones (the skeleton's size)
-            np.matmul(rows[:, k], XP[:, :, seg], out=R[:, :, seg])
+            np.matmul(rows[:, k], XP[:, :, seg], out=Rt[:, :, seg])
     return R
 
 
-def _group_terms(
-    Xc: FloatArray,
-    cols: IntArray | None,
-    ww: FloatArray,
-    segments: list[tuple[int, slice, slice | None]],
-    rows: FloatArray,
-    values: FloatArray,
+class _Deltas(NamedTuple):
+    """What :func:`_group_deltas` leaves for the joint values' step, per (frame, pair) of
+    a group on a block of frames: ``delta`` and ``m`` per (frame, bone), and ``w0`` and
+    ``c`` of the pairs that went through steps 5-8 one by one. Those are every pair when
+    ``idx`` is ``None``; else the pairs strictly between the head and the tail, at flat
+    indices ``idx`` (``per_cell`` of them per (frame, bone)), ``high`` telling the others
+    at or beyond the head from those at or beyond the tail."""
+
+    delta: FloatArray
+    m: FloatArray
+    w0: FloatArray
+    coll: FloatArray
+    idx: IntArray | None
+    per_cell: IntArray
+    high: BoolArray
+
+
+def _group_deltas(
+    R: FloatArray,
+    inner: FloatArray,
     omega: FloatArray,
     inv_sin: FloatArray,
     slerp: BoolArray,
+    at_one: FloatArray,
+    bad0: BoolArray,
+    bad1: BoolArray,
     counts: IntArray,
     starts: IntArray,
-    *,
-    blend: FloatArray,
-    out: FloatArray,
-) -> FloatArray:
+) -> _Deltas:
     """Steps 4-9 for a group of bones on a block of frames, vectorized over (frame, pair).
 
-    ``Xc`` is ``(t,n,3)``; ``cols`` the columns of the group's pairs' coordinates (or
-    ``None``: :func:`_along_rows`) and ``ww`` their skin weights,
-    sorted by bone (``segments``; ``counts`` pairs each, the first at ``starts``);
-    ``rows`` is ``(t,K,3,4)`` (:func:`_along_rows`);
-    ``values`` holds the stacked per (frame, bone) values of :func:`ribbon_weights`
-    repeated over the pairs (``(t,6,P)``, or ``(t,6,1)`` for one bone); ``omega``,
-    ``inv_sin`` and ``slerp`` those of the group's bones. ``blend`` and ``out`` are
-    ``(t,P)`` arrays that receive ``w0`` and the terms ``c_ig w_ig delta_ig``; returns
-    ``m_g`` per frame for those bones.
-    """
-    R = _along_rows(Xc, cols, segments, rows, counts)
-    # step 4 (continued): w0 = smoothstep(clamp(s))
-    w0 = np.clip(R[:, 2], 0.0, 1.0, out=blend)
-    w1 = w0 * -2.0  # smoothstep in place: w0 <- w0^2 (3 - 2 w0)
-    w1 += 3.0
-    w1 *= w0
-    w0 *= w1
-    np.subtract(1.0, w0, out=w1)
-    # step 5: coefficients of U0 and U1 in d (slerp where sin(omega) > 0.1)
-    at_one, U0a, U1a, A, B2, C = (values[:, i] for i in range(6))
-    c0, c1 = _direction_coefficients(w0, w1, at_one, omega, inv_sin, slerp, counts, starts)
+    ``R`` is :func:`_along_rows`'s ``(3,t,P)``, the pairs sorted by bone (``counts`` each,
+    the first at ``starts``); ``inner`` the stacked ``(5,t,k)`` values of
+    :func:`ribbon_weights` for :func:`_pair_terms`; ``omega``, ``inv_sin``, ``slerp``,
+    ``at_one`` and the bad cells (``bad0`` at the head, ``bad1`` at the tail) are per
+    (frame, bone).
 
-    # step 8: c = 1 - (d . a)^2 (d not re-normalized)
-    tmp = np.empty_like(w1)
-    da = c0 * U0a
-    np.multiply(c1, U1a, out=tmp)
-    da += tmp
-    da *= da
-    coll = np.subtract(1.0, da, out=da)
-    # steps 6-7: d - (d . a) a = c0 U0p + c1 U1p, whose squared length is
-    # c0 (c0 |U0p|^2 + c1 2 U0p . U1p) + c1^2 |U1p|^2; delta = (p - h) . that / its length
-    dd = c0 * A
-    np.multiply(c1, B2, out=tmp)
-    dd += tmp
-    dd *= c0
-    np.multiply(c1, c1, out=tmp)
-    tmp *= C
-    dd += tmp
-    num = np.multiply(c0, R[:, 0], out=w1 if c1 is not w1 else None)
-    np.multiply(c1, R[:, 1], out=tmp)
-    num += tmp
-    with np.errstate(divide="ignore", invalid="ignore"):  # flat pairs are set below
-        perp = np.sqrt(dd, out=dd)  # NaN for a rounded dd < 0
-        ribbon = perp > DIR_EPS
-        np.divide(num, perp, out=num)
-    if not ribbon.all():
-        num[~ribbon] = 0.0  # d along the axis: no ribbon normal, delta = 0
-    delta = num
+    A pair at or beyond the head or the tail has a bone's per-frame normal: its delta is
+    one of the products of ``R``. When they are at least ``1 - DENSE`` of the pairs, only
+    the pairs between go through steps 5-8 one by one (gathered); else every pair does.
+    """
+    d0, d1, s = R
+    high = s >= 1.0  # w0 = 1: the normal N0n, c = coll0
+    between = s > 0.0
+    between ^= high  # 0 < s < 1 (high is a part of s > 0)
+    idx = np.flatnonzero(between)
+    t, P = between.shape
+    if idx.size > DENSE * between.size:  # every pair through steps 5-8
+        w0, coll, delta = _pair_terms(
+            np.clip(s, 0.0, 1.0),
+            d0,
+            d1,
+            [_each(v, counts) for v in inner],
+            lambda w0, w1: _direction_coefficients(
+                w0, w1, _each(at_one, counts), omega, inv_sin, slerp, counts, starts
+            ),
+        )
+        per_cell = np.empty(0, dtype=np.int64)
+        kept_idx = None
+    else:
+        delta = np.where(high, d0, d1)  # (s <= 0: w0 = 0, the normal N1n, c = coll1)
+        if bad0.any():
+            delta[high & _each(bad0, counts)] = 0.0
+        if bad1.any():
+            delta[(s <= 0.0) & _each(bad1, counts)] = 0.0
+        per_cell = _per_cell(idx, t, P, counts, starts)
+        if idx.size:
+            cells = np.repeat(inner.reshape(inner.shape[0], -1), per_cell, axis=1)
+            w0, coll, delta_i = _pair_terms(
+                np.take(s, idx),
+                np.take(d0, idx),
+                np.take(d1, idx),
+                list(cells),
+                lambda w0, w1: _slerp_between(
+                    w0, w1, omega.ravel(), inv_sin.ravel(), slerp.ravel(), per_cell
+                ),
+            )
+            delta.ravel()[idx] = delta_i
+        else:
+            w0 = coll = np.empty(0)
+        kept_idx = idx
     # step 9: m_g = max |delta| over the bone's pairs, per frame
-    m = np.maximum(
-        np.maximum.reduceat(delta, starts, axis=1), -np.minimum.reduceat(delta, starts, axis=1)
-    )
-    coll *= ww[None]
-    np.multiply(coll, delta, out=out)
-    return m
+    size = np.abs(delta)
+    if counts.size == 1:
+        m = size.max(axis=1, keepdims=True)
+    else:
+        m = np.maximum.reduceat(size, starts, axis=1)
+    return _Deltas(delta, m, w0, coll, kept_idx, per_cell, high)
+
+
+def _over_d(
+    part: _Deltas,
+    dJ: FloatArray,
+    J_tail: FloatArray,
+    still: BoolArray,
+    fine: BoolArray,
+    tol: float,
+    counts: IntArray | None = None,
+) -> FloatArray:
+    """``c / D`` for the pairs of ``part`` that went through steps 5-8, with ``D = w0
+    J_head + w1 J_tail = J_tail + w0 (J_head - J_tail)`` (``dJ`` and ``J_tail`` per (frame,
+    bone)), 0 where ``D <= tol`` or the bone is ``still``; ``fine`` cells have neither.
+    Every pair of the group (``counts`` per bone) or, without ``counts``, the gathered
+    pairs between the head and the tail. Overwrites ``part.coll``."""
+    if counts is None:
+
+        def expand(v: NDArray[Any]) -> NDArray[Any]:
+            return np.repeat(v.ravel(), part.per_cell)
+    else:
+
+        def expand(v: NDArray[Any]) -> NDArray[Any]:
+            return _each(v, counts)
+
+    D = np.multiply(part.w0, expand(dJ))
+    D += expand(J_tail)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        F: FloatArray = np.divide(part.coll, D, out=part.coll)  # zeroed below: D <= tol
+    if not fine.all():
+        zero = D <= tol
+        zero |= expand(still)
+        F[zero] = 0.0
+    return F
+
+
+def _per_cell(idx: IntArray, t: int, P: int, counts: IntArray, starts: IntArray) -> IntArray:
+    """How many of the sorted flat indices ``idx`` into a ``(t,P)`` array fall in each
+    (frame, bone) cell, in order (``counts`` pairs per bone, the first at ``starts``)."""
+    edges = np.empty(t * counts.size + 1, dtype=np.int64)
+    edges[:-1] = (np.arange(t)[:, None] * P + starts[None]).ravel()
+    edges[-1] = t * P
+    return np.diff(np.searchsorted(idx, edges))
 
 
 def _each(v: NDArray[Any], counts: IntArray) -> NDArray[Any]:
     """A ``(..., bones)`` value for each of the bones' pairs (``counts`` of them): the
     value itself, broadcast, for one bone; else repeated."""
     return v if counts.size == 1 else np.repeat(v, counts, axis=-1)
+
+
+def _pair_terms(
+    w0: FloatArray,
+    d0: FloatArray,
+    d1: FloatArray,
+    values: list[NDArray[Any]],
+    coefficients: Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]],
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Steps 4-8 for a set of pairs, given ``s`` clamped to [0, 1] (as ``w0``; overwritten):
+    returns ``w0``, ``c`` and ``delta``.
+
+    ``d0, d1`` are ``(p - h) . N0n`` and ``(p - h) . N1n`` (overwritten); ``values`` the
+    values N0, N1, 2 N0n . N1n, U0 . a and U1 . a of each pair's (frame, bone) cell
+    (repeated, or broadcast); ``coefficients`` step 5's ``(c0, c1)`` from ``(w0, w1)``
+    (:func:`_slerp_between`, :func:`_direction_coefficients`).
+    """
+    # step 4 (continued): w0 = smoothstep(clamp(s))
+    w1 = w0 * -2.0  # smoothstep in place: w0 <- w0^2 (3 - 2 w0)
+    w1 += 3.0
+    w1 *= w0
+    w0 *= w1
+    np.subtract(1.0, w0, out=w1)
+    # step 5: d = c0 U0 + c1 U1
+    c0, c1 = coefficients(w0, w1)
+    N0, N1, B2, U0a, U1a = values
+    # step 8: c = 1 - (d . a)^2 (d not re-normalized)
+    da = c0 * U0a
+    tmp = c1 * U1a
+    da += tmp
+    da *= da
+    coll = np.subtract(1.0, da, out=da)
+    # steps 6-7: d - (d . a) a = e0 N0n + e1 N1n with e = c N, of squared length
+    # e0 (e0 + e1 2 N0n . N1n) + e1^2; delta = e0 d0 + e1 d1 over that length
+    e0 = c0 * N0
+    e1 = np.multiply(c1, N1, out=c1 if c1 is not w1 else None)
+    dd = np.multiply(e1, B2, out=tmp)
+    dd += e0
+    dd *= e0
+    num = np.multiply(e0, d0, out=d0)
+    np.multiply(e1, d1, out=d1)
+    num += d1
+    e1 *= e1
+    dd += e1
+    with np.errstate(divide="ignore", invalid="ignore"):  # flat pairs are set below
+        perp = np.sqrt(dd, out=dd)  # NaN for a rounded dd < 0
+        ribbon = perp > DIR_EPS
+        np.divide(num, perp, out=num)
+    if not ribbon.all():
+        num[~ribbon] = 0.0  # d along the axis: no ribbon normal, delta = 0
+    return w0, coll, num
+
+
+def _slerp_between(
+    w0: FloatArray,
+    w1: FloatArray,
+    omega: FloatArray,
+    inv_sin: FloatArray,
+    slerp: BoolArray,
+    per_cell: IntArray,
+) -> tuple[FloatArray, FloatArray]:
+    """Step 5 for pairs strictly between the head and the tail (flat, ``per_cell`` of them
+    per (frame, bone) cell, in order): ``c = sin(w omega) / sin(omega)`` in the cells where
+    the direction is slerped, ``c = w`` in the others (``omega``, ``inv_sin`` and
+    ``slerp`` per cell)."""
+    if not slerp.any():
+        return w0, w1
+    if slerp.all():
+        om = np.repeat(omega, per_cell)
+        isn = np.repeat(inv_sin, per_cell)
+        c0, c1 = w0 * om, w1 * om
+        for c in (c0, c1):
+            np.sin(c, out=c)
+            c *= isn
+        return c0, c1
+    pos = np.flatnonzero(np.repeat(slerp, per_cell))
+    om = np.repeat(omega[slerp], per_cell[slerp])
+    isn = np.repeat(inv_sin[slerp], per_cell[slerp])
+    c0, c1 = w0.copy(), w1.copy()
+    for w, c in ((w0, c0), (w1, c1)):
+        v = np.take(w, pos)
+        v *= om
+        np.sin(v, out=v)
+        v *= isn
+        c[pos] = v
+    return c0, c1
 
 
 def _direction_coefficients(
@@ -511,8 +676,9 @@ def _direction_coefficients(
     counts: IntArray,
     starts: IntArray,
 ) -> tuple[FloatArray, FloatArray]:
-    """Step 5: ``d = c0 U0 + c1 U1`` with ``c = sin(w omega) / sin(omega)`` on the (frame,
-    bone) where the direction is slerped, ``c = w`` on the others.
+    """Step 5 for every pair of a group (``(t,P)``): ``d = c0 U0 + c1 U1`` with ``c =
+    sin(w omega) / sin(omega)`` on the (frame, bone) where the direction is slerped, ``c =
+    w`` on the others.
 
     ``sin`` runs only where ``0 < w0 < 1``: at a weight of 0 the slerp coefficient is
     ``sin(0) = 0``, at a weight of 1 it is ``at_one``, and ``w * at_one`` gives both (and
@@ -534,12 +700,9 @@ def _direction_coefficients(
         # bone) cells in order, each repeated as many times as it has such pairs
         if counts.size == 1:
             per_cell = np.count_nonzero(inside, axis=1)
-        else:  # where each cell starts among the sorted flat indices
+        else:
             t, P = inside.shape
-            edges = np.empty(t * counts.size + 1, dtype=np.int64)
-            edges[:-1] = (np.arange(t)[:, None] * P + starts[None]).ravel()
-            edges[-1] = t * P
-            per_cell = np.diff(np.searchsorted(idx, edges))
+            per_cell = _per_cell(idx, t, P, counts, starts)
         om = np.repeat(omega.ravel(), per_cell)
         isn = np.repeat(inv_sin.ravel(), per_cell)
         for w, c in ((w0, c0), (w1, c1)):

@@ -113,14 +113,53 @@ def test_blocks_and_groups_match_a_frame_by_frame_evaluation(monkeypatch, many_c
     kw = dict(skin_indices=idx, skin_weights=w, heads=heads, tails=tails, parents=parents)
     first = None
     # one group of all bones or one group per bone (per-frame values repeated over the
-    # pairs or broadcast), blocks of one frame or of every frame
+    # pairs or broadcast), blocks of one frame or of every frame, every pair through
+    # steps 5-8 or only those between a bone's ends
     for long_row in (1, 10**9):
         for sub_block in (1, 10**9):
-            monkeypatch.setattr(ribbon, "LONG_ROW", long_row)
-            monkeypatch.setattr(ribbon, "SUB_BLOCK", sub_block)
-            out = ribbon_weights(X, **kw)
-            np.testing.assert_allclose(out, ref, rtol=0, atol=1e-10)
-            if first is None:
-                first = out
-            np.testing.assert_allclose(out, first, rtol=0, atol=1e-14)
+            for dense in (0.0, 1.0):
+                monkeypatch.setattr(ribbon, "LONG_ROW", long_row)
+                monkeypatch.setattr(ribbon, "SUB_BLOCK", sub_block)
+                monkeypatch.setattr(ribbon, "DENSE", dense)
+                out = ribbon_weights(X, **kw)
+                np.testing.assert_allclose(out, ref, rtol=0, atol=1e-10)
+                if first is None:
+                    first = out
+                np.testing.assert_allclose(out, first, rtol=0, atol=1e-14)
     np.testing.assert_array_equal(first[:, 50:55], 0.0)
+
+
+@pytest.mark.parametrize("dense", [0.0, 1.0])
+def test_motion_along_a_slanted_bone_gives_no_normal_beyond_its_ends(monkeypatch, dense) -> None:
+    """A parent bone moving along its own slanted axis has no ribbon normal: its delta
+    (and so its m, which the child's head joint averages) is 0 for the vertices beyond its
+    head and its tail too, although the rounded part of the motion orthogonal to the axis
+    is not exactly 0 there."""
+    axis = np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0)
+    side = np.cross(axis, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    T = 4
+    t = np.arange(T, dtype=float)[:, None]
+    heads = np.zeros((T, 2, 3))
+    tails = np.zeros((T, 2, 3))
+    heads[:, 0] = 0.37 * t * axis + np.array([0.1, -0.2, 0.3])
+    tails[:, 0] = heads[:, 0] + 1.3 * axis
+    heads[:, 1] = tails[:, 0]
+    tails[:, 1] = heads[:, 1] + np.array([0.8, 0.1, -0.2]) + 0.3 * np.sin(t) * side
+    U0 = forward_velocity(heads[:, :1])[:, 0]
+    U0 /= np.linalg.norm(U0, axis=1, keepdims=True)
+    assert 0 < np.linalg.norm(U0 - (U0 @ axis)[:, None] * axis, axis=1).max() <= DIR_EPS
+    along = [-0.5, 0.6, 2.0]  # beyond the head, between, beyond the tail
+    P0 = np.array([heads[0, 0] + a * 1.3 * axis + 0.25 * side for a in along])
+    child = (heads[:, 1] + tails[:, 1]) / 2 + np.array([0.1, 0.3, -0.2])  # off its axis
+    X = np.concatenate([P0[None] + 0.37 * t[:, None] * axis, child[:, None]], axis=1)
+    idx = np.array([[0], [0], [0], [1]])
+    w = np.ones((4, 1))
+    parents = np.array([-1, 0])
+    ref = _reference(X, idx, w, heads, tails, parents)
+    monkeypatch.setattr(ribbon, "DENSE", dense)
+    out = ribbon_weights(
+        X, skin_indices=idx, skin_weights=w, heads=heads, tails=tails, parents=parents
+    )
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-10)
+    assert np.abs(out[:, 3]).min() > 0.1  # the child's weights, through its head joint
