@@ -284,7 +284,7 @@ def ribbon_weights(
         coll = at_one * Ua
         outer.append((1.0 - coll * coll, (length <= DIR_EPS) & (N > 0)))
     (coll0, bad0), (coll1, bad1) = outer
-    # the per (frame, bone) values the other pairs take (:func:`_inside_terms`): N0, N1,
+    # the per (frame, bone) values the other pairs take (:func:`_pair_terms`): N0, N1,
     # 2 N0n . N1n, U0 . a and U1 . a, stacked (one repeat per group)
     inner = np.stack([N0, N1, 2.0 * np.einsum("tbk,tbk->tb", N0n, N1n), U0a, U1a])
     ends = np.r_[starts[1:], gg.size]
@@ -442,8 +442,8 @@ def _along_rows(
 
 
 class _Deltas(NamedTuple):
-    """What :func:`_group_deltas` leaves for the joint values' step, per (frame, pair) of
-    a group on a block of frames: ``delta`` and ``m`` per (frame, bone), and ``w0`` and
+    """What :func:`_group_deltas` leaves for the joint values' step, for a group on a
+    block of frames: ``delta`` per (frame, pair), ``m`` per (frame, bone), and ``w0`` and
     ``c`` of the pairs that went through steps 5-8 one by one. Those are every pair when
     ``idx`` is ``None``; else the pairs strictly between the head and the tail, at flat
     indices ``idx`` (``per_cell`` of them per (frame, bone)), ``high`` telling the others
@@ -486,9 +486,8 @@ def _group_deltas(
     high = s >= 1.0  # w0 = 1: the normal N0n, c = coll0
     between = s > 0.0
     between ^= high  # 0 < s < 1 (high is a part of s > 0)
-    idx = np.flatnonzero(between)
     t, P = between.shape
-    if idx.size > DENSE * between.size:  # every pair through steps 5-8
+    if np.count_nonzero(between) > DENSE * between.size:  # every pair through steps 5-8
         w0, coll, delta = _pair_terms(
             np.clip(s, 0.0, 1.0),
             d0,
@@ -501,6 +500,7 @@ def _group_deltas(
         per_cell = np.empty(0, dtype=np.int64)
         kept_idx = None
     else:
+        idx = np.flatnonzero(between)
         delta = np.where(high, d0, d1)  # (s <= 0: w0 = 0, the normal N1n, c = coll1)
         if bad0.any():
             delta[high & _each(bad0, counts)] = 0.0
