@@ -281,6 +281,11 @@ class AnimatedMesh:
     cameras : mapping str -> Camera
         The source's cameras (glTF camera nodes of the default scene, in scene order, keyed
         by node name), each with one world matrix per frame; empty when it has none.
+    part_skinned : tuple of bool
+        Whether the source binds each part by a skin (a glTF skinned primitive) rather
+        than attaching it to a bone or node; empty when the source does not say. A skinned
+        part all of whose vertices follow one bone moves like an attached one, so only the
+        source can tell them apart (``smear info`` reports both).
     positions_checked : bool, keyword-only, default False
         The caller has already checked that ``X`` is finite (e.g. a memory-mapped cache
         checked a block at a time), so the check is skipped; carried by
@@ -308,6 +313,7 @@ class AnimatedMesh:
     clip: str | None = None
     clips: tuple[str, ...] = ()
     cameras: Mapping[str, Camera] = field(default_factory=dict)
+    part_skinned: tuple[bool, ...] = ()
     positions_checked: bool = field(default=False, kw_only=True, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -371,6 +377,11 @@ class AnimatedMesh:
         part_names = self.part_names or tuple(f"part{p}" for p in range(int(part_ids.max()) + 1))
         if part_ids.min() < 0 or part_ids.max() >= len(part_names):
             raise AnimationError(f"{where}: part ids outside the {len(part_names)} part names")
+        part_skinned = tuple(bool(b) for b in self.part_skinned)
+        if part_skinned and len(part_skinned) != len(part_names):
+            raise AnimationError(
+                f"{where}: {len(part_skinned)} part_skinned flags for {len(part_names)} parts"
+            )
         attrs: dict[str, NDArray[Any]] = {}
         for key, value in dict(self.attributes).items():
             a = np.asarray(value)
@@ -397,6 +408,7 @@ class AnimatedMesh:
         object.__setattr__(self, "rest", _frozen(rest))
         object.__setattr__(self, "part_ids", _frozen(part_ids))
         object.__setattr__(self, "part_names", tuple(part_names))
+        object.__setattr__(self, "part_skinned", part_skinned)
         object.__setattr__(self, "attributes", MappingProxyType(attrs))
         object.__setattr__(self, "cameras", MappingProxyType(cameras))
 

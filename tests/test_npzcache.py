@@ -45,6 +45,7 @@ def unskinned() -> AnimatedMesh:
         rest=V,
         part_ids=np.array([0, 0, 0, 0, 1, 1, 1, 1]),
         part_names=("bottom", "top"),
+        part_skinned=(False, True),
         attributes={
             "TEXCOORD_0": rng.random((N, 2)).astype(np.float32),
             "_ID": np.arange(N, dtype=np.int32),
@@ -263,6 +264,21 @@ BAD_CONTENTS = {
     "rest-shape": (unskinned, {"rest": np.zeros((7, 3))}, "'rest' has shape (7, 3)"),
     "part-ids": (unskinned, {"part_ids": np.full(N, 2)}, "'part_ids' has values in [2, 2]"),
     "part-names": (unskinned, {"part_names": np.array([1, 2])}, "'part_names' has dtype"),
+    "part-skinned-shape": (
+        unskinned,
+        {"part_skinned": np.array([True])},
+        "'part_skinned' has shape (1,), expected (2)",
+    ),
+    "part-skinned-float": (
+        unskinned,
+        {"part_skinned": np.array([0.5, 1.0])},
+        "'part_skinned' must hold booleans, got dtype float64",
+    ),
+    "part-skinned-int": (
+        unskinned,
+        {"part_skinned": np.array([0, 2])},
+        "'part_skinned' must hold booleans",
+    ),
     "attr-rows": (unskinned, {"attr__ID": np.zeros(3)}, "'attr__ID' has shape (3,)"),
     "partial-skeleton": (
         skinned,

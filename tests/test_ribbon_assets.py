@@ -89,13 +89,41 @@ def test_held_poses_smear_nothing_with_both_methods() -> None:
 
 def test_info_reports_the_knights_parts() -> None:
     from harness.io.load import load_animation
-    from harness.io.parts import part_structure
+    from harness.io.parts import format_parts, part_structure
 
     path = shared_assets_dir() / "KayKit_Knight/Knight.glb"
     if not path.is_file():
         pytest.skip(f"shared assets not found ({path})")
     parts = part_structure(load_animation(path, frames=(0, 3)))
     kinds = [p.kind for p in parts]
-    assert len(parts) == 15 and kinds.count("skinned") == 5 and kinds.count("rigid") == 10
+    # the assets' README: 6 skinned meshes and 9 rigid ones, children of joints
+    assert len(parts) == 15 and kinds.count("skinned") == 6 and kinds.count("rigid") == 9
     swords = [p for p in parts if "Sword" in p.name]
     assert swords and all(p.kind == "rigid" and p.bones[0].startswith("handslot") for p in swords)
+    # the head is skinned in the file, every vertex with weight 1 on `head`; the helmet
+    # is a child node of that joint
+    (head,) = [p for p in parts if p.name.startswith("Knight_Head")]
+    (helmet,) = [p for p in parts if p.name.startswith("Knight_Helmet")]
+    assert head.kind == "skinned" and head.bones == ("head",)
+    assert helmet.kind == "rigid" and helmet.bones == ("head",)
+    lines = format_parts(parts)
+    assert any(
+        "Knight_Head" in line and line.endswith("skinned, every vertex on bone head")
+        for line in lines
+    )
+    assert any("Knight_Helmet" in line and line.endswith("rigid on bone head") for line in lines)
+
+
+def test_info_reports_robotexpressives_parts() -> None:
+    from harness.io.load import load_animation
+    from harness.io.parts import part_structure
+
+    path = shared_assets_dir() / "RobotExpressive/RobotExpressive.glb"
+    if not path.is_file():
+        pytest.skip(f"shared assets not found ({path})")
+    parts = part_structure(load_animation(path, frames=(0, 3)))
+    # the assets' README: only the 4 hand meshes are skinned, the other 15 are rigid
+    # children of joints
+    skinned = sorted(p.name.split("/")[0] for p in parts if p.kind == "skinned")
+    assert skinned == ["HandL_1", "HandL_2", "HandR_1", "HandR_2"]
+    assert len(parts) == 19 and sum(p.kind == "rigid" for p in parts) == 15

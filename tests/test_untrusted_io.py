@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import ctypes
+import dataclasses
 import json
 import math
 import os
@@ -340,6 +341,14 @@ def test_part_id_of_1e9_builds_no_names(tmp_path: Path) -> None:
         part_ids=np.array([0, 0, 1, 3]),
     )
     assert named.part_names == ("part0", "part1", "part2", "part3")
+    with pytest.raises(AnimationError, match="3 part_skinned flags for 4 parts"):
+        dataclasses.replace(named, part_skinned=(True, False, True))
+    assert dataclasses.replace(named, part_skinned=(1, 0, 0, 1)).part_skinned == (
+        True,
+        False,
+        False,
+        True,
+    )
 
 
 def test_huge_smoothing_window_is_exact_and_fast() -> None:

@@ -1802,6 +1802,7 @@ def _load(doc: _Document, clip: str | int | None, fps: float) -> AnimatedMesh:
         skin=skin_weights,
         part_ids=part_ids,
         part_names=tuple(p.name for p in parts),
+        part_skinned=tuple(p.skin is not None for p in parts),
         attributes=_attributes(doc.source, parts),
         source=doc.source,
         clip=clip_name,

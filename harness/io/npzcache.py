@@ -19,6 +19,7 @@ key                       shape         dtype    meaning (default when absent)
 ``rest``                  (n,3)         float64  rest pose (``positions[0]``)
 ``part_ids``              (n,)          int64    part of each vertex (all 0)
 ``part_names``            (P,)          str      one name per part (``part0``, ...)
+``part_skinned``          (P,)          bool     whether a skin binds each part (unknown)
 ``clip``                  ()            str      sampled animation clip (none)
 ``clips``                 (C,)          str      all clips of the source (none)
 ``joint_names``           (B,)          str      skeleton joints †
@@ -107,7 +108,17 @@ SKELETON_KEYS = (
     "skin_indices",
     "skin_weights",
 )
-OPTIONAL_KEYS = ("fps", "times", "frames", "rest", "part_ids", "part_names", "clip", "clips")
+OPTIONAL_KEYS = (
+    "fps",
+    "times",
+    "frames",
+    "rest",
+    "part_ids",
+    "part_names",
+    "part_skinned",
+    "clip",
+    "clips",
+)
 CAMERA_KEYS = ("camera_names", "camera_projection", "camera_world", "camera_params")
 KNOWN_KEYS = frozenset(
     ("positions", "faces", *OPTIONAL_KEYS, *SKELETON_KEYS, "joint_world", *CAMERA_KEYS)
@@ -163,6 +174,8 @@ def save_npz(anim: AnimatedMesh, path: str | os.PathLike[str], *, compress: bool
         "part_names": np.array(anim.part_names, dtype=str),
         "clips": np.array(anim.clips, dtype=str),
     }
+    if anim.part_skinned:
+        arrays["part_skinned"] = np.array(anim.part_skinned, dtype=bool)
     if anim.clip is not None:
         arrays["clip"] = np.array(anim.clip, dtype=str)
     if anim.skeleton is not None and anim.skin is not None:
@@ -304,6 +317,16 @@ def load_npz(
         part_ids = get.array("part_ids", "i", (n,))
         n_parts = len(part_names) if part_names else int(part_ids.max()) + 1
         get.index_range("part_ids", part_ids, 0, n_parts)
+    part_skinned: tuple[bool, ...] = ()
+    if "part_skinned" in z:
+        flags = z["part_skinned"]
+        if flags.dtype.kind not in "biu" or (
+            flags.dtype.kind != "b" and not np.isin(flags, (0, 1)).all()
+        ):
+            raise InputError(fname, f"'part_skinned' must hold booleans, got dtype {flags.dtype}")
+        parts = len(part_names) if part_names else (1 if part_ids is None else n_parts)
+        get.shape("part_skinned", flags, (parts,))
+        part_skinned = tuple(bool(b) for b in flags)
     clip = str(get.strings("clip", ())[()]) if "clip" in z else None
     clips = tuple(get.strings("clips", None)) if "clips" in z else ()
 
@@ -331,6 +354,7 @@ def load_npz(
             skin=skin,
             part_ids=part_ids,
             part_names=part_names,
+            part_skinned=part_skinned,
             attributes=attributes,
             source=fname,
             clip=clip,

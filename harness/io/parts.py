@@ -19,10 +19,13 @@ class PartInfo:
     name : str
     vertices : int
     kind : {"skinned", "rigid", "unbound", "object"}
-        ``skinned``: its vertices blend several bones; ``rigid``: every vertex follows one
-        bone with weight 1 (a prop hanging from that bone: it smears with that body part);
+        ``skinned``: a skin binds it in the source (a glTF skinned primitive), or, where
+        the source does not say, its vertices blend several bones; ``rigid``: every vertex
+        follows one bone with weight 1 and the source attaches it to that bone or a node
+        below it (a prop hanging from the bone: it smears with that body part);
         ``unbound``: no bone influences it (it gets no weight from a skeleton);
-        ``object``: the input has no skeleton.
+        ``object``: the input has no skeleton. A skinned part whose vertices all follow one
+        bone (the Knight's head) moves like a rigid one; :func:`format_parts` says so.
     bones : tuple of str
         The bones influencing the part (most influential first, at most 4 shown).
     """
@@ -49,6 +52,7 @@ def part_structure(anim: AnimatedMesh) -> list[PartInfo]:
     infl = np.zeros((P, B))
     np.add.at(infl, (np.broadcast_to(ids[:, None], idx.shape)[nz], idx[nz]), w[nz])
     single = nz.sum(axis=1) == 1
+    skinned = anim.part_skinned  # empty: the source does not say
     out = []
     for p in range(P):  # a loop over parts (tens), each vectorized over its vertices
         mine = ids == p
@@ -57,6 +61,8 @@ def part_structure(anim: AnimatedMesh) -> list[PartInfo]:
         shown = tuple(anim.skeleton.joint_names[b] for b in order[:4])
         if order.size == 0:
             kind = "unbound"
+        elif p < len(skinned) and skinned[p]:
+            kind = "skinned"
         elif order.size == 1 and bool(single[mine].all()):
             kind = "rigid"
         else:
@@ -75,6 +81,8 @@ def format_parts(parts: list[PartInfo]) -> list[str]:
     for i, p in enumerate(parts):
         if p.kind == "rigid":
             what = f"rigid on bone {p.bones[0]}"
+        elif p.kind == "skinned" and len(p.bones) == 1:
+            what = f"skinned, every vertex on bone {p.bones[0]}"
         elif p.kind == "skinned":
             more = "" if len(p.bones) < 4 else ", ..."
             what = f"skinned ({', '.join(p.bones)}{more})"
