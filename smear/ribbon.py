@@ -213,7 +213,8 @@ def ribbon_weights(
     gg = idx[vv, slot]
     if gg.size and (gg.max() >= B):
         raise ValueError(f"skin indices reach bone {int(gg.max())}, the skeleton has {B}")
-    order = np.argsort(gg, kind="stable")  # vv is sorted already: by bone, then vertex
+    # vv is sorted already: by bone, then vertex (a radix sort on 16-bit bone indices)
+    order = np.argsort(gg.astype(np.int16 if B <= 2**15 else np.int64), kind="stable")
     vv, gg, ww = vv[order], gg[order], wts[vv[order], slot[order]]
     if gg.size == 0:
         return np.zeros((T, n), dtype=np.float64)
@@ -334,7 +335,16 @@ def ribbon_weights(
     # the bins of a block's pairs, frame after frame (its first nb * P for a shorter block)
     frame_vv = (np.arange(block)[:, None] * n + vv[None]).ravel() if gathered else vv
     # the children's m are summed at their parent's tail joint one child at a time, in the
-    # order of the bones (the same numbers for any block of frames)
+    # order of the bones (the same numbers for any block of frames); the children that
+    # have vertices and move, per frame
+    active_child = has_vertices[child][None] & ~still[:, child]
+    # the joints of the bones with vertices: their parent's (or the roots') and their own
+    parent_used = p[used]
+    root_used = roots[used]
+    head_count = n_children[parent_used] + 1.0
+    kids_used = n_kept_children[used] > 0
+    tail_count = n_children[used] + 1.0
+    still_used = still[:, used]
 
     def one_block(b0: int) -> None:  # writes out[b0 : b0 + block] only
         b1 = min(T, b0 + block)
@@ -359,18 +369,15 @@ def ribbon_weights(
             m[:, used[ks]] = part.m
             kept.append(part)
         # joint values: S = m + the m of the children that have vertices and move
-        active = has_vertices[None] & ~still[b0:b1]
         collected = np.zeros((nb, B))
-        moving = np.where(active[:, child], m[:, child], 0.0)
+        moving = np.where(active_child[b0:b1], m[:, child], 0.0)
         np.add.at(collected.T, child_parent, moving.T)  # in the children's order
         S = m + collected  # sum collected at each bone's tail joint
         root_sum = m[:, roots].sum(axis=1, keepdims=True)
-        J_head = np.where(roots[None], root_sum, S[:, p] / (n_children[p] + 1.0)[None])
-        J_tail = np.where(
-            (n_kept_children > 0)[None], S / (n_children + 1.0)[None], m
-        )  # all bones count as having a vertex group
-        J_head, J_tail = J_head[:, used], J_tail[:, used]
-        st = still[b0:b1][:, used]
+        # for the bones with vertices only (all bones count as having a vertex group)
+        J_head = np.where(root_used, root_sum, S[:, parent_used] / head_count)
+        J_tail = np.where(kids_used, S[:, used] / tail_count, m[:, used])
+        st = still_used[b0:b1]
         # delta_hat terms: c w delta / D with D = w0 J_head + w1 J_tail, 0 where D <= tol
         # or the bone is still. D is J_head at or beyond the head, J_tail at or beyond
         # the tail, and at least about min(J_head, J_tail) between: above tol there, no
@@ -613,7 +620,7 @@ def _pair_terms(
     # steps 6-7: d - (d . a) a = e0 N0n + e1 N1n with e = c N, of squared length
     # e0 (e0 + e1 2 N0n . N1n) + e1^2; delta = e0 d0 + e1 d1 over that length
     e0 = c0 * N0
-    e1 = np.multiply(c1, N1, out=c1 if c1 is not w1 else None)
+    e1 = np.multiply(c1, N1, out=c1)  # c1 (or w1) is not needed after
     dd = np.multiply(e1, B2, out=tmp)
     dd += e0
     dd *= e0
@@ -656,7 +663,7 @@ def _slerp_between(
     pos = np.flatnonzero(np.repeat(slerp, per_cell))
     om = np.repeat(omega[slerp], per_cell[slerp])
     isn = np.repeat(inv_sin[slerp], per_cell[slerp])
-    c0, c1 = w0.copy(), w1.copy()
+    c0, c1 = w0.copy(), w1  # w0 is kept for D; w1 is not needed after
     for w, c in ((w0, c0), (w1, c1)):
         v = np.take(w, pos)
         v *= om
