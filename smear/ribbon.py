@@ -655,22 +655,28 @@ def _slerp_between(
     if slerp.all():
         om = np.repeat(omega, per_cell)
         isn = np.repeat(inv_sin, per_cell)
-        c0, c1 = w0 * om, w1 * om
-        for c in (c0, c1):
-            np.sin(c, out=c)
-            c *= isn
-        return c0, c1
+        return _slerp_values(w0, None, om, isn), _slerp_values(w1, None, om, isn)
     pos = np.flatnonzero(np.repeat(slerp, per_cell))
     om = np.repeat(omega[slerp], per_cell[slerp])
     isn = np.repeat(inv_sin[slerp], per_cell[slerp])
     c0, c1 = w0.copy(), w1  # w0 is kept for D; w1 is not needed after
-    for w, c in ((w0, c0), (w1, c1)):
-        v = np.take(w, pos)
-        v *= om
-        np.sin(v, out=v)
-        v *= isn
-        c[pos] = v
+    c0[pos] = _slerp_values(w0, pos, om, isn)
+    c1[pos] = _slerp_values(w1, pos, om, isn)
     return c0, c1
+
+
+def _slerp_values(
+    w: FloatArray, pos: IntArray | None, omega: FloatArray, inv_sin: FloatArray
+) -> FloatArray:
+    """``sin(w omega) / sin(omega)`` (step 5's slerp coefficients) at the flat indices
+    ``pos`` of ``w`` (everywhere for ``None``), with ``omega`` and ``1 / sin(omega)`` given
+    for each of those entries."""
+    v = np.multiply(w, omega) if pos is None else np.take(w, pos)
+    if pos is not None:
+        v *= omega
+    np.sin(v, out=v)
+    v *= inv_sin
+    return v
 
 
 def _direction_coefficients(
@@ -705,19 +711,12 @@ def _direction_coefficients(
     if idx.size:
         # omega and 1/sin(omega) of each of these pairs: idx runs through the (frame,
         # bone) cells in order, each repeated as many times as it has such pairs
-        if counts.size == 1:
-            per_cell = np.count_nonzero(inside, axis=1)
-        else:
-            t, P = inside.shape
-            per_cell = _per_cell(idx, t, P, counts, starts)
+        t, P = inside.shape
+        per_cell = _per_cell(idx, t, P, counts, starts)
         om = np.repeat(omega.ravel(), per_cell)
         isn = np.repeat(inv_sin.ravel(), per_cell)
-        for w, c in ((w0, c0), (w1, c1)):
-            v = np.take(w, idx)
-            v *= om
-            np.sin(v, out=v)
-            v *= isn
-            c.ravel()[idx] = v
+        c0.ravel()[idx] = _slerp_values(w0, idx, om, isn)
+        c1.ravel()[idx] = _slerp_values(w1, idx, om, isn)
     return c0, c1
 
 
