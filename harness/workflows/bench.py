@@ -13,7 +13,8 @@ a note, when the assets are absent).
   stretch (``tracemalloc``), divided by the size of the positions array; the outputs
   (stretched positions, delta_hat, delta_bar, beta) are part of it.
 
-Times are the best of ``repeat`` runs (the least disturbed by other processes).
+Times are the best of ``repeat`` runs (the least disturbed by other processes); the
+whole-clip weights also report the median of those runs.
 """
 
 from __future__ import annotations
