@@ -276,7 +276,13 @@ def test_blinding_holds_in_file_names_orders_and_log(tiny_run):
         "ghost",
         "intensity",
     }
-    pattern = re.compile("|".join(sorted(map(re.escape, words))), re.IGNORECASE)
+    # A numeric level (2.0) counts only as a whole number: the log's timings
+    # ("done in 2.01 s") are not the level leaking.
+    alternatives = [
+        rf"(?<![\d.]){re.escape(w)}(?![\d])" if re.fullmatch(r"[\d.]+", w) else re.escape(w)
+        for w in sorted(words)
+    ]
+    pattern = re.compile("|".join(alternatives), re.IGNORECASE)
     names = [p.name for p in (out / "stimuli").iterdir()]
     names += [p.name for p in (out / "orders").iterdir()]
     names += [p.name for p in (out / "jobs").iterdir()]
