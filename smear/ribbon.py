@@ -105,9 +105,9 @@ def forward_velocity(P: FloatArray) -> FloatArray:
 
 def _normalized(v: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``(v / |v|, |v|)`` along the last axis, 0 where ``|v| = 0`` exactly."""
-    n = np.linalg.norm(v, axis=-1)
-    safe = np.where(n > 0, n, 1.0)
-    return np.where((n > 0)[..., None], v / safe[..., None], 0.0), n
+    sq = v * v
+    n = np.sqrt(sq[..., 0] + sq[..., 1] + sq[..., 2])  # as np.linalg.norm sums them
+    return np.divide(v, n[..., None], out=np.zeros_like(v), where=(n > 0)[..., None]), n
 
 
 def smoothstep(x: FloatArray) -> FloatArray:
@@ -261,16 +261,13 @@ def ribbon_weights(
     # One product per pair and an offset per bone give (p - h) . N0n, (p - h) . N1n and
     # s = 1 - (p - h) . a / L (step 4; 1/2 without an axis), the offsets as a fourth
     # column: rows . (x, y, z, 1) (T,K,3,4)
-    rows = np.stack([N0n, N1n, -A * inv_L[..., None]], axis=2)
-    offsets = np.stack(
-        [
-            -np.einsum("tbk,tbk->tb", H, N0n),
-            -np.einsum("tbk,tbk->tb", H, N1n),
-            np.where(has_axis, 1.0 + np.einsum("tbk,tbk->tb", H, A) * inv_L, 0.5),
-        ],
-        axis=2,
-    )
-    rows = np.concatenate([rows, offsets[..., None]], axis=3)
+    rows = np.empty((*A.shape[:2], 3, 4))
+    rows[:, :, 0, :3] = N0n
+    rows[:, :, 1, :3] = N1n
+    np.multiply(A, -inv_L[..., None], out=rows[:, :, 2, :3])
+    rows[:, :, 0, 3] = -np.einsum("tbk,tbk->tb", H, N0n)
+    rows[:, :, 1, 3] = -np.einsum("tbk,tbk->tb", H, N1n)
+    rows[:, :, 2, 3] = np.where(has_axis, 1.0 + np.einsum("tbk,tbk->tb", H, A) * inv_L, 0.5)
     # A pair at or beyond the head (s >= 1) has w0 = 1 and d = at_one U0, one at or
     # beyond the tail (s <= 0) w0 = 0 and d = at_one U1, where at_one is the coefficient
     # step 5 gives a weight of 1 (sin(omega) / sin(omega) as computed, or 1 where the
@@ -395,7 +392,8 @@ def ribbon_weights(
             if part.idx is None:  # every pair: F = c / D
                 F = _over_d(part, dJ[:, ks], J_tail[:, ks], st[:, ks], fine[:, ks], tol, cn)
             else:  # c / J_head at or beyond the head, c / J_tail beyond the tail
-                F = np.where(part.high, _each(head[:, ks], cn), _each(tail[:, ks], cn))
+                F = np.repeat(tail[:, ks], cn, axis=1)  # (a copy for one bone too)
+                np.copyto(F, _each(head[:, ks], cn), where=part.high)
                 if part.idx.size:
                     Fi = _over_d(part, dJ[:, ks], J_tail[:, ks], st[:, ks], fine[:, ks], tol)
                     F.ravel()[part.idx] = Fi
@@ -508,7 +506,10 @@ def _group_deltas(
         kept_idx = None
     else:
         idx = np.flatnonzero(between)
-        delta = np.where(high, d0, d1)  # (s <= 0: w0 = 0, the normal N1n, c = coll1)
+        # d1 where s <= 0 (w0 = 0, the normal N1n, c = coll1), d0 where s >= 1; in place,
+        # as the pairs between (taken from d1 below) keep their value
+        delta = d1
+        np.copyto(delta, d0, where=high)
         if bad0.any():
             delta[high & _each(bad0, counts)] = 0.0
         if bad1.any():
