@@ -392,7 +392,8 @@ def ribbon_weights(
             if part.idx is None:  # every pair: F = c / D
                 F = _over_d(part, dJ[:, ks], J_tail[:, ks], st[:, ks], fine[:, ks], tol, cn)
             else:  # c / J_head at or beyond the head, c / J_tail beyond the tail
-                F = np.repeat(tail[:, ks], cn, axis=1)  # (a copy for one bone too)
+                # (t, pairs), for one bone too (not broadcast): copyto writes into it
+                F = np.repeat(tail[:, ks], cn, axis=1)
                 np.copyto(F, _each(head[:, ks], cn), where=part.high)
                 if part.idx.size:
                     Fi = _over_d(part, dJ[:, ks], J_tail[:, ks], st[:, ks], fine[:, ks], tol)
