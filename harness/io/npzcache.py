@@ -319,14 +319,8 @@ def load_npz(
         get.index_range("part_ids", part_ids, 0, n_parts)
     part_skinned: tuple[bool, ...] = ()
     if "part_skinned" in z:
-        flags = z["part_skinned"]
-        if flags.dtype.kind not in "biu" or (
-            flags.dtype.kind != "b" and not np.isin(flags, (0, 1)).all()
-        ):
-            raise InputError(fname, f"'part_skinned' must hold booleans, got dtype {flags.dtype}")
         parts = len(part_names) if part_names else (1 if part_ids is None else n_parts)
-        get.shape("part_skinned", flags, (parts,))
-        part_skinned = tuple(bool(b) for b in flags)
+        part_skinned = tuple(bool(b) for b in get.flags("part_skinned", (parts,)))
     clip = str(get.strings("clip", ())[()]) if "clip" in z else None
     clips = tuple(get.strings("clips", None)) if "clips" in z else ()
 
@@ -657,6 +651,15 @@ class _Getter:
         if kind == "i" and a.dtype.kind == "u" and a.size and a.max() > np.iinfo(np.int64).max:
             raise InputError(self.fname, f"{key!r} has indices too large for int64")
         return a.astype(np.float64 if kind == "f" else np.int64, copy=False)
+
+    def flags(self, key: str, shape: tuple[int | None, ...] | None) -> NDArray[np.bool_]:
+        """``arrays[key]`` as booleans (a bool array, or integers that are all 0 or 1),
+        shape-checked."""
+        a = self.arrays[key]
+        if a.dtype.kind not in "biu" or (a.dtype.kind != "b" and not np.isin(a, (0, 1)).all()):
+            raise InputError(self.fname, f"{key!r} must hold booleans, got dtype {a.dtype}")
+        self.shape(key, a, shape)
+        return a.astype(bool, copy=False)
 
     def strings(self, key: str, shape: tuple[int | None, ...] | None) -> NDArray[np.str_]:
         a = self.arrays[key]
