@@ -259,8 +259,56 @@ def test_bench_weights_report_best_and_median() -> None:
         "ms",
         "median",
         "ribbon/plane",
+        "paired",
     ]
-    assert lines[head + 1].split()[0] == "tiny" and len(lines[head + 1].split()) == 6
+    assert lines[head + 1].split()[0] == "tiny" and len(lines[head + 1].split()) == 7
+    r = rows[0]
+    assert lines[head + 1].split()[-1] == f"{r['ribbon_over_plane_paired']:.2f}"
+
+
+def test_bench_interleaves_the_methods(monkeypatch) -> None:
+    """The runs alternate, in an order reversed every other round."""
+    from types import SimpleNamespace
+
+    from harness.workflows import bench
+
+    now = [0.0]
+    monkeypatch.setattr(bench, "time", SimpleNamespace(perf_counter=lambda: now[0]))
+    calls = []
+
+    def run(name, seconds):
+        def fn():
+            calls.append(name)
+            now[0] += seconds.pop(0)
+
+        return fn
+
+    out = bench._interleaved({"a": run("a", [1, 2, 1, 4]), "b": run("b", [3, 3, 1, 2])}, 4)
+    assert calls == ["a", "b", "b", "a", "a", "b", "b", "a"]
+    assert out == {"a": [1, 2, 1, 4], "b": [3, 3, 1, 2]}
+
+
+def test_bench_ratio_best_against_best_and_paired(monkeypatch) -> None:
+    """ribbon/plane is best against best; the paired ratio the median of each round's
+    ribbon time over its plane time."""
+    from harness.procedural import two_bone_cylinder
+    from harness.workflows import bench
+
+    fixed = {"plane": [0.010, 0.020, 0.010, 0.040], "ribbon": [0.030, 0.030, 0.010, 0.020]}
+    seen = []
+
+    def interleaved(fns, repeat):
+        seen.append((sorted(fns), repeat))
+        return fixed
+
+    monkeypatch.setattr(bench, "_interleaved", interleaved)
+    anim = two_bone_cylinder(n_vertices=300, n_frames=6)
+    r = bench.bench_case("tiny", anim, repeat=4, load_s=0.0)[0]
+    assert seen == [(["plane", "ribbon"], 4)]
+    assert (r["weights_ms"], r["ribbon_weights_ms"]) == pytest.approx((10.0, 10.0))
+    assert (r["weights_ms_median"], r["ribbon_weights_ms_median"]) == pytest.approx((15.0, 25.0))
+    assert r["ribbon_over_plane"] == pytest.approx(1.0)
+    assert r["ribbon_over_plane_paired"] == pytest.approx(np.median([3.0, 1.5, 1.0, 0.5]))
 
 
 def test_compare_grid(tmp_path):

@@ -14,7 +14,10 @@ a note, when the assets are absent).
   (stretched positions, delta_hat, delta_bar, beta) are part of it.
 
 Times are the best of ``repeat`` runs (the least disturbed by other processes); the
-whole-clip weights also report the median of those runs.
+whole-clip weights also report the median of those runs. The plane and ribbon runs
+alternate, so that both meet the same changes of the machine's speed, and their ratio is
+given best against best and as the median of the runs' ratios, one plane and one ribbon
+run back to back (``ribbon_over_plane_paired``).
 """
 
 from __future__ import annotations
@@ -64,6 +67,21 @@ def _times(fn: Any, repeat: int) -> list[float]:
     return out
 
 
+def _interleaved(fns: dict[str, Any], repeat: int) -> dict[str, list[float]]:
+    """Seconds of ``repeat`` rounds of every function of ``fns``, interleaved: a round runs
+    each once (a garbage collection before each), in an order reversed every other round,
+    so that a change in the machine's speed during the runs reaches them all alike."""
+    out: dict[str, list[float]] = {name: [] for name in fns}
+    names = list(fns)
+    for r in range(repeat):
+        for name in names if r % 2 == 0 else names[::-1]:
+            gc.collect()
+            t0 = time.perf_counter()
+            fns[name]()
+            out[name].append(time.perf_counter() - t0)
+    return out
+
+
 def _best(fn: Any, repeat: int) -> float:
     return min(_times(fn, repeat))
 
@@ -80,10 +98,18 @@ def bench_case(
     """Benchmark rows (one per style) for one animation."""
     opt = WeightOptions()
     T = anim.n_frames
-    plane_times = _times(lambda: compute_weights(anim, opt), repeat)
     ribbon = WeightOptions(method="ribbon")
-    ribbon_times = _times(lambda: compute_weights(anim, ribbon), repeat)
+    times = _interleaved(
+        {
+            "plane": lambda: compute_weights(anim, opt),
+            "ribbon": lambda: compute_weights(anim, ribbon),
+        },
+        repeat,
+    )
+    plane_times, ribbon_times = times["plane"], times["ribbon"]
     t_weights, t_ribbon = min(plane_times), min(ribbon_times)
+    # each round's ribbon run over its plane run (the two ran back to back)
+    paired = float(np.median(np.divide(ribbon_times, plane_times)))
     w = compute_weights(anim, opt)
     rows = []
     for style_name, style in BENCH_STYLES.items():
@@ -110,6 +136,7 @@ def bench_case(
                 "weights_ms_median": 1e3 * float(np.median(plane_times)),
                 "ribbon_weights_ms_median": 1e3 * float(np.median(ribbon_times)),
                 "ribbon_over_plane": t_ribbon / t_weights,
+                "ribbon_over_plane_paired": paired,
                 "stylize_stretch_ms_per_frame": 1e3 * t_style / T,
                 "peak_mb": peak / 2**20,
                 "positions_mb": anim.X.nbytes / 2**20,
@@ -160,7 +187,7 @@ def format_report(rows: list[dict[str, Any]]) -> str:
     lines.append("")
     lines.append(
         f"{'case':<12} {'plane ms':>9} {'median':>7} {'ribbon ms':>10} {'median':>7} "
-        f"{'ribbon/plane':>13}"
+        f"{'ribbon/plane':>13} {'paired':>7}"
     )
     seen = set()
     for r in rows:
@@ -170,9 +197,12 @@ def format_report(rows: list[dict[str, Any]]) -> str:
         lines.append(
             f"{r['case']:<12} {r['weights_ms']:>9.1f} {r['weights_ms_median']:>7.1f} "
             f"{r['ribbon_weights_ms']:>10.1f} {r['ribbon_weights_ms_median']:>7.1f} "
-            f"{r['ribbon_over_plane']:>13.2f}"
+            f"{r['ribbon_over_plane']:>13.2f} {r['ribbon_over_plane_paired']:>7.2f}"
         )
-    lines.append("times: best and median of --repeat runs; ribbon/plane: best against best")
+    lines.append(
+        "times: best and median of --repeat runs, plane and ribbon alternated; ribbon/plane: "
+        "best against best, and the median of each run's ratio (paired)"
+    )
     lines.append(
         "targets: Knight weights <= 20 ms with either method; ribbon <= 2x plane (cylinder)"
     )
