@@ -24,7 +24,18 @@ from harness.workflows.figures import (
     secant_plane_quads,
 )
 
-EXPECTED = {"fig3", "fig4", "fig5", "fig6", "fig7", "stepped", "naive", "effects", "effects_thrown"}
+EXPECTED = {
+    "fig3",
+    "fig4",
+    "fig5",
+    "fig6",
+    "fig7",
+    "stepped",
+    "naive",
+    "effects",
+    "effects_thrown",
+    "generations",
+}
 
 
 def test_every_figure_config_loads_and_states_the_paper():
@@ -135,3 +146,40 @@ def test_quick_character_figure(tmp_path):
     info = json.loads((tmp_path / "fig5.json").read_text())
     assert info["figure"] == "fig5" and info["quick"] is True
     assert info["input"].endswith("Knight.glb") and not (tmp_path / "fig5.mp4").exists()
+
+
+@pytest.mark.skipif(
+    not (shared_assets_dir() / "KayKit_Knight" / "Knight.glb").is_file(),
+    reason="shared assets not found",
+)
+def test_quick_generations_figure(tmp_path):
+    """The 2023 and 2024 weights side by side: five panels, the two methods' weights and
+    smears differ, and the caption's numbers are the ribbon weights' at the frame."""
+    from smear import WeightOptions, compute_weights
+
+    spec = load_figure(FIGURE_DIR / "generations.toml")
+    assert [p.show for p in spec.panels] == ["original", "weights", "weights", "smear", "smear"]
+    result = make_figure(spec, tmp_path, quick=True)
+    img = read_image(result.image)
+    grid_h = 16 + 96 + 8 + 8  # one row of 96-pixel panels, the colour bar below
+    cells = grid_cells(img[:grid_h], 5, (96, 96), columns=5)
+    for i, cell in enumerate(cells):
+        assert_shows_subject(cell, f"generations panel {i} ({spec.panels[i].show})")
+    assert np.abs(cells[2] - cells[1]).max() > 0.05  # the weights differ
+    assert np.abs(cells[4] - cells[3]).max() > 0.05  # and so do the smears
+    info = json.loads((tmp_path / "generations.json").read_text())
+    assert [p.get("style", {}).get("weights", {}).get("method") for p in info["panels"]] == [
+        None,
+        None,
+        "ribbon",
+        None,
+        "ribbon",
+    ]
+    # the caption: -3.9 and +3.6 in frame 16, -4.4 and +4.5 over the clip, 4% past +-1
+    anim = load_animation(shared_assets_dir() / "KayKit_Knight" / "Knight.glb", clip=spec.clip)
+    w = compute_weights(anim, WeightOptions(method="ribbon")).delta_bar
+    assert spec.frame == 16
+    assert (round(w[16].min(), 1), round(w[16].max(), 1)) == (-3.9, 3.6)
+    assert (round(w.min(), 1), round(w.max(), 1)) == (-4.4, 4.5)
+    assert round(100 * np.mean(np.abs(w[16]) > 1)) == 4
+    assert "-3.9 and +3.6" in spec.paper and "-4.4 and +4.5" in spec.paper
