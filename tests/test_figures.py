@@ -37,6 +37,9 @@ EXPECTED = {
     "generations",
 }
 
+KNIGHT = shared_assets_dir() / "KayKit_Knight" / "Knight.glb"
+needs_knight = pytest.mark.skipif(not KNIGHT.is_file(), reason="shared assets not found")
+
 
 def test_every_figure_config_loads_and_states_the_paper():
     specs = {load_figure(p).name: load_figure(p) for p in figure_configs()}
@@ -126,10 +129,7 @@ def test_quick_video_figure_and_cli(tmp_path):
     assert r.exit_code == 2 and "unknown figure" in r.stderr
 
 
-@pytest.mark.skipif(
-    not (shared_assets_dir() / "KayKit_Knight" / "Knight.glb").is_file(),
-    reason="shared assets not found",
-)
+@needs_knight
 def test_quick_character_figure(tmp_path):
     spec = load_figure(FIGURE_DIR / "fig5.toml")
     spec = type(spec)(**{**spec.__dict__, "video": False})
@@ -148,10 +148,7 @@ def test_quick_character_figure(tmp_path):
     assert info["input"].endswith("Knight.glb") and not (tmp_path / "fig5.mp4").exists()
 
 
-@pytest.mark.skipif(
-    not (shared_assets_dir() / "KayKit_Knight" / "Knight.glb").is_file(),
-    reason="shared assets not found",
-)
+@needs_knight
 def test_quick_generations_figure(tmp_path):
     """The 2023 and 2024 weights side by side: five panels, the two methods' weights and
     smears differ, and the caption's numbers are the ribbon weights' at the frame."""
@@ -176,7 +173,7 @@ def test_quick_generations_figure(tmp_path):
         "ribbon",
     ]
     # the caption: -3.9 and +3.6 in frame 16, -4.4 and +4.5 over the clip, 4% past +-1
-    anim = load_animation(shared_assets_dir() / "KayKit_Knight" / "Knight.glb", clip=spec.clip)
+    anim = load_animation(KNIGHT, clip=spec.clip)
     w = compute_weights(anim, WeightOptions(method="ribbon")).delta_bar
     assert spec.frame == 16
     assert (round(w[16].min(), 1), round(w[16].max(), 1)) == (-3.9, 3.6)
