@@ -43,6 +43,7 @@ import OpenImageIO as oiio
 from numpy.typing import ArrayLike, NDArray
 
 from harness.errors import InputError
+from harness.render.text import FONT_FAMILY, text_extent, text_mask
 
 __all__ = [
     "ImageDiff",
@@ -70,9 +71,6 @@ _SRGB_BREAK = 0.04045
 _SLOPE = 12.92
 _A = 0.055
 _GAMMA = 2.4
-
-#: Font bundled with OpenImageIO (``share/fonts/OpenImageIO``), found by name.
-LABEL_FONT = "DroidSans"
 
 
 # --------------------------------------------------------------------------- colour curves
@@ -548,38 +546,33 @@ def difference_image(a: ArrayLike, b: ArrayLike, *, gain: float = 10.0) -> Float
 
 
 def _text_mask(
-    text: str, width: int, height: int, *, font_size: int, baseline: int
+    text: str, width: int, height: int, *, font_size: int, baseline: int, mathtext: bool = False
 ) -> NDArray[np.float64]:
     """Coverage (0..1) of ``text`` rendered centred in a (height, width) band."""
-    buf = oiio.ImageBuf(oiio.ImageSpec(width, height, 1, oiio.FLOAT))
-    ok = oiio.ImageBufAlgo.render_text(
-        buf,
-        width // 2,
-        baseline,
-        text,
-        fontsize=font_size,
-        fontname=LABEL_FONT,
-        textcolor=(1.0,),
-        alignx="center",
-        aligny="baseline",
-    )
-    if not ok:
-        raise RuntimeError(f"cannot render label {text!r}: {buf.geterror() or oiio.geterror()}")
-    return np.clip(np.asarray(buf.get_pixels(oiio.FLOAT), dtype=np.float64)[..., 0], 0.0, 1.0)
+    return text_mask(text, width, height, font_size=font_size, baseline=baseline, mathtext=mathtext)
+
+
+def _baseline(band: int, font_size: int) -> int:
+    """Baseline row that centres a line of ``font_size`` text ("Hg": ascent and descent)
+    vertically in a band of ``band`` rows."""
+    ref = text_extent("Hg", font_size)
+    return round((band - (ref.ascent + ref.descent)) / 2 + ref.ascent)
 
 
 def _label_font(
-    labels: Sequence[str], cell_w: int, label_height: int, font_size: int | None
+    labels: Sequence[str],
+    cell_w: int,
+    label_height: int,
+    font_size: int | None,
+    mathtext: bool = False,
 ) -> tuple[int, int]:
     """Font size (shrunk so the widest label fits the cell) and baseline row in the band."""
     fs = font_size if font_size is not None else max(6, round(0.7 * label_height))
     if font_size is None:
-        widest = max(oiio.ImageBufAlgo.text_size(s, fs, LABEL_FONT).width for s in labels if s)
+        widest = max(text_extent(s, fs, mathtext=mathtext).width for s in labels if s)
         if widest > cell_w - 2:
             fs = max(6, math.floor(fs * (cell_w - 2) / widest))
-    ref = oiio.ImageBufAlgo.text_size("Hg", fs, LABEL_FONT)  # ascent ybegin<0, descent yend
-    baseline = round((label_height - (ref.yend - ref.ybegin)) / 2 - ref.ybegin)
-    return fs, baseline
+    return fs, _baseline(label_height, fs)
 
 
 def grid(
@@ -592,13 +585,15 @@ def grid(
     label_height: int | None = None,
     font_size: int | None = None,
     label_color: Sequence[float] = (0.0, 0.0, 0.0),
+    mathtext: bool = False,
 ) -> FloatImage:
     """Lay images out in a grid (a contact sheet), with optional text labels above each.
 
     Every cell is as large as the largest image (max height × max width); each image is
     centred in its cell, cells fill rows left to right, and ``padding`` pixels of background
     surround and separate the cells. With labels, each cell gets a band of ``label_height``
-    rows above it in which the label is drawn, centred, in OpenImageIO's bundled DroidSans.
+    rows above it in which the label is drawn, centred, in matplotlib's bundled DejaVu Sans
+    (:mod:`harness.render.text`).
 
     Parameters
     ----------
@@ -621,6 +616,10 @@ def grid(
     label_color : (3,) floats
         Linear RGB of the text; blended with the background by glyph coverage in linear
         space.
+    mathtext : bool
+        Draw math between dollar signs in the labels with matplotlib's mathtext
+        (``r"$\\beta = \\bar{\\delta}$"``); a label whose math does not parse is drawn as
+        plain text. Off by default: dollar signs are then plain characters.
 
     Returns
     -------
@@ -671,12 +670,12 @@ def grid(
 
     text = list(labels) if labels is not None and draw_labels and lh > 0 else [""] * n
     if any(text):
-        fs, baseline = _label_font(text, cell_w, lh, font_size)
-        log.debug("grid labels: band %d px, font %d px, baseline %d", lh, fs, baseline)
+        fs, baseline = _label_font(text, cell_w, lh, font_size, mathtext)
+        log.debug("grid labels: band %d px, %s %d px, baseline %d", lh, FONT_FAMILY, fs, baseline)
     for i, im in enumerate(imgs):
         top, left = padding + (i // ncols) * step_y, padding + (i % ncols) * step_x
         if text[i]:
-            _put_label(out, text[i], top, left, cell_w, lh, fs, baseline, ink)
+            _put_label(out, text[i], top, left, cell_w, lh, fs, baseline, ink, mathtext)
         h, w, _ = im.shape
         _put_image(out, im, top + lh + (cell_h - h) // 2, left + (cell_w - w) // 2)
     return out.astype(np.float32)
@@ -714,10 +713,13 @@ def _put_label(
     font_size: int,
     baseline: int,
     ink: NDArray[np.float64],
+    mathtext: bool = False,
 ) -> None:
     """Draw ``text`` centred in the band ``out[top:top+height, left:left+width]``, blended
     with what is there by glyph coverage (linear)."""
-    m = _text_mask(text, width, height, font_size=font_size, baseline=baseline)[..., None]
+    m = _text_mask(text, width, height, font_size=font_size, baseline=baseline, mathtext=mathtext)[
+        ..., None
+    ]
     band = out[top : top + height, left : left + width, :3]
     band[...] = band * (1.0 - m) + ink * m
 
@@ -917,8 +919,7 @@ def weight_colorbar(
     out[[text_h - 1, text_h + bar_h], x0 - 1 : x0 + bar_w + 1] = edge
     out[text_h - 1 : text_h + bar_h + 1, [x0 - 1, x0 + bar_w]] = edge
     fs = max(6, round(0.7 * text_h))
-    ref = oiio.ImageBufAlgo.text_size("Hg", fs, LABEL_FONT)
-    baseline = round((text_h - (ref.yend - ref.ybegin)) / 2 - ref.ybegin)
+    baseline = _baseline(text_h, fs)
     m = _text_mask(title, width, text_h, font_size=fs, baseline=baseline)[..., None]
     out[:text_h] = out[:text_h] * (1.0 - m) + ink * m
     band = slice(text_h + bar_h + 4, text_h + bar_h + 4 + text_h)

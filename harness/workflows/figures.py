@@ -641,7 +641,9 @@ def _make_figure_into(
     fig = _Figure(spec, quick=quick, quality=quality, denoise=denoise)
     labels = [p.label for p in spec.panels]
     still = fig.render([fig.f])[0]
-    image = np.asarray(grid(still, labels=labels, columns=spec.columns), dtype=np.float32)
+    image = np.asarray(
+        grid(still, labels=labels, columns=spec.columns, mathtext=True), dtype=np.float32
+    )
     painted = any(p.show in ("weights", "smear_weights", "painted") for p in spec.panels)
     if painted:
         image = with_weight_colorbar(image, colormap=fig.scene.material.colormap)
@@ -656,7 +658,7 @@ def _make_figure_into(
         columns = min(spec.columns, len(in_video)) if spec.columns else None
         write_mp4(
             video,
-            (grid(imgs, labels=in_video, columns=columns) for imgs in seq),
+            (grid(imgs, labels=in_video, columns=columns, mathtext=True) for imgs in seq),
             fps=fig.anim.fps,
         )
     seconds = time.perf_counter() - t0
