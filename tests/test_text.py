@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from harness.render.images import grid
-from harness.render.text import MAX_LABEL_CHARS, text_extent, text_mask
+from harness.render.text import MAX_LABEL_CHARS, MAX_MATH_DEPTH, text_extent, text_mask
 
 BETA = r"(b) $\beta = \bar{\delta}$"
 
@@ -87,6 +87,25 @@ def test_math_that_does_not_parse_is_drawn_as_plain_text(
     np.testing.assert_array_equal(m, text_mask(bad, 300, 40, font_size=16, baseline=30))
     warned = [r for r in caplog.records if "does not parse" in r.getMessage()]
     assert len(warned) == 1 and "drawn as plain text" in warned[0].getMessage()
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        r"$\foo$",  # unknown command
+        "$$$$",
+        "$" + "{" * 98 + "x" + "}" * 98 + "$",  # deeper than the parser's recursion
+        "$" + "x^{" * (MAX_MATH_DEPTH + 1) + "x" + "}" * (MAX_MATH_DEPTH + 1) + "$",
+    ],
+)
+def test_hostile_math_is_plain_text(bad: str) -> None:
+    m = text_mask(bad, 300, 40, font_size=16, baseline=30, mathtext=True)
+    np.testing.assert_array_equal(m, text_mask(bad, 300, 40, font_size=16, baseline=30))
+
+
+def test_math_nested_up_to_the_limit_is_math() -> None:
+    deep = "$" + "x^{" * MAX_MATH_DEPTH + "x" + "}" * MAX_MATH_DEPTH + "$"
+    assert text_extent(deep, 16, mathtext=True).width < text_extent(deep, 16).width
 
 
 def test_long_and_multiline_labels_are_one_short_line() -> None:

@@ -7,8 +7,9 @@ covers Greek and the usual symbols, so ``"β"`` or ``"n · v"`` can be written a
 With ``mathtext=True`` a label may also hold TeX-like math between dollar signs, in
 matplotlib's *mathtext* (``r"(b) $\\beta = \\bar{\\delta}$"`` draws the paper's
 "β = δ̄", which no single font glyph gives); the figures' labels use it. A label whose
-math does not parse is drawn as plain text, dollar signs included, with a warning: labels
-come from configs and file names, and a typo must not stop a figure. Without ``mathtext`` (the
+math does not parse (or nests braces deeper than :data:`MAX_MATH_DEPTH`) is drawn as plain
+text, dollar signs included, with a warning: labels come from configs and file names, and a
+typo must not stop a figure. Without ``mathtext`` (the
 default, for labels made from names) dollar signs are plain characters.
 
 Matplotlib is imported on the first label, not with this module.
@@ -24,7 +25,14 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["FONT_FAMILY", "MAX_LABEL_CHARS", "TextExtent", "text_extent", "text_mask"]
+__all__ = [
+    "FONT_FAMILY",
+    "MAX_LABEL_CHARS",
+    "MAX_MATH_DEPTH",
+    "TextExtent",
+    "text_extent",
+    "text_mask",
+]
 
 log = logging.getLogger(__name__)
 
@@ -32,6 +40,8 @@ log = logging.getLogger(__name__)
 FONT_FAMILY = "DejaVu Sans"
 #: Longest label drawn; longer ones are cut, with an ellipsis (a label is one short line).
 MAX_LABEL_CHARS = 200
+#: Deepest nesting of braces drawn as math (matplotlib's parser recurses per level).
+MAX_MATH_DEPTH = 12
 
 _LOCK = threading.Lock()  # matplotlib's font cache and parsers are shared state
 _WARNED: set[str] = set()  # labels whose math did not parse, warned about once
@@ -80,22 +90,36 @@ def _measure(renderer: Any, text: str, font_size: int, ismath: bool) -> TextExte
     return TextExtent(int(np.ceil(w)), int(np.ceil(h - d)), int(np.ceil(d)))
 
 
+def _brace_depth(text: str) -> int:
+    """Deepest nesting of ``{`` in ``text``."""
+    depth = deepest = 0
+    for ch in text:
+        if ch == "{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch == "}":
+            depth = max(0, depth - 1)
+    return deepest
+
+
+def _warn_plain(text: str, why: str) -> None:
+    if text not in _WARNED and len(_WARNED) < 1000:
+        _WARNED.add(text)
+        log.warning("label %r: its math does not parse (%s); drawn as plain text", text, why)
+
+
 def _layout(renderer: Any, text: str, font_size: int, mathtext: bool) -> tuple[TextExtent, bool]:
     """The extent of ``text`` and whether it is mathtext (plain, with a warning, when its
-    math does not parse)."""
-    ismath = _is_math(text, mathtext)
-    if ismath:
-        try:
-            return _measure(renderer, text, font_size, True), True
-        except ValueError as exc:  # matplotlib's parse error
-            if text not in _WARNED and len(_WARNED) < 1000:
-                _WARNED.add(text)
+    math does not parse or nests braces deeper than :data:`MAX_MATH_DEPTH`)."""
+    if _is_math(text, mathtext):
+        if _brace_depth(text) > MAX_MATH_DEPTH:
+            _warn_plain(text, f"braces nested deeper than {MAX_MATH_DEPTH}")
+        else:
+            try:
+                return _measure(renderer, text, font_size, True), True
+            except (ValueError, RecursionError) as exc:  # matplotlib's parse errors
                 lines = str(exc).strip().splitlines()
-                log.warning(
-                    "label %r: its math does not parse (%s); drawn as plain text",
-                    text,
-                    lines[-1] if lines else "parse error",
-                )
+                _warn_plain(text, lines[-1] if lines else type(exc).__name__)
     return _measure(renderer, text, font_size, False), False
 
 
