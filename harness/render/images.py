@@ -545,13 +545,6 @@ def difference_image(a: ArrayLike, b: ArrayLike, *, gain: float = 10.0) -> Float
 # --------------------------------------------------------------------------- contact sheets
 
 
-def _text_mask(
-    text: str, width: int, height: int, *, font_size: int, baseline: int, mathtext: bool = False
-) -> NDArray[np.float64]:
-    """Coverage (0..1) of ``text`` rendered centred in a (height, width) band."""
-    return text_mask(text, width, height, font_size=font_size, baseline=baseline, mathtext=mathtext)
-
-
 def _baseline(band: int, font_size: int) -> int:
     """Baseline row that centres a line of ``font_size`` text ("Hg": ascent and descent)
     vertically in a band of ``band`` rows."""
@@ -717,9 +710,8 @@ def _put_label(
 ) -> None:
     """Draw ``text`` centred in the band ``out[top:top+height, left:left+width]``, blended
     with what is there by glyph coverage (linear)."""
-    m = _text_mask(text, width, height, font_size=font_size, baseline=baseline, mathtext=mathtext)[
-        ..., None
-    ]
+    m = text_mask(text, width, height, font_size=font_size, baseline=baseline, mathtext=mathtext)
+    m = m[..., None]
     band = out[top : top + height, left : left + width, :3]
     band[...] = band * (1.0 - m) + ink * m
 
@@ -920,14 +912,14 @@ def weight_colorbar(
     out[text_h - 1 : text_h + bar_h + 1, [x0 - 1, x0 + bar_w]] = edge
     fs = max(6, round(0.7 * text_h))
     baseline = _baseline(text_h, fs)
-    m = _text_mask(title, width, text_h, font_size=fs, baseline=baseline)[..., None]
+    m = text_mask(title, width, text_h, font_size=fs, baseline=baseline)[..., None]
     out[:text_h] = out[:text_h] * (1.0 - m) + ink * m
     band = slice(text_h + bar_h + 4, text_h + bar_h + 4 + text_h)
     for text, x in (("-1 past", x0), ("0", x0 + bar_w // 2), ("+1 future", x0 + bar_w)):
         cell = 2 * min(x, width - x, width // 4)
         if cell < 8:
             continue
-        m = _text_mask(text, cell, text_h, font_size=fs, baseline=baseline)[..., None]
+        m = text_mask(text, cell, text_h, font_size=fs, baseline=baseline)[..., None]
         region = out[band, x - cell // 2 : x - cell // 2 + cell]
         region[...] = region * (1.0 - m) + ink * m
     return out.astype(np.float32)
