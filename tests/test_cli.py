@@ -16,7 +16,7 @@ from harness.io.load import load_animation, parse_frame_range, select_frames
 from harness.io.npzcache import save_npz
 from harness.io.ply import read_ply
 from harness.procedural import capsule_translate
-from harness.render.images import linear_to_srgb, weight_colorbar
+from harness.render.images import label_band, linear_to_srgb, weight_colorbar
 from smear import WeightOptions, compute_weights
 
 REPO = Path(__file__).resolve().parents[1]
@@ -180,7 +180,7 @@ def test_demo_quick(tmp_path):
         # original | ours | other over their weights: six 64-pixel panels in three columns
         # and under them the weight views' colorbar (-1 black, +1 white)
         img = read_image(tmp_path / name / "comparison.png")
-        bar = weight_colorbar(img.shape[1], colormap="gray")
+        bar = weight_colorbar(img.shape[1], colormap="gray", text_height=label_band(64))
         assert img.shape[0] > bar.shape[0]
         shown = np.round(linear_to_srgb(img[-bar.shape[0] :, :, :3]) * 255)
         np.testing.assert_allclose(shown, np.round(linear_to_srgb(bar) * 255), atol=1)

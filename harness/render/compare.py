@@ -22,7 +22,7 @@ from harness.io.atomic import (
 )
 from harness.render.colors import weight_colors
 from harness.render.effects import EffectsFrame, attach_effects, effect_points
-from harness.render.images import grid, with_weight_colorbar
+from harness.render.images import grid, label_band, with_weight_colorbar
 from harness.render.mitsuba_backend import MitsubaRenderer
 from harness.render.pipeline import build_parts
 from harness.render.scene import SceneSpec, camera_path
@@ -96,7 +96,8 @@ def comparison_grid(
         grid(images, labels=[p.label for p in panels], columns=columns), dtype=np.float32
     )
     if colorbar and any(p.weights is not None for p in panels):
-        image = with_weight_colorbar(image, colormap=spec.material.colormap)
+        band = label_band(max(im.shape[0] for im in images))  # the panels' labels' size
+        image = with_weight_colorbar(image, colormap=spec.material.colormap, text_height=band)
     return image
 
 

@@ -51,6 +51,7 @@ __all__ = [
     "difference_image",
     "grid",
     "image_digest",
+    "label_band",
     "linear_to_srgb",
     "read_exr_layers",
     "read_image",
@@ -568,6 +569,13 @@ def _label_font(
     return fs, _baseline(label_height, fs)
 
 
+def label_band(cell_height: int) -> int:
+    """Rows of a :func:`grid`'s label band over cells ``cell_height`` rows high, by default:
+    ``max(16, round(0.1 * cell_height))`` (the figures also size their colorbar's text by
+    it, :func:`with_weight_colorbar`)."""
+    return max(16, round(0.1 * cell_height))
+
+
 def grid(
     images: Sequence[ArrayLike],
     *,
@@ -601,7 +609,8 @@ def grid(
     background : (3,) floats
         Linear RGB of padding, label bands and the unused part of cells (opaque).
     label_height : int, optional
-        Rows of each label band; default ``max(16, round(0.1 * cell height))``.
+        Rows of each label band; default :func:`label_band` of the cell height,
+        ``max(16, round(0.1 * cell height))``.
     font_size : int, optional
         Label size in pixels; default ``round(0.7 * label_height)``, shrunk (to no less than
         6) so the widest label fits the cell width. A size given here is used as is (long
@@ -650,7 +659,7 @@ def grid(
     cell_w = max(im.shape[1] for im in imgs)
     draw_labels = labels is not None and any(labels)
     if label_height is None:
-        lh = max(16, round(0.1 * cell_h)) if draw_labels else 0
+        lh = label_band(cell_h) if draw_labels else 0
     else:
         if label_height < 0:
             raise ValueError(f"grid: label_height must be >= 0, got {label_height}")
@@ -883,20 +892,31 @@ def weight_colorbar(
     title: str = "displacement weight",
     background: Sequence[float] = (1.0, 1.0, 1.0),
     label_color: Sequence[float] = (0.0, 0.0, 0.0),
+    text_height: int | None = None,
 ) -> FloatImage:
     """A horizontal colorbar of the weight views' map, -1 (past) to +1 (future), with tick
     labels, as an opaque linear ``(H, width, 3)`` image to stack under a figure.
 
     The bar's pixels are the exact display colors of :func:`harness.render.colors.
     weights_to_display` (linear here, so the PNG shows them: -1 is 0 and +1 is 255 in
-    the gray map)."""
+    the gray map). The bar is half the width long. Its title and tick labels are drawn in
+    bands of ``text_height`` rows (at least 14), the bar ``text_height / 1.6`` rows high (at
+    least 8); by default both grow with the width (``text_height = 1.6 * 0.018 * width``),
+    and a figure passes its panels' :func:`label_band` so that the colorbar's text is as
+    large as the panels' labels, however many panels the figure has."""
     from harness.render.colors import weights_to_display
 
     if width < 64:
         raise ValueError(f"colorbar: width must be >= 64, got {width}")
+    if text_height is not None and text_height < 1:
+        raise ValueError(f"colorbar: text_height must be >= 1, got {text_height}")
     bar_w = max(32, round(width * 0.5))
-    bar_h = max(8, round(width * 0.018))
-    text_h = max(14, round(bar_h * 1.6))
+    if text_height is None:
+        bar_h = max(8, round(width * 0.018))
+        text_h = max(14, round(bar_h * 1.6))
+    else:
+        text_h = max(14, int(text_height))
+        bar_h = max(8, round(text_h / 1.6))
     h = text_h + bar_h + text_h + 8
     out = np.empty((h, width, 3), np.float64)
     out[...] = _as_rgb(background, "background")
@@ -925,13 +945,17 @@ def weight_colorbar(
     return out.astype(np.float32)
 
 
-def with_weight_colorbar(image: ArrayLike, *, colormap: str = "gray") -> FloatImage:
-    """``image`` (a grid of panels, linear) with :func:`weight_colorbar` stacked under it,
-    when it is wide enough for one (at least 64 pixels; else as it is)."""
+def with_weight_colorbar(
+    image: ArrayLike, *, colormap: str = "gray", text_height: int | None = None
+) -> FloatImage:
+    """``image`` (a grid of panels, linear) with :func:`weight_colorbar` stacked under it
+    (its ``text_height``), when it is wide enough for one (at least 64 pixels; else as it
+    is)."""
     img = np.asarray(image, dtype=np.float32)
     if img.shape[1] < 64:
         return img
-    return stack_below(img, weight_colorbar(img.shape[1], colormap=colormap))
+    bar = weight_colorbar(img.shape[1], colormap=colormap, text_height=text_height)
+    return stack_below(img, bar)
 
 
 def stack_below(top: ArrayLike, bottom: ArrayLike) -> FloatImage:

@@ -634,7 +634,7 @@ def _make_figure_into(
 ) -> FigureResult:
     """The work of :func:`make_figure`, written into the (staging) folder ``out``."""
     from harness.render.denoise import denoiser_status
-    from harness.render.images import grid, with_weight_colorbar, write_png
+    from harness.render.images import grid, label_band, with_weight_colorbar, write_png
     from harness.render.video import write_mp4
 
     t0 = time.perf_counter()
@@ -646,7 +646,8 @@ def _make_figure_into(
     )
     painted = any(p.show in ("weights", "smear_weights", "painted") for p in spec.panels)
     if painted:
-        image = with_weight_colorbar(image, colormap=fig.scene.material.colormap)
+        band = label_band(max(im.shape[0] for im in still))  # the panels' labels' size
+        image = with_weight_colorbar(image, colormap=fig.scene.material.colormap, text_height=band)
     png = out / f"{spec.name}.png"
     write_png(png, image)
     video = None
