@@ -730,6 +730,21 @@ def test_weight_colorbar_ends_are_exact():
         np.testing.assert_array_equal(g[r, c0 : c1 + 1], ramp)
 
 
+def test_weight_colorbar_text_height_sets_its_size():
+    """Given a text height (a figure's label band), the colorbar's bands and bar keep that
+    size on any width, and its text is about as tall as a label of that band; without one
+    it grows with the width."""
+    sized = weight_colorbar(1600, text_height=30)
+    assert sized.shape[0] == 30 + round(30 / 1.6) + 30 + 8
+    assert weight_colorbar(800, text_height=30).shape[0] == sized.shape[0]
+    assert weight_colorbar(1600).shape[0] > 1.4 * sized.shape[0]  # 46-row bands by default
+    title = to_srgb8(sized)[:30, :, 0] < 128  # the title's ink, in its band
+    rows = np.flatnonzero(title.any(axis=1))
+    assert 10 <= rows[-1] - rows[0] + 1 <= 24  # "displacement weight" at 21 px (0.7 x 30)
+    with pytest.raises(ValueError, match="text_height"):
+        weight_colorbar(400, text_height=0)
+
+
 def test_turntable_whose_sweep_changes_layout_has_no_hole():
     """The sweep's depth follows the subject's extent along each view, so its rows (and
     vertex and face counts) change from view to view for a spiky, off-center subject: the
