@@ -108,9 +108,12 @@ def _warn_plain(text: str, why: str) -> None:
         log.warning("label %r: its math does not parse (%s); drawn as plain text", text, why)
 
 
-def _layout(renderer: Any, text: str, font_size: int, mathtext: bool) -> tuple[TextExtent, bool]:
+@functools.lru_cache(maxsize=1024)
+def _layout(text: str, font_size: int, mathtext: bool) -> tuple[TextExtent, bool]:
     """The extent of ``text`` and whether it is mathtext (plain, with a warning, when its
-    math does not parse or nests braces deeper than :data:`MAX_MATH_DEPTH`)."""
+    math does not parse or nests braces deeper than :data:`MAX_MATH_DEPTH`); kept, as a
+    video's grids measure the same labels on every frame. Called under :data:`_LOCK`."""
+    renderer = _renderer(1, 1)  # a measure does not depend on the canvas
     if _is_math(text, mathtext):
         if _brace_depth(text) > MAX_MATH_DEPTH:
             _warn_plain(text, f"braces nested deeper than {MAX_MATH_DEPTH}")
@@ -128,7 +131,7 @@ def text_extent(text: str, font_size: int, *, mathtext: bool = False) -> TextExt
     if font_size < 1:
         raise ValueError(f"font size must be >= 1 pixel, got {font_size}")
     with _LOCK:
-        return _layout(_renderer(1, 1), _clean(text), int(font_size), mathtext)[0]
+        return _layout(_clean(text), int(font_size), mathtext)[0]
 
 
 def text_mask(
@@ -158,7 +161,7 @@ def _mask(
     if line:
         with _LOCK:
             r = _renderer(width, height)
-            ext, ismath = _layout(r, line, font_size, mathtext)
+            ext, ismath = _layout(line, font_size, mathtext)
             gc = r.new_gc()
             gc.set_foreground((1.0, 1.0, 1.0))
             # the renderer's rows run from the top (flipy), the baseline on row ``baseline``
